@@ -465,7 +465,6 @@ def simulate(
             acc_ev = 0
         elif event == 1:
             events_this_period += 1
-            acc_ev += 1
             if events_this_period > _ZENO_EVENTS:
                 status = ST_ZENO
                 break
@@ -473,6 +472,7 @@ def simulate(
             if s * f < -1.0:
                 mode = -mode  # the spring cannot be held: the slip reverses
                 v = V
+                acc_ev += 1
             elif s * f > 1.0 - _TOUCH_TOL and s * (V + gamma * w * math.cos(th)) >= 0.0:
                 # Grazing: the stick force would leave the cone at once; keep slipping.
                 v = V
@@ -480,6 +480,7 @@ def simulate(
             else:
                 mode = MODE_STICK
                 v = V
+                acc_ev += 1
     state_out[0] = mode
     state_out[1] = x
     state_out[2] = v

@@ -94,6 +94,8 @@ class _Records:
             d12 = abs(m[0] - m[1])
             d23 = abs(m[1] - m[2])
             floor = _ROUNDOFF * (1.0 + abs(m[0])) * math.sqrt(p)
+            # Points of the section still `dist` apart bound what the mean can still move.
+            floor += dist * (1.0 + abs(m[0]))
             if d12 <= floor:
                 err = floor
             elif d23 > d12:
@@ -273,10 +275,11 @@ def solve(
             if found is not None:
                 found.periods = periods
                 return found
-        if recs.total >= max_records or periods >= max_periods:
+        if (recs.total >= max_records and periods >= min_periods) or periods >= max_periods:
             res = recs.averaged()
             res.periods = periods
             if res.error > tol(res.value):
                 res.status = "budget"
             return res
-        chunk = min(2 * chunk, _CHUNK_MAX, max(max_records - recs.total, 1))
+        left = max_records - recs.total if periods >= min_periods else _CHUNK_MAX
+        chunk = min(2 * chunk, _CHUNK_MAX, max(left, _CHUNK0))
