@@ -1,0 +1,230 @@
+"""Steady drag on the wire and on a bead intruder, from the paper's spring-block model.
+
+mu_eff = mu(V) <F~>(V~, gamma, w): a local friction with logarithmic hardening,
+mu(V) = mu0 + beta ln(1 + V / V0), times the spring-block model's rescaled mean force
+(:mod:`simulators.stickslip`). The model rescales by the friction force mu N, so the
+hardened mu(V) enters the rescaling too (section 4's definitions with mu -> mu(V)):
+
+    gamma = gamma_max * (a_rms / a_max) * mu0 / mu(V)   vibration force / friction force
+    V~    = V / V_c * mu0 / mu(V)                       V_c = mu N / (M omega0) at mu0
+    w     = f_drive / f0                                f0 = c / (2 pi h)
+
+Consequences: without vibration <F~> = 1 and mu_eff = mu(V) (log hardening above V0,
+threshold mu0 below); in the threshold regime (gamma < 1) <F~> ~ 1 - gamma, so
+mu_eff ~ mu(V) - gamma_max (a/a_max) mu0: vibration lowers the drag by a V-independent
+amount and the log slope beta survives (the bead, gamma_max < 1); above gamma = 1 and at
+low V the spring always slides, <F~> = (2/pi) V~ / A, so mu_eff -> V / V* with
+V* = pi V_c A / (2 mu0) (the wire, gamma_max > 1; V_c is derived from the chosen V*).
+
+Bead: mu_eff_b = (l / D) mu_b(V) <F~>, F_b = mu_eff_b pi D^2 P(h) = pi D l mu_b <F~> P:
+proportional to D while <F~> does not depend on D. Its velocity scale goes as 1 / D
+(friction force ~ D^2, moving mass ~ D^3), so at high vibration and high V, where <F~>
+still rises with V~, larger beads drag relatively more and F_b departs from linearity.
+Each (intruder, V, a_rms, f) is solved once and cached: a stick-slip solve costs ~ms.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .accelerometer import vibration_level
+from .compaction import prepared_state
+from .params import PackingModelError, PackingParams
+
+__all__ = ["DragModel", "MeanForce", "SpringBlockPoint", "SteadyDrag", "local_friction"]
+
+#: Signature of :func:`simulators.stickslip.mean_force`; the result needs ``.value``,
+#: ``.error`` and ``.regime``.
+MeanForce = Callable[..., Any]
+
+
+def local_friction(velocity: float, mu0: float, beta: float, v0: float) -> float:
+    """mu(V) = mu0 + beta ln(1 + V / V0): log hardening above V0, threshold mu0 below."""
+    return mu0 + beta * math.log1p(velocity / v0)
+
+
+@dataclass(frozen=True)
+class SpringBlockPoint:
+    """Where a pull sits in the spring-block model, and the friction that scales it."""
+
+    velocity: float  # rescaled block velocity V~
+    gamma: float  # rescaled vibration force amplitude
+    omega: float  # drive frequency / natural frequency
+    friction: float  # local friction mu(V) that multiplies <F~>
+    geometry: float = 1.0  # l / D for a bead, 1 for the wire
+
+
+def _check(velocity: float, rms: float, frequency: float) -> None:
+    if not math.isfinite(velocity) or velocity < 0:
+        raise PackingModelError(f"pulling velocity must be >= 0 m/s, got {velocity!r}")
+    if not math.isfinite(frequency) or frequency <= 0:
+        raise PackingModelError(f"drive frequency must be > 0 Hz, got {frequency!r}")
+    if not math.isfinite(rms) or rms < 0:
+        raise PackingModelError(f"accelerometer rms must be >= 0 m/s^2, got {rms!r}")
+
+
+def wire_point(
+    params: PackingParams, velocity: float, rms: float, frequency: float
+) -> SpringBlockPoint:
+    """Spring-block coordinates of the wire pulled at ``velocity`` under vibration ``rms``."""
+    _check(velocity, rms, frequency)
+    mu = local_friction(velocity, params.wire_mu0, params.wire_beta, params.wire_v0)
+    soften = params.wire_mu0 / mu
+    return SpringBlockPoint(
+        velocity=velocity / params.wire_velocity_scale * soften,
+        gamma=params.gamma_max * vibration_level(params, rms) * soften,
+        omega=params.omega_ratio(frequency),
+        friction=mu,
+    )
+
+
+def bead_point(
+    params: PackingParams, velocity: float, rms: float, frequency: float, diameter: float
+) -> SpringBlockPoint:
+    """Spring-block coordinates of a bead of ``diameter`` [m] (its own contribution)."""
+    _check(velocity, rms, frequency)
+    if not math.isfinite(diameter) or diameter <= 0:
+        raise PackingModelError(f"bead diameter must be > 0 m, got {diameter!r}")
+    mu = local_friction(velocity, params.bead_mu0, params.bead_beta, params.bead_v0)
+    soften = params.bead_mu0 / mu
+    scale = params.bead_velocity_scale * params.bead_reference_diameter / diameter
+    return SpringBlockPoint(
+        velocity=velocity / scale * soften,
+        gamma=params.bead_gamma_max * vibration_level(params, rms) * soften,
+        omega=params.omega_ratio(frequency),
+        friction=mu,
+        geometry=params.bead_hardening_length / diameter,
+    )
+
+
+@dataclass(frozen=True)
+class SteadyDrag:
+    """Steady mean drag of one pull: forces [N], pressure [Pa], effective frictions."""
+
+    wire: float
+    bead: float  # 0 without a bead
+    pressure: float
+    wire_mu_eff: float
+    bead_mu_eff: float  # NaN without a bead
+    regimes: tuple[str, ...]  # spring-block regime of the wire, then of the bead
+
+    @property
+    def total(self) -> float:
+        """What the force probe reads in steady state: wire plus bead."""
+        return self.wire + self.bead
+
+
+def _key(x: float) -> float:
+    # Round so that float noise in a caller's arithmetic does not defeat the cache.
+    return float(f"{x:.12g}")
+
+
+class DragModel:
+    """Steady drag of the wire and bead intruders, with a cache of spring-block solves.
+
+    ``mean_force`` defaults to :func:`simulators.stickslip.mean_force`; pass another
+    callable with the same signature (e.g. an analytic stand-in) to work without it.
+    """
+
+    def __init__(
+        self,
+        params: PackingParams | None = None,
+        mean_force: MeanForce | None = None,
+        *,
+        rtol: float = 1e-6,
+    ) -> None:
+        self.params = params if params is not None else PackingParams()
+        if mean_force is None:
+            from ..stickslip import mean_force as stickslip_mean_force
+
+            mean_force = stickslip_mean_force
+        self._mean_force = mean_force
+        self._rtol = rtol
+        self._cache: dict[tuple[float, float, float], tuple[float, str]] = {}
+        self._phi_prepared = prepared_state(self.params).phi(self.params)
+
+    @property
+    def cache_size(self) -> int:
+        """Number of distinct spring-block solves done so far."""
+        return len(self._cache)
+
+    def rescaled_force(self, point: SpringBlockPoint) -> tuple[float, str]:
+        """(<F~>, regime) at a spring-block point, solved once then cached."""
+        key = (_key(point.velocity), _key(point.gamma), _key(point.omega))
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        try:
+            r = self._mean_force(key[0], key[1], key[2], rtol=self._rtol)
+        except ValueError as exc:
+            raise PackingModelError(
+                f"spring-block model rejected V~={key[0]:.6g}, gamma={key[1]:.6g}, "
+                f"w={key[2]:.6g}: {exc}") from exc
+        regime = str(getattr(r.regime, "value", r.regime))
+        value = float(r.value)
+        if regime == "unbounded" or not math.isfinite(value):
+            raise PackingModelError(
+                f"spring-block model unbounded (regime {regime!r}) at V~={key[0]:.6g}, "
+                f"gamma={key[1]:.6g}, w={key[2]:.6g}: the drive frequency is too close to "
+                f"the elastic resonance f0={self.params.natural_frequency:.1f} Hz for this "
+                f"vibration level")
+        self._cache[key] = (value, regime)
+        return value, regime
+
+    def wire_mu_eff(self, velocity: float, rms: float, frequency: float | None = None) -> float:
+        """Effective friction of the wire, sigma_t / P(h)."""
+        f = self.params.drive_frequency_ref if frequency is None else frequency
+        point = wire_point(self.params, velocity, rms, f)
+        return point.friction * self.rescaled_force(point)[0]
+
+    def bead_mu_eff(
+        self, velocity: float, rms: float, diameter: float, frequency: float | None = None
+    ) -> float:
+        """Effective friction of a bead, F_b / (pi D^2 P(h))."""
+        f = self.params.drive_frequency_ref if frequency is None else frequency
+        point = bead_point(self.params, velocity, rms, f, diameter)
+        return point.geometry * point.friction * self.rescaled_force(point)[0]
+
+    def steady(
+        self,
+        velocity: float,
+        rms: float,
+        *,
+        frequency: float | None = None,
+        bead_diameter: float | None = None,
+        depth: float | None = None,
+        phi: float | None = None,
+    ) -> SteadyDrag:
+        """Steady mean drag of a pull (wire alone, or wire plus bead of ``bead_diameter``).
+
+        ``depth`` defaults to the wire depth, ``phi`` to the prepared packing.
+        """
+        p = self.params
+        f = p.drive_frequency_ref if frequency is None else frequency
+        h = p.wire_depth if depth is None else depth
+        phi_ = self._phi_prepared if phi is None else phi
+        if not 0 < phi_ < 0.74:
+            raise PackingModelError(f"phi must be in (0, 0.74), got {phi_!r}")
+        pressure = p.pressure(h, phi_)
+        wp = wire_point(p, velocity, rms, f)
+        wire_f, wire_regime = self.rescaled_force(wp)
+        wire_mu = wp.friction * wire_f
+        regimes: tuple[str, ...] = (wire_regime,)
+        bead_force, bead_mu = 0.0, math.nan
+        if bead_diameter is not None:
+            bp = bead_point(p, velocity, rms, f, bead_diameter)
+            bead_f, bead_regime = self.rescaled_force(bp)
+            bead_mu = bp.geometry * bp.friction * bead_f
+            bead_force = bead_mu * math.pi * bead_diameter**2 * pressure
+            regimes += (bead_regime,)
+        return SteadyDrag(
+            wire=wire_mu * pressure * p.wire_surface,
+            bead=bead_force,
+            pressure=pressure,
+            wire_mu_eff=wire_mu,
+            bead_mu_eff=bead_mu,
+            regimes=regimes,
+        )

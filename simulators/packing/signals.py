@@ -1,0 +1,250 @@
+"""Sampled signals of the three sensors: force probe, lid height, buried accelerometer.
+
+Every request names a channel, a start, a length and a sample rate; samples sit on the
+absolute grid t_n = n / rate, and sample n depends only on (seed, channel, n, the pull
+or drive history), never on the request: a sub-span gives the same samples as the same
+span of a longer request. Work is O(samples) and vectorised; the only Python loops run
+over random-number blocks and drive segments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .accelerometer import accel_rms, harmonics, vibration_level
+from .compaction import VibrationHistory
+from .drag import DragModel, SteadyDrag
+from .noise import Stream, sawtooth, smooth_gaussian
+from .params import PackingModelError, PackingParams
+
+__all__ = ["Pull", "SignalGenerator", "sample_grid"]
+
+FORCE, LID, ACCEL = 1, 2, 3  # channel numbers in the random-stream keys
+_SENSOR, _SLIPS, _KNOTS, _RUN = 0, 1, 2, 3  # sub-streams
+_BLOCK = 4096  # samples per aligned block of the accelerometer synthesis
+
+
+def sample_grid(t0: float, span: float, rate: float) -> tuple[int, int]:
+    """(first sample index, count) of the request; t0 and span must fit the rate's grid."""
+    if not math.isfinite(rate) or rate <= 0:
+        raise PackingModelError(f"sample rate must be > 0 S/s, got {rate!r}")
+    if not math.isfinite(span) or span < 0:
+        raise PackingModelError(f"span must be >= 0 s, got {span!r}")
+    if not math.isfinite(t0):
+        raise PackingModelError(f"t0 must be finite, got {t0!r}")
+    first, count = t0 * rate, span * rate
+    n0, n = round(first), round(count)
+    if abs(first - n0) > 1e-6 * max(1.0, abs(first)) or abs(count - n) > 1e-6 * max(1.0, count):
+        raise PackingModelError(
+            f"t0={t0!r} s and span={span!r} s must be whole numbers of samples at {rate!r} S/s")
+    return int(n0), int(n)
+
+
+def _rate_key(rate: float) -> int:
+    return round(rate * 1000.0)  # mS/s: distinct rates get distinct noise
+
+
+@dataclass(frozen=True)
+class Pull:
+    """One constant-velocity pull: the stage starts at ``start`` [s] and moves at ``velocity``.
+
+    voltage, frequency: piezo drive held during the pull [V, Hz].
+    bead_diameter: None for the wire alone [m]. depth: None for the wire depth [m].
+    phi: packing fraction for the confining pressure, None for the prepared packing.
+    travel: the stage stops after this distance [m] (None: never).
+    realization: independent repeats of a pull differ only by this number.
+    """
+
+    start: float
+    velocity: float
+    voltage: float = 0.0
+    frequency: float = 400.0
+    bead_diameter: float | None = None
+    depth: float | None = None
+    phi: float | None = None
+    travel: float | None = None
+    realization: int = 0
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.velocity) or self.velocity <= 0:
+            raise PackingModelError(f"pull velocity must be > 0 m/s, got {self.velocity!r}")
+        if not math.isfinite(self.start):
+            raise PackingModelError(f"pull start must be finite, got {self.start!r}")
+        if self.travel is not None and not self.travel > 0:
+            raise PackingModelError(f"pull travel must be > 0 m, got {self.travel!r}")
+        if self.realization < 0:
+            raise PackingModelError(
+                f"pull realization must be >= 0, got {self.realization!r}")
+
+
+class SignalGenerator:
+    """Turns the packing model into sampled sensor signals, statelessly."""
+
+    def __init__(self, params: PackingParams, drag: DragModel, seed: int = 0) -> None:
+        self.params = params
+        self.drag = drag
+        self.seed = seed
+        Stream(seed, ())  # validates the seed now rather than at the first request
+
+    # --- force probe --------------------------------------------------------------------
+    def pull_rms(self, pull: Pull) -> float:
+        """Accelerometer rms delivered during the pull [m/s^2]."""
+        return float(accel_rms(self.params, pull.frequency, pull.voltage))
+
+    def model_drag(self, pull: Pull) -> SteadyDrag:
+        """The model's steady drag for the pull (no run-to-run scatter)."""
+        return self.drag.steady(
+            pull.velocity, self.pull_rms(pull), frequency=pull.frequency,
+            bead_diameter=pull.bead_diameter, depth=pull.depth, phi=pull.phi)
+
+    def run_factor(self, pull: Pull) -> float:
+        """This realization's relative departure of the steady force from the model."""
+        z = Stream(self.seed, (FORCE, _RUN, pull.realization)).normal_at(np.zeros(1, np.int64))
+        return max(0.1, 1.0 + self.params.run_scatter * float(z[0]))
+
+    def steady_force(self, pull: Pull) -> float:
+        """Steady mean force this realization of the pull shows [N]."""
+        return self.model_drag(pull).total * self.run_factor(pull)
+
+    def force_samples(self, pull: Pull, first: int, count: int, rate: float) -> NDArray[np.float64]:
+        """Force-probe samples first .. first + count - 1 at ``rate`` [N]."""
+        p = self.params
+        t = np.arange(first, first + count, dtype=np.int64) / rate
+        out = np.zeros(count)
+        # t is sorted: before the start (0), moving, then stopped (held, creeping).
+        t_stop = math.inf if pull.travel is None else pull.start + pull.travel / pull.velocity
+        i0, i1 = np.searchsorted(t, [pull.start, t_stop], side="left")
+        if i1 > i0:
+            x = pull.velocity * (t[i0:i1] - pull.start)
+            out[i0:i1] = self._moving_force(pull, x)
+        if i1 < count:
+            held = self._moving_force(pull, np.array([pull.travel]))
+            out[i1:] = held[0] * np.exp((t_stop - t[i1:]) / p.creep_time)
+        if p.force_noise > 0:
+            key = (FORCE, _SENSOR, pull.realization, _rate_key(rate))
+            out += p.force_noise * Stream(self.seed, key).normal_range(first, count)
+        return out
+
+    def _moving_force(self, pull: Pull, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Noise-free force at travel ``x`` [m]: start-up transient, steady mean, fluctuations."""
+        p = self.params
+        drag = self.model_drag(pull)
+        k = self.run_factor(pull)
+        wire, bead = drag.wire * k, drag.bead * k
+        shape = np.full(x.shape, wire + bead)
+        # Exponentials only where they are not already below round-off (x < 40 lengths).
+        for amp, length, force in ((p.wire_overshoot, p.wire_relax_length, wire),
+                                   (p.bead_overshoot, p.bead_relax_length, bead)):
+            m = int(np.searchsorted(x, 40.0 * length))
+            if amp > 0 and force > 0 and m:
+                shape[:m] += force * amp * np.exp(-x[:m] / length)
+        level = min(1.0, vibration_level(p, self.pull_rms(pull)))
+        fluct = np.zeros(x.shape)
+        if level < 1.0 and p.slip_amplitude > 0:
+            stream = Stream(self.seed, (FORCE, _SLIPS, pull.realization), block=1024)
+            fluct += ((1.0 - level) * p.slip_amplitude) * sawtooth(stream, x, p.slip_spacing)
+        if level > 0.0 and p.vibrated_fluctuation > 0:
+            stream = Stream(self.seed, (FORCE, _KNOTS, pull.realization), block=1024)
+            g = smooth_gaussian(stream, x, p.fluctuation_length)
+            fluct += (level * p.vibrated_fluctuation) * g
+        shape += (wire + bead) * fluct
+        m = int(np.searchsorted(x, 40.0 * p.rise_length))
+        if m:
+            shape[:m] *= -np.expm1(-x[:m] / p.rise_length)
+        return shape
+
+    def force(self, pull: Pull, t0: float, span: float, rate: float) -> NDArray[np.float64]:
+        """Force-probe signal over [t0, t0 + span) at ``rate`` S/s [N]."""
+        first, count = sample_grid(t0, span, rate)
+        return self.force_samples(pull, first, count, rate)
+
+    # --- lid height ---------------------------------------------------------------------
+    def lid_samples(
+        self, history: VibrationHistory, first: int, count: int, rate: float
+    ) -> NDArray[np.float64]:
+        """Lid-height samples [m]: compaction under the drive history plus sensor noise."""
+        t = np.arange(first, first + count, dtype=np.int64) / rate
+        h = history.lid_height(t)
+        if self.params.lid_noise > 0:
+            key = (LID, _SENSOR, _rate_key(rate))
+            h = h + self.params.lid_noise * Stream(self.seed, key).normal_range(first, count)
+        return h
+
+    def lid(self, history: VibrationHistory, t0: float, span: float, rate: float
+            ) -> NDArray[np.float64]:
+        """Lid-height signal over [t0, t0 + span) at ``rate`` S/s [m]."""
+        first, count = sample_grid(t0, span, rate)
+        return self.lid_samples(history, first, count, rate)
+
+    # --- accelerometer ------------------------------------------------------------------
+    def accel_samples(
+        self, history: VibrationHistory, first: int, count: int, rate: float
+    ) -> NDArray[np.float64]:
+        """Accelerometer samples [m/s^2]: harmonics of the square drive plus sensor noise.
+
+        The drive phase runs on continuously across changes of frequency.
+        """
+        t = np.arange(first, first + count, dtype=np.int64) / rate
+        out = np.zeros(count)
+        if count and history.segments:
+            seg = history.segment_index(t)
+            cycles0 = _cycles_at_starts(history)
+            ks = np.arange(seg[0], seg[-1] + 1)
+            bounds = np.searchsorted(seg, np.append(ks, ks[-1] + 1))
+            for j, k in enumerate(ks):
+                lo, hi = int(bounds[j]), int(bounds[j + 1])
+                if k < 0 or hi == lo or history.voltages[k] == 0:
+                    continue
+                out[lo:hi] = self._harmonic_sum(
+                    history, int(k), float(cycles0[k]), first + lo, hi - lo, rate)
+        if self.params.accel_noise > 0:
+            key = (ACCEL, _SENSOR, _rate_key(rate))
+            out += self.params.accel_noise * Stream(self.seed, key).normal_range(first, count)
+        return out
+
+    def _harmonic_sum(
+        self, history: VibrationHistory, k: int, cycles0: float, first: int, count: int,
+        rate: float,
+    ) -> NDArray[np.float64]:
+        """Drive segment k's harmonics at samples first .. first + count - 1.
+
+        Samples are laid out in blocks aligned on absolute index multiples of _BLOCK;
+        within a block, sin(a + b) = sin a cos b + cos a sin b with tables of cos b and
+        sin b, so there is no transcendental per sample and sample n's value depends
+        only on n (same blocks whatever the request).
+        """
+        f = float(history.frequencies[k])
+        _, amp, phase = harmonics(self.params, f, float(history.voltages[k]))
+        b0, b1 = first // _BLOCK, (first + count - 1) // _BLOCK
+        anchor = np.arange(b0, b1 + 1, dtype=np.int64) * _BLOCK
+        # Drive phase (cycles) at each block's first sample, and its step per sample.
+        cyc = f * (anchor / rate - history.starts[k]) + cycles0
+        cyc -= np.floor(cyc)
+        step = np.arange(_BLOCK) * (f / rate)
+        y = np.zeros((anchor.size, _BLOCK))
+        for h, (a, ph) in enumerate(zip(amp, phase, strict=True)):
+            order = 2 * h + 1
+            start = 2.0 * np.pi * np.mod(order * cyc, 1.0) + ph
+            inc = 2.0 * np.pi * np.mod(order * step, 1.0)
+            y += (a * np.sin(start))[:, None] * np.cos(inc)[None, :]
+            y += (a * np.cos(start))[:, None] * np.sin(inc)[None, :]
+        off = first - b0 * _BLOCK
+        return y.reshape(-1)[off : off + count]
+
+    def accel(self, history: VibrationHistory, t0: float, span: float, rate: float
+              ) -> NDArray[np.float64]:
+        """Accelerometer signal over [t0, t0 + span) at ``rate`` S/s [m/s^2]."""
+        first, count = sample_grid(t0, span, rate)
+        return self.accel_samples(history, first, count, rate)
+
+
+def _cycles_at_starts(history: VibrationHistory) -> NDArray[np.float64]:
+    """Drive phase (in cycles, modulo 1) at each segment start, continuous across them."""
+    if len(history.segments) < 2:
+        return np.zeros(len(history.segments))
+    steps = history.frequencies[:-1] * np.diff(history.starts)
+    return np.concatenate([[0.0], np.mod(np.cumsum(steps), 1.0)])
