@@ -1,26 +1,26 @@
 """Steady drag on the wire and on a bead intruder, from the paper's spring-block model.
 
 mu_eff = mu(V) <F~>(V~, gamma, w): a local friction with logarithmic hardening,
-mu(V) = mu0 + beta ln(1 + V / V0), times the spring-block model's rescaled mean force
-(:mod:`simulators.stickslip`). The model rescales by the friction force mu N, so the
-hardened mu(V) enters the rescaling too (section 4's definitions with mu -> mu(V)):
+mu(V) = mu0 + beta ln(1 + V / V0) (log above V0, a dynamical threshold mu0 below),
+times the rescaled mean force of the spring-block model (:mod:`simulators.stickslip`):
 
-    gamma = gamma_max * (a_rms / a_max) * mu0 / mu(V)   vibration force / friction force
-    V~    = V / V_c * mu0 / mu(V)                       V_c = mu N / (M omega0) at mu0
-    w     = f_drive / f0                                f0 = c / (2 pi h)
+    V~    = V / V_c                    spring-block velocity scale V_c (per intruder)
+    gamma = gamma_max * a_rms / a_max  vibration delivered (accelerometer rms)
+    w     = f_drive / f0               f0 = c / (2 pi h), w = 0.82 at 400 Hz
 
-Consequences: without vibration <F~> = 1 and mu_eff = mu(V) (log hardening above V0,
-threshold mu0 below); in the threshold regime (gamma < 1) <F~> ~ 1 - gamma, so
-mu_eff ~ mu(V) - gamma_max (a/a_max) mu0: vibration lowers the drag by a V-independent
-amount and the log slope beta survives (the bead, gamma_max < 1); above gamma = 1 and at
-low V the spring always slides, <F~> = (2/pi) V~ / A, so mu_eff -> V / V* with
-V* = pi V_c A / (2 mu0) (the wire, gamma_max > 1; V_c is derived from the chosen V*).
+Without vibration <F~> = 1 exactly and mu_eff = mu(V). Below gamma = 1 the model keeps
+a threshold, <F~> ~ 1 - gamma, rising slowly with V~ (stick-slip): vibration lowers the
+drag and the log slope of mu_eff barely changes (the bead, gamma_max < 1). Above
+gamma = 1 and at low V the spring always slips, <F~> = s0 V~ with s0 the model's slope
+(7.6 % above the paper's (2/pi)/A, as the friction damps the spring), so
+mu_eff -> mu0 s0 V / V_c = V / V*: the wire's V_c is calibrated on the solver so that
+this low-V slope is exactly the configured V* (gamma_max > 1).
 
-Bead: mu_eff_b = (l / D) mu_b(V) <F~>, F_b = mu_eff_b pi D^2 P(h) = pi D l mu_b <F~> P:
-proportional to D while <F~> does not depend on D. Its velocity scale goes as 1 / D
-(friction force ~ D^2, moving mass ~ D^3), so at high vibration and high V, where <F~>
-still rises with V~, larger beads drag relatively more and F_b departs from linearity.
-Each (intruder, V, a_rms, f) is solved once and cached: a stick-slip solve costs ~ms.
+Bead: mu_eff_b = (l / D) mu_b(V) <F~>, so F_b = mu_eff_b pi D^2 P(h) = pi D l mu_b <F~> P
+grows as D while <F~> does not depend on D. The bead's V_c goes as 1 / D (friction
+force ~ D^2, mass set moving ~ D^3), so at high vibration and high V, where <F~> still
+rises with V~, larger beads drag relatively more: F_b departs from linearity in D.
+Each (V~, gamma, w) is solved once and cached: a solve costs up to ~0.3 s.
 """
 
 from __future__ import annotations
@@ -67,17 +67,18 @@ def _check(velocity: float, rms: float, frequency: float) -> None:
 
 
 def wire_point(
-    params: PackingParams, velocity: float, rms: float, frequency: float
+    params: PackingParams, velocity: float, rms: float, frequency: float, velocity_scale: float
 ) -> SpringBlockPoint:
-    """Spring-block coordinates of the wire pulled at ``velocity`` under vibration ``rms``."""
+    """Spring-block coordinates of the wire pulled at ``velocity`` under vibration ``rms``.
+
+    ``velocity_scale`` is the wire's V_c (see :attr:`DragModel.wire_velocity_scale`).
+    """
     _check(velocity, rms, frequency)
-    mu = local_friction(velocity, params.wire_mu0, params.wire_beta, params.wire_v0)
-    soften = params.wire_mu0 / mu
     return SpringBlockPoint(
-        velocity=velocity / params.wire_velocity_scale * soften,
-        gamma=params.gamma_max * vibration_level(params, rms) * soften,
+        velocity=velocity / velocity_scale,
+        gamma=params.gamma_max * vibration_level(params, rms),
         omega=params.omega_ratio(frequency),
-        friction=mu,
+        friction=local_friction(velocity, params.wire_mu0, params.wire_beta, params.wire_v0),
     )
 
 
@@ -88,14 +89,12 @@ def bead_point(
     _check(velocity, rms, frequency)
     if not math.isfinite(diameter) or diameter <= 0:
         raise PackingModelError(f"bead diameter must be > 0 m, got {diameter!r}")
-    mu = local_friction(velocity, params.bead_mu0, params.bead_beta, params.bead_v0)
-    soften = params.bead_mu0 / mu
     scale = params.bead_velocity_scale * params.bead_reference_diameter / diameter
     return SpringBlockPoint(
-        velocity=velocity / scale * soften,
-        gamma=params.bead_gamma_max * vibration_level(params, rms) * soften,
+        velocity=velocity / scale,
+        gamma=params.bead_gamma_max * vibration_level(params, rms),
         omega=params.omega_ratio(frequency),
-        friction=mu,
+        friction=local_friction(velocity, params.bead_mu0, params.bead_beta, params.bead_v0),
         geometry=params.bead_hardening_length / diameter,
     )
 
@@ -145,6 +144,32 @@ class DragModel:
         self._rtol = rtol
         self._cache: dict[tuple[float, float, float], tuple[float, str]] = {}
         self._phi_prepared = prepared_state(self.params).phi(self.params)
+        self._wire_scale: float | None = None
+
+    @property
+    def linear_slope(self) -> float:
+        """s0 = lim <F~> / V~ at V~ -> 0, at gamma_max and the reference frequency."""
+        p = self.params
+        probe = 1e-3 * p.sliding_amplitude_max  # deep in the linear (always slipping) part
+        value, _ = self.rescaled_force(SpringBlockPoint(probe, p.gamma_max, p.omega_ref, 1.0))
+        return value / probe
+
+    @property
+    def wire_velocity_scale(self) -> float:
+        """The wire's V_c [m/s], chosen so that mu_eff -> V / V* at the maximal drive.
+
+        mu_eff -> mu0 s0 V / V_c at V -> 0, hence V_c = mu0 s0 V*.
+        """
+        if self._wire_scale is None:
+            p = self.params
+            self._wire_scale = p.wire_mu0 * self.linear_slope * p.linear_velocity
+        return self._wire_scale
+
+    def wire_point(self, velocity: float, rms: float, frequency: float | None = None
+                   ) -> SpringBlockPoint:
+        """Spring-block coordinates of the wire (see :func:`wire_point`)."""
+        f = self.params.drive_frequency_ref if frequency is None else frequency
+        return wire_point(self.params, velocity, rms, f, self.wire_velocity_scale)
 
     @property
     def cache_size(self) -> int:
@@ -157,6 +182,10 @@ class DragModel:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
+        if key[1] == 0.0:
+            # No vibration: the spring loads to the Coulomb force and slides on, <F~> = 1.
+            self._cache[key] = (1.0, "sliding")
+            return self._cache[key]
         try:
             r = self._mean_force(key[0], key[1], key[2], rtol=self._rtol)
         except ValueError as exc:
@@ -176,8 +205,7 @@ class DragModel:
 
     def wire_mu_eff(self, velocity: float, rms: float, frequency: float | None = None) -> float:
         """Effective friction of the wire, sigma_t / P(h)."""
-        f = self.params.drive_frequency_ref if frequency is None else frequency
-        point = wire_point(self.params, velocity, rms, f)
+        point = self.wire_point(velocity, rms, frequency)
         return point.friction * self.rescaled_force(point)[0]
 
     def bead_mu_eff(
@@ -209,7 +237,7 @@ class DragModel:
         if not 0 < phi_ < 0.74:
             raise PackingModelError(f"phi must be in (0, 0.74), got {phi_!r}")
         pressure = p.pressure(h, phi_)
-        wp = wire_point(p, velocity, rms, f)
+        wp = self.wire_point(velocity, rms, f)
         wire_f, wire_regime = self.rescaled_force(wp)
         wire_mu = wp.friction * wire_f
         regimes: tuple[str, ...] = (wire_regime,)

@@ -63,6 +63,17 @@ class Stream:
         """Values first .. first + count - 1 of the N(0, 1) stream."""
         return self._range(int(first), int(count), True)
 
+    def add_normal_range(self, out: NDArray[np.float64], first: int, scale: float) -> None:
+        """out += scale * values first .. first + out.size - 1, block by block (no copy)."""
+        pos, n = 0, out.size
+        while pos < n:
+            b, off = divmod(first + pos, self.block)
+            take = min(self.block - off, n - pos)
+            chunk = self._draw(b, True)[off : off + take]
+            chunk *= scale
+            out[pos : pos + take] += chunk
+            pos += take
+
     def normal_at(self, index: NDArray[np.int64]) -> NDArray[np.float64]:
         """N(0, 1) values at arbitrary integer indices."""
         return self._at(index, True)
@@ -96,9 +107,11 @@ def sawtooth(stream: Stream, x: NDArray[np.float64], spacing: float) -> NDArray[
         c = np.floor(x / spacing).astype(np.int64)
         cells = np.unique(np.concatenate([c - 1, c, c + 1]))
     slips = _slip_positions(stream, cells, spacing)
-    i = np.searchsorted(slips, x, side="right")  # slips[i - 1] <= x < slips[i]
-    last, nxt = slips[i - 1], slips[i]
-    return ((x - last) - 0.5 * (nxt - last)) / spacing
+    # (x - last) - (next - last) / 2 = x - mid: one gather per sample.
+    mid = 0.5 * (slips[:-1] + slips[1:])
+    out = x - mid[np.searchsorted(slips[1:], x, side="right")]
+    out *= 1.0 / spacing
+    return out
 
 
 def smooth_gaussian(stream: Stream, x: NDArray[np.float64], length: float) -> NDArray[np.float64]:

@@ -77,7 +77,8 @@ class PackingParams:
         wire_mu0, wire_beta, wire_v0: local friction mu(V) = mu0 + beta ln(1 + V / V0):
             log hardening above V0, a dynamical threshold mu0 below it.
         linear_velocity: V*, the low-V slope mu_eff = V / V* at the maximal drive at
-            drive_frequency_ref [m/s]; the spring-block velocity scale is derived from it.
+            drive_frequency_ref [m/s]; the wire's spring-block velocity scale V_c is
+            derived from it (:attr:`DragModel.wire_velocity_scale`).
         gamma_max: rescaled vibration force amplitude of the spring-block model at the
             maximal drive, V -> 0 (> 1, so that the threshold has vanished).
 
@@ -127,7 +128,7 @@ class PackingParams:
     wire_surface: float = 6e-5
     wire_depth: float = 0.013
     wire_mu0: float = 3.0
-    wire_beta: float = 0.1
+    wire_beta: float = 0.06
     wire_v0: float = 3e-5
     linear_velocity: float = 8.5e-4
     gamma_max: float = 3.0
@@ -226,19 +227,10 @@ class PackingParams:
         return w * self.gamma_max / abs(w * w - 1.0)
 
     @property
-    def wire_velocity_scale(self) -> float:
-        """V_c of the wire's spring block [m/s], derived from V*.
-
-        Always sliding at V -> 0, <F~> = (2/pi) V~ / A, so mu_eff = mu0 (2/pi) V / (V_c A);
-        equating with V / V* gives V_c = 2 mu0 V* / (pi A).
-        """
-        return 2.0 * self.wire_mu0 * self.linear_velocity / (math.pi * self.sliding_amplitude_max)
-
-    @property
     def spring_rms_velocity(self) -> float:
-        """rms spring velocity V_s = (sqrt 2 / 2) A V_c at the maximal drive [m/s].
+        """The paper's rms spring velocity at the maximal drive, V_s = sqrt(2) mu0 V* / pi.
 
-        Equals sqrt(2) mu0 V* / pi (paper's mu_eff = mu (sqrt 2 / pi) V / V_s): 1.15e-3 m/s
-        with the defaults, against the 1.2e-3 m/s grain velocity the paper measured.
+        From its always-sliding result mu_eff = mu (sqrt 2 / pi) V / V_s: 1.15e-3 m/s with
+        the defaults, against the 1.2e-3 m/s grain velocity the paper measured.
         """
-        return math.sqrt(0.5) * self.sliding_amplitude_max * self.wire_velocity_scale
+        return math.sqrt(2.0) * self.wire_mu0 * self.linear_velocity / math.pi

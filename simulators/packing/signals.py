@@ -126,7 +126,7 @@ class SignalGenerator:
             out[i1:] = held[0] * np.exp((t_stop - t[i1:]) / p.creep_time)
         if p.force_noise > 0:
             key = (FORCE, _SENSOR, pull.realization, _rate_key(rate))
-            out += p.force_noise * Stream(self.seed, key).normal_range(first, count)
+            Stream(self.seed, key).add_normal_range(out, first, p.force_noise)
         return out
 
     def _moving_force(self, pull: Pull, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -135,26 +135,34 @@ class SignalGenerator:
         drag = self.model_drag(pull)
         k = self.run_factor(pull)
         wire, bead = drag.wire * k, drag.bead * k
-        shape = np.full(x.shape, wire + bead)
+        total = wire + bead
+        shape = np.full(x.shape, total)
         # Exponentials only where they are not already below round-off (x < 40 lengths).
         for amp, length, force in ((p.wire_overshoot, p.wire_relax_length, wire),
                                    (p.bead_overshoot, p.bead_relax_length, bead)):
             m = int(np.searchsorted(x, 40.0 * length))
             if amp > 0 and force > 0 and m:
-                shape[:m] += force * amp * np.exp(-x[:m] / length)
+                tmp = x[:m] * (-1.0 / length)
+                np.exp(tmp, out=tmp)
+                tmp *= force * amp
+                shape[:m] += tmp
         level = min(1.0, vibration_level(p, self.pull_rms(pull)))
-        fluct = np.zeros(x.shape)
         if level < 1.0 and p.slip_amplitude > 0:
             stream = Stream(self.seed, (FORCE, _SLIPS, pull.realization), block=1024)
-            fluct += ((1.0 - level) * p.slip_amplitude) * sawtooth(stream, x, p.slip_spacing)
+            saw = sawtooth(stream, x, p.slip_spacing)
+            saw *= total * (1.0 - level) * p.slip_amplitude
+            shape += saw
         if level > 0.0 and p.vibrated_fluctuation > 0:
             stream = Stream(self.seed, (FORCE, _KNOTS, pull.realization), block=1024)
             g = smooth_gaussian(stream, x, p.fluctuation_length)
-            fluct += (level * p.vibrated_fluctuation) * g
-        shape += (wire + bead) * fluct
+            g *= total * level * p.vibrated_fluctuation
+            shape += g
         m = int(np.searchsorted(x, 40.0 * p.rise_length))
         if m:
-            shape[:m] *= -np.expm1(-x[:m] / p.rise_length)
+            tmp = x[:m] * (-1.0 / p.rise_length)
+            np.expm1(tmp, out=tmp)
+            tmp *= -1.0
+            shape[:m] *= tmp
         return shape
 
     def force(self, pull: Pull, t0: float, span: float, rate: float) -> NDArray[np.float64]:
@@ -171,7 +179,7 @@ class SignalGenerator:
         h = history.lid_height(t)
         if self.params.lid_noise > 0:
             key = (LID, _SENSOR, _rate_key(rate))
-            h = h + self.params.lid_noise * Stream(self.seed, key).normal_range(first, count)
+            Stream(self.seed, key).add_normal_range(h, first, self.params.lid_noise)
         return h
 
     def lid(self, history: VibrationHistory, t0: float, span: float, rate: float
@@ -203,7 +211,7 @@ class SignalGenerator:
                     history, int(k), float(cycles0[k]), first + lo, hi - lo, rate)
         if self.params.accel_noise > 0:
             key = (ACCEL, _SENSOR, _rate_key(rate))
-            out += self.params.accel_noise * Stream(self.seed, key).normal_range(first, count)
+            Stream(self.seed, key).add_normal_range(out, first, self.params.accel_noise)
         return out
 
     def _harmonic_sum(
