@@ -104,6 +104,10 @@ def mean_force(
         return MeanForce(-r.value, r.error, r.regime, r.method, r.cycle_periods, r.periods)
     res = steady.solve(velocity, gamma, omega, rtol=rtol, atol=float(atol),
                        max_records=int(max_records), min_periods=float(min_periods))
+    if res.transitions and abs(res.value - 1.0) <= max(res.error, 1e-13):
+        # The slip velocity only touches V (grazing, sticks of zero length): this is
+        # sliding, and its mean is 1 exactly.
+        res.value, res.error, res.transitions = 1.0, 0.0, False
     return MeanForce(
         value=res.value,
         error=res.error,

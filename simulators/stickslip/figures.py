@@ -61,7 +61,7 @@ def figure4a(out: Path, *, rtol: float = 1e-6) -> tuple[Path, Path]:
             ax.set_title("lin-log: the low-velocity threshold")
         else:
             ax.set_xlim(0.0, 1.6)
-            ax.set_title(r"spring-block model, $\omega/\omega_0$ = %g" % grid.omega)
+            ax.set_title(rf"spring-block model, $\omega/\omega_0$ = {grid.omega:g}")
     axes[0].legend(loc="lower right", fontsize=8)
     axes[1].text(0.02, 0.97, "dashed: threshold 1 - $\\gamma$\ndotted: always-sliding limit "
                  r"$(2/\pi)\arcsin(\tilde V/A)$", transform=axes[1].transAxes, fontsize=8,

@@ -326,6 +326,8 @@ def simulate(
     step = 0.1 / max(1.0, w)
     force_graze = False
     while n < max_records and periods < max_periods and steps < max_steps:
+        if maxp > 0 and npieces >= maxp:
+            break  # the caller wants every piece: stop where the buffer ends
         steps += 1
         if math.floor(periods) > last_period_mark:
             last_period_mark = math.floor(periods)

@@ -95,19 +95,24 @@ class _Records:
             d23 = abs(m[1] - m[2])
             floor = _ROUNDOFF * (1.0 + abs(m[0])) * math.sqrt(p)
             # Points of the section still `dist` apart bound what the mean can still move.
-            floor += dist * (1.0 + abs(m[0]))
-            if d12 <= floor:
+            floor += 10.0 * dist * (1.0 + abs(m[0]))
+            value = m[0]
+            if dist < 1e-11 and d12 <= floor:  # locked to round-off
                 err = floor
             elif d23 > d12:
-                rho = d12 / d23
-                if rho > 0.9:
+                # Geometric convergence of the cycle means: extrapolate (Aitken) and
+                # claim the whole correction as the error, which over-covers it.
+                r = (m[0] - m[1]) / (m[1] - m[2])
+                if abs(r) > 0.9:
                     continue
-                err = d12 * rho / (1.0 - rho) + floor
+                corr = (m[0] - m[1]) * r / (1.0 - r)
+                value = m[0] + corr
+                err = abs(corr) + floor
             else:
                 continue
-            if err <= tol(m[0]):
+            if err <= tol(value):
                 return Steady(
-                    value=m[0], error=err, status="locked",
+                    value=value, error=err, status="locked",
                     cycle_records=p, cycle_periods=float(dp[last].sum()),
                     onsets=bool(onset.any()), transitions=bool(ev[last].sum() > 0),
                 )
