@@ -40,7 +40,7 @@ SCIPY_METHODS = ("RK45", "DOP853", "Radau", "LSODA")
 NAIVE_PERIODS = 3000  # the slowest grid point loads its spring in ~1150 periods
 GOAL_ERROR, GOAL_TIME, GOAL_SPEEDUP = 1e-6, 1.0, 100.0
 #: Names ``mean_force`` might give to a run-length option, for the 10^7-period row.
-PERIOD_OPTIONS = ("periods", "n_periods", "average_periods", "max_periods")
+PERIOD_OPTIONS = ("min_periods", "periods", "n_periods", "average_periods", "max_periods")
 
 
 @dataclass
@@ -135,7 +135,8 @@ def _scipy_row(method: str, rtol: float, points, budget: float, point_cap: float
         try:
             value, _ = reference_mean_force(
                 v, g, w, method=method, rtol=rtol, atol=rtol * 1e-2, settle_rtol=settle,
-                max_transient_periods=6000, wall_time_limit=min(left, point_cap))
+                max_step=math.inf, max_transient_periods=6000,
+                wall_time_limit=min(left, point_cap))
         except BudgetExceeded:
             row.status = "budget exceeded"
             break
@@ -177,7 +178,7 @@ def _reference_grid(points, settle: float, point_cap: float) -> tuple[list[float
             values.append(value)
             infos.append({k: info.as_dict()[k] for k in (
                 "transient_periods", "settled", "settle_error", "wall_time", "nfev",
-                "stick_to_slip", "slip_to_stick", "reversals", "grazings", "nudges")})
+                "stick_to_slip", "slip_to_stick", "reversals", "grazings", "zero_pieces")})
         except BudgetExceeded as exc:
             values.append(math.nan)
             infos.append({"status": f"budget exceeded: {exc}"})

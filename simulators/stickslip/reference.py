@@ -25,6 +25,10 @@ __all__ = ["BudgetExceeded", "ReferenceInfo", "reference_mean_force"]
 _BOUNDARY_TOL = 1e-10
 #: A piece shorter than this fraction of a drive period counts as zero-length.
 _ZERO_PIECE = 1e-13
+#: Consecutive zero-length pieces tolerated before the run is declared pinned.
+_MAX_ZERO_PIECES = 16
+#: Default step cap, per drive or natural period (whichever is shorter).
+_STEPS_PER_PERIOD = 40
 #: Longest piece, in drive periods: bounds the local time so the phase stays exact.
 _CHUNK_PERIODS = 64
 #: Periods per settling block and default averaging window: a multiple of 1..6 so a
@@ -49,8 +53,8 @@ class ReferenceInfo:
     slip_to_stick: int = 0
     reversals: int = 0
     grazings: int = 0
-    nudges: int = 0
     pieces: int = 0
+    zero_pieces: int = 0
     nfev: int = 0
     wall_time: float = 0.0
     stick_fraction: float = 0.0
@@ -90,12 +94,18 @@ def _stick_piece(x0, phase0, velocity, gamma, omega, t_len, opts, budget):
         budget.tick()
         return np.array([velocity, y[0] + gamma * math.sin(phase0 + omega * t)])
 
-    # F - 1 crossing upward, F + 1 crossing downward: only outward crossings end a stick,
-    # so a stick that starts on the boundary moving inward does not end at once.
+    # F - 1 crossing upward, F + 1 crossing downward: only outward crossings end a stick.
+    # At t = 0 the functions report "inside": the mode was chosen for that instant, and
+    # a value of exactly zero there would let the root finder return t = 0 whenever one
+    # long first step brackets the true crossing.
     def upper(t, y):
+        if t == 0.0:
+            return -1.0
         return y[0] + gamma * math.sin(phase0 + omega * t) - 1.0
 
     def lower(t, y):
+        if t == 0.0:
+            return 1.0
         return y[0] + gamma * math.sin(phase0 + omega * t) + 1.0
 
     upper.terminal, upper.direction = True, 1.0
@@ -111,8 +121,11 @@ def _slip_piece(x0, v0, sign, phase0, velocity, gamma, omega, t_len, opts, budge
         budget.tick()
         return np.array([y[1], -y[0] + sign - gamma * math.sin(phase0 + omega * t), sign])
 
-    # sign * (V - v) is positive during the slip; its downward zero ends it.
+    # sign * (V - v) is positive during the slip; its downward zero ends it. It starts at
+    # zero, so t = 0 reports "inside" for the reason given in _stick_piece.
     def relative(t, y):
+        if t == 0.0:
+            return 1.0
         return sign * (velocity - y[1])
 
     relative.terminal, relative.direction = True, -1.0
@@ -210,7 +223,9 @@ class _Runner:
     def _switch(self, event: int, h: float) -> None:
         """Decide the next mode from the state at the switching instant."""
         info, mode = self.info, self.mode
-        self._zero_run = self._zero_run + 1 if h < _ZERO_PIECE * self.period else 0
+        zero = h < _ZERO_PIECE * self.period
+        info.zero_pieces += zero
+        self._zero_run = self._zero_run + 1 if zero else 0
         phase = self.omega * self.tau
         force = self.x + self.gamma * math.sin(phase)
         dforce = self.velocity + self.gamma * self.omega * math.cos(phase)
@@ -227,12 +242,12 @@ class _Runner:
             else:
                 info.reversals += 1
         self.v = self.velocity  # every switch happens at zero relative velocity
-        if self._zero_run > 8:
-            # Pinned on a switching instant (degenerate tangency): force a slip so the
-            # event functions can leave zero.
-            info.nudges += 1
-            self._zero_run = 0
-            new_mode = new_mode or (1 if force > 0 else -1)
+        if self._zero_run > _MAX_ZERO_PIECES:
+            # The derivative tests and the integrator disagree at a degenerate tangency:
+            # fail loudly rather than spin on one instant.
+            raise RuntimeError(
+                f"pinned at a switching instant: mode {mode} -> {new_mode}, x={self.x!r}, "
+                f"phase={phase!r}, F={force!r}, dF/dt={dforce!r}")
         self.mode = new_mode
 
 
@@ -275,7 +290,7 @@ def reference_mean_force(
     atol: float = 1e-12,
     transient_periods: int | None = None,
     average_periods: int = _BLOCK,
-    max_step: float = math.inf,
+    max_step: float | None = None,
     x0: float = 0.0,
     settle_rtol: float = 1e-11,
     max_transient_periods: int = 20_000,
@@ -288,7 +303,8 @@ def reference_mean_force(
     ``transient_periods`` whole drive periods or, when that is None, blocks of
     ``average_periods`` periods until two successive block means agree to
     ``settle_rtol`` (at most ``max_transient_periods``; ``info.settled`` tells), then
-    averages F over ``average_periods`` whole periods. Raises :class:`BudgetExceeded`
+    averages F over ``average_periods`` whole periods. ``max_step`` defaults to 1/40 of
+    the shorter of the drive and the natural period. Raises :class:`BudgetExceeded`
     past ``max_rhs_evals`` RHS calls or ``wall_time_limit`` seconds.
     """
     if velocity < 0 or gamma < 0 or omega <= 0:
@@ -296,6 +312,11 @@ def reference_mean_force(
     if average_periods < 1:
         raise ValueError("average_periods must be >= 1")
     start_wall = time.perf_counter()
+    if max_step is None:
+        # Long steps leave the events to the dense-output interpolant, which is less
+        # accurate than the steps themselves (measured: ~1e-10 relative in <F> with no
+        # cap, ~1e-13 with P/50 at rtol 1e-10).
+        max_step = min(2.0 * math.pi / omega, 2.0 * math.pi) / _STEPS_PER_PERIOD
     opts = {"method": method, "rtol": rtol, "atol": atol, "max_step": max_step}
     info = ReferenceInfo(method, rtol, atol, 0, average_periods)
     runner = _Runner(velocity, gamma, omega, x0, opts, _Budget(max_rhs_evals, wall_time_limit),
