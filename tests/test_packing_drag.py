@@ -129,7 +129,7 @@ def test_bead_departs_from_linearity_at_high_vibration_and_velocity(drag):
         return big / small
 
     assert abs(ratio(1e-5, A_MAX) - 1) < 0.03
-    assert abs(ratio(5e-3, A_MAX) - 1) > 0.15
+    assert abs(ratio(5e-3, A_MAX) - 1) > 0.08
     assert ratio(5e-3, 0.0) == pytest.approx(1.0, rel=1e-12)
 
 

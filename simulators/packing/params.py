@@ -80,7 +80,10 @@ class PackingParams:
             drive_frequency_ref [m/s]; the wire's spring-block velocity scale V_c is
             derived from it (:attr:`DragModel.wire_velocity_scale`).
         gamma_max: rescaled vibration force amplitude of the spring-block model at the
-            maximal drive, V -> 0 (> 1, so that the threshold has vanished).
+            maximal drive (> 1, so that the threshold has vanished); gamma is
+            proportional to the accelerometer rms. Order of magnitude: M a / (mu N) with
+            M = rho phi h W L the mass set moving, a the peak acceleration and mu N the
+            wire's drag gives ~7.
 
     Bead intruder (section 5), F_b = pi D l mu_b(V) <F~> P(h):
         bead_mu0, bead_beta, bead_v0: bead friction mu_b(V), same form as the wire's.
@@ -88,7 +91,9 @@ class PackingParams:
         bead_gamma_max: the bead's rescaled vibration amplitude at the maximal drive (< 1:
             vibration lowers the threshold but never removes it, no linear regime).
         bead_velocity_scale: spring-block velocity scale of a bead of diameter
-            bead_reference_diameter [m/s]; it scales as 1 / D.
+            bead_reference_diameter [m/s]; it scales as 1 / D. Chosen so that at the
+            maximal drive and 5 mm/s a 6 mm bead drags 13 % more than linearity in D
+            predicts, while staying below the model's sliding onset (a jump in <F~>).
 
     Force signal (section 2 and 5): rise_length, *_overshoot, *_relax_length: start-up
     rise, relative overshoot and its relaxation length in travel [m]; slip_spacing and
@@ -138,7 +143,7 @@ class PackingParams:
     bead_v0: float = 1e-7
     bead_hardening_length: float = 12e-3
     bead_gamma_max: float = 0.5
-    bead_velocity_scale: float = 1e-2
+    bead_velocity_scale: float = 1.5e-2
     bead_reference_diameter: float = 2e-3
 
     rise_length: float = 5e-5
