@@ -9,6 +9,8 @@ fluctuation shapes in the pull's travel x: a stick-slip sawtooth and a smooth Ga
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -22,10 +24,21 @@ def _zigzag(b: NDArray[np.int64]) -> NDArray[np.int64]:
     return np.where(b >= 0, 2 * b, -2 * b - 1)
 
 
+@functools.lru_cache(maxsize=256)
+def _block(seed: int, key: tuple[int, ...], b: int, size: int, normal: bool
+           ) -> NDArray[np.float64]:
+    # Memoised: a DAQ asking for 1 s blocks reuses the random block it sits in.
+    entropy = (seed, *key, int(_zigzag(np.int64(b))))
+    gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
+    values = gen.standard_normal(size) if normal else gen.random(size)
+    values.flags.writeable = False
+    return values
+
+
 class Stream:
     """An infinite, indexable sequence of N(0, 1) or U[0, 1) values."""
 
-    def __init__(self, seed: int, key: tuple[int, ...], *, block: int = 1 << 16) -> None:
+    def __init__(self, seed: int, key: tuple[int, ...], *, block: int = 8192) -> None:
         if not isinstance(seed, int | np.integer) or seed < 0:
             raise PackingModelError(f"seed must be a non-negative integer, got {seed!r}")
         if any(k < 0 for k in key):
@@ -35,9 +48,7 @@ class Stream:
         self.block = int(block)
 
     def _draw(self, b: int, normal: bool) -> NDArray[np.float64]:
-        entropy = (self.seed, *self.key, int(_zigzag(np.int64(b))))
-        gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
-        return gen.standard_normal(self.block) if normal else gen.random(self.block)
+        return _block(self.seed, self.key, int(b), self.block, normal)
 
     def _range(self, first: int, count: int, normal: bool) -> NDArray[np.float64]:
         if count <= 0:
@@ -69,9 +80,7 @@ class Stream:
         while pos < n:
             b, off = divmod(first + pos, self.block)
             take = min(self.block - off, n - pos)
-            chunk = self._draw(b, True)[off : off + take]
-            chunk *= scale
-            out[pos : pos + take] += chunk
+            out[pos : pos + take] += scale * self._draw(b, True)[off : off + take]
             pos += take
 
     def normal_at(self, index: NDArray[np.int64]) -> NDArray[np.float64]:

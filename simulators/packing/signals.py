@@ -89,26 +89,41 @@ class SignalGenerator:
         self.drag = drag
         self.seed = seed
         Stream(seed, ())  # validates the seed now rather than at the first request
+        self._pulls: dict[Pull, tuple[SteadyDrag, float, float]] = {}
 
     # --- force probe --------------------------------------------------------------------
     def pull_rms(self, pull: Pull) -> float:
         """Accelerometer rms delivered during the pull [m/s^2]."""
-        return float(accel_rms(self.params, pull.frequency, pull.voltage))
+        return self._pull(pull)[2]
 
     def model_drag(self, pull: Pull) -> SteadyDrag:
         """The model's steady drag for the pull (no run-to-run scatter)."""
-        return self.drag.steady(
-            pull.velocity, self.pull_rms(pull), frequency=pull.frequency,
-            bead_diameter=pull.bead_diameter, depth=pull.depth, phi=pull.phi)
+        return self._pull(pull)[0]
 
     def run_factor(self, pull: Pull) -> float:
         """This realization's relative departure of the steady force from the model."""
-        z = Stream(self.seed, (FORCE, _RUN, pull.realization)).normal_at(np.zeros(1, np.int64))
-        return max(0.1, 1.0 + self.params.run_scatter * float(z[0]))
+        return self._pull(pull)[1]
 
     def steady_force(self, pull: Pull) -> float:
         """Steady mean force this realization of the pull shows [N]."""
-        return self.model_drag(pull).total * self.run_factor(pull)
+        drag, factor, _ = self._pull(pull)
+        return drag.total * factor
+
+    def _pull(self, pull: Pull) -> tuple[SteadyDrag, float, float]:
+        # What a pull needs before its samples, computed once: a DAQ asks many blocks.
+        hit = self._pulls.get(pull)
+        if hit is None:
+            if len(self._pulls) > 4096:
+                self._pulls.clear()
+            rms = float(accel_rms(self.params, pull.frequency, pull.voltage))
+            drag = self.drag.steady(pull.velocity, rms, frequency=pull.frequency,
+                                    bead_diameter=pull.bead_diameter, depth=pull.depth,
+                                    phi=pull.phi)
+            z = Stream(self.seed, (FORCE, _RUN, pull.realization), block=1).normal_at(
+                np.zeros(1, np.int64))
+            factor = max(0.1, 1.0 + self.params.run_scatter * float(z[0]))
+            hit = self._pulls[pull] = (drag, factor, rms)
+        return hit
 
     def force_samples(self, pull: Pull, first: int, count: int, rate: float) -> NDArray[np.float64]:
         """Force-probe samples first .. first + count - 1 at ``rate`` [N]."""
