@@ -99,11 +99,14 @@ def prepared_state(params: PackingParams) -> CompactionState:
 
 @dataclass(frozen=True)
 class DriveSegment:
-    """From ``start`` [s] on (until the next segment), drive at ``voltage`` and ``frequency``."""
+    """From ``start`` [s] on (until the next segment), drive at ``voltage`` and ``frequency``.
+
+    ``frequency`` None is the parameters' drive_frequency_ref.
+    """
 
     start: float
     voltage: float
-    frequency: float = 400.0
+    frequency: float | None = None
 
 
 class VibrationHistory:
@@ -119,7 +122,10 @@ class VibrationHistory:
         initial: CompactionState | None = None,
     ) -> None:
         self.params = params
-        self.segments = tuple(segments)
+        ref = params.drive_frequency_ref
+        self.segments = tuple(
+            s if s.frequency is not None else DriveSegment(s.start, s.voltage, ref)
+            for s in segments)
         self.initial = initial if initial is not None else CompactionState()
         starts = np.array([s.start for s in self.segments], dtype=float)
         if np.any(~np.isfinite(starts)) or np.any(np.diff(starts) <= 0):

@@ -52,7 +52,8 @@ def _rate_key(rate: float) -> int:
 class Pull:
     """One constant-velocity pull: the stage starts at ``start`` [s] and moves at ``velocity``.
 
-    voltage, frequency: piezo drive held during the pull [V, Hz].
+    voltage, frequency: piezo drive held during the pull [V, Hz]; frequency None is
+        the parameters' drive_frequency_ref.
     bead_diameter: None for the wire alone [m]. depth: None for the wire depth [m].
     phi: packing fraction for the confining pressure, None for the prepared packing.
     travel: the stage stops after this distance [m] (None: never).
@@ -62,7 +63,7 @@ class Pull:
     start: float
     velocity: float
     voltage: float = 0.0
-    frequency: float = 400.0
+    frequency: float | None = None
     bead_diameter: float | None = None
     depth: float | None = None
     phi: float | None = None
@@ -115,8 +116,9 @@ class SignalGenerator:
         if hit is None:
             if len(self._pulls) > 4096:
                 self._pulls.clear()
-            rms = float(accel_rms(self.params, pull.frequency, pull.voltage))
-            drag = self.drag.steady(pull.velocity, rms, frequency=pull.frequency,
+            f = self.params.drive_frequency_ref if pull.frequency is None else pull.frequency
+            rms = float(accel_rms(self.params, f, pull.voltage))
+            drag = self.drag.steady(pull.velocity, rms, frequency=f,
                                     bead_diameter=pull.bead_diameter, depth=pull.depth,
                                     phi=pull.phi)
             z = Stream(self.seed, (FORCE, _RUN, pull.realization), block=1).normal_at(
