@@ -183,7 +183,7 @@ def test_each_point_is_solved_once():
 
 
 def test_drive_on_the_elastic_resonance_is_an_error(drag):
-    with pytest.raises(PackingModelError, match=r"unbounded.*f0=489\.7"):
+    with pytest.raises(PackingModelError, match=r"unbounded.*wire at V=0.0001 m/s.*f0=489\.7 Hz"):
         drag.wire_mu_eff(1e-4, A_MAX, frequency=P.natural_frequency)
 
 

@@ -34,7 +34,15 @@ from .accelerometer import vibration_level
 from .compaction import prepared_state
 from .params import PackingModelError, PackingParams
 
-__all__ = ["DragModel", "MeanForce", "SpringBlockPoint", "SteadyDrag", "local_friction"]
+__all__ = [
+    "DragModel",
+    "MeanForce",
+    "SpringBlockPoint",
+    "SteadyDrag",
+    "bead_point",
+    "local_friction",
+    "wire_point",
+]
 
 #: Signature of :func:`simulators.stickslip.mean_force`; the result needs ``.value``,
 #: ``.error`` and ``.regime``.
@@ -116,6 +124,11 @@ class SteadyDrag:
         return self.wire + self.bead
 
 
+def _context(kind: str, velocity: float, rms: float, frequency: float) -> str:
+    return (f" ({kind} at V={velocity:.4g} m/s, accelerometer rms={rms:.4g} m/s^2, "
+            f"drive {frequency:.6g} Hz)")
+
+
 def _key(x: float) -> float:
     # Round so that float noise in a caller's arithmetic does not defeat the cache.
     return float(f"{x:.12g}")
@@ -176,8 +189,11 @@ class DragModel:
         """Number of distinct spring-block solves done so far."""
         return len(self._cache)
 
-    def rescaled_force(self, point: SpringBlockPoint) -> tuple[float, str]:
-        """(<F~>, regime) at a spring-block point, solved once then cached."""
+    def rescaled_force(self, point: SpringBlockPoint, context: str = "") -> tuple[float, str]:
+        """(<F~>, regime) at a spring-block point, solved once then cached.
+
+        ``context`` names the physical pull in error messages.
+        """
         key = (_key(point.velocity), _key(point.gamma), _key(point.omega))
         hit = self._cache.get(key)
         if hit is not None:
@@ -191,22 +207,24 @@ class DragModel:
         except ValueError as exc:
             raise PackingModelError(
                 f"spring-block model rejected V~={key[0]:.6g}, gamma={key[1]:.6g}, "
-                f"w={key[2]:.6g}: {exc}") from exc
+                f"w={key[2]:.6g}{context}: {exc}") from exc
         regime = str(getattr(r.regime, "value", r.regime))
         value = float(r.value)
         if regime == "unbounded" or not math.isfinite(value):
             raise PackingModelError(
                 f"spring-block model unbounded (regime {regime!r}) at V~={key[0]:.6g}, "
-                f"gamma={key[1]:.6g}, w={key[2]:.6g}: the drive frequency is too close to "
-                f"the elastic resonance f0={self.params.natural_frequency:.1f} Hz for this "
-                f"vibration level")
+                f"gamma={key[1]:.6g}, w={key[2]:.6g}{context}: the drive frequency is too "
+                f"close to the elastic resonance f0={self.params.natural_frequency:.1f} Hz "
+                f"for this vibration level")
         self._cache[key] = (value, regime)
         return value, regime
 
     def wire_mu_eff(self, velocity: float, rms: float, frequency: float | None = None) -> float:
         """Effective friction of the wire, sigma_t / P(h)."""
         point = self.wire_point(velocity, rms, frequency)
-        return point.friction * self.rescaled_force(point)[0]
+        f = self.params.drive_frequency_ref if frequency is None else frequency
+        ctx = _context("wire", velocity, rms, f)
+        return point.friction * self.rescaled_force(point, ctx)[0]
 
     def bead_mu_eff(
         self, velocity: float, rms: float, diameter: float, frequency: float | None = None
@@ -214,7 +232,8 @@ class DragModel:
         """Effective friction of a bead, F_b / (pi D^2 P(h))."""
         f = self.params.drive_frequency_ref if frequency is None else frequency
         point = bead_point(self.params, velocity, rms, f, diameter)
-        return point.geometry * point.friction * self.rescaled_force(point)[0]
+        ctx = _context(f"bead D={diameter:.4g} m", velocity, rms, f)
+        return point.geometry * point.friction * self.rescaled_force(point, ctx)[0]
 
     def steady(
         self,
@@ -238,13 +257,14 @@ class DragModel:
             raise PackingModelError(f"phi must be in (0, 0.74), got {phi_!r}")
         pressure = p.pressure(h, phi_)
         wp = self.wire_point(velocity, rms, f)
-        wire_f, wire_regime = self.rescaled_force(wp)
+        wire_f, wire_regime = self.rescaled_force(wp, _context("wire", velocity, rms, f))
         wire_mu = wp.friction * wire_f
         regimes: tuple[str, ...] = (wire_regime,)
         bead_force, bead_mu = 0.0, math.nan
         if bead_diameter is not None:
             bp = bead_point(p, velocity, rms, f, bead_diameter)
-            bead_f, bead_regime = self.rescaled_force(bp)
+            ctx = _context(f"bead D={bead_diameter:.4g} m", velocity, rms, f)
+            bead_f, bead_regime = self.rescaled_force(bp, ctx)
             bead_mu = bp.geometry * bp.friction * bead_f
             bead_force = bead_mu * math.pi * bead_diameter**2 * pressure
             regimes += (bead_regime,)
