@@ -144,6 +144,18 @@ def test_sub_span_gives_the_same_samples(offset, length, rate):
         assert np.array_equal(w[offset : offset + length], p)
 
 
+def test_long_requests_agree_with_daq_sized_blocks():
+    # Long requests are computed in chunks; DAQ blocks cut them elsewhere.
+    m = _model()
+    whole = _all_channels(m, 0.0, 150.0, 1000.0)
+    blocks = [_all_channels(m, k * 0.5, 0.5, 1000.0) for k in range(120, 150)]
+    for i, w in enumerate(whole):
+        assert np.array_equal(w[60_000:75_000], np.concatenate([b[i] for b in blocks]))
+    part = _all_channels(m, 65.0, 70.0, 1000.0)
+    for w, p in zip(whole, part, strict=True):
+        assert np.array_equal(w[65_000:135_000], p)
+
+
 def test_fast_pull_sampled_slowly_is_still_consistent():
     m = _model()
     pull = Pull(start=0.0, velocity=5e-3)  # ~2 slips per sample at 10 S/s

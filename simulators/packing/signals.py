@@ -26,6 +26,7 @@ __all__ = ["Pull", "SignalGenerator", "sample_grid"]
 FORCE, LID, ACCEL = 1, 2, 3  # channel numbers in the random-stream keys
 _SENSOR, _SLIPS, _KNOTS, _RUN = 0, 1, 2, 3  # sub-streams
 _BLOCK = 4096  # samples per aligned block of the accelerometer synthesis
+_CHUNK = 1 << 16  # force samples computed together
 
 
 def sample_grid(t0: float, span: float, rate: float) -> tuple[int, int]:
@@ -129,22 +130,33 @@ class SignalGenerator:
 
     def force_samples(self, pull: Pull, first: int, count: int, rate: float) -> NDArray[np.float64]:
         """Force-probe samples first .. first + count - 1 at ``rate`` [N]."""
-        p = self.params
-        t = np.arange(first, first + count, dtype=np.int64) / rate
-        out = np.zeros(count)
+        out = np.empty(count)
+        # In chunks, so temporaries stay small and warm in cache (samples do not depend
+        # on the chunking: every step is per sample).
+        for lo in range(0, count, _CHUNK):
+            hi = min(count, lo + _CHUNK)
+            self._force_chunk(pull, first + lo, rate, out[lo:hi])
+        if self.params.force_noise > 0:
+            key = (FORCE, _SENSOR, pull.realization, _rate_key(rate))
+            Stream(self.seed, key).add_normal_range(out, first, self.params.force_noise)
+        return out
+
+    def _force_chunk(self, pull: Pull, first: int, rate: float, out: NDArray[np.float64]
+                     ) -> None:
+        """Noise-free force at samples first .. first + out.size - 1, written into out."""
+        t = np.arange(first, first + out.size, dtype=np.int64) / rate
         # t is sorted: before the start (0), moving, then stopped (held, creeping).
         t_stop = math.inf if pull.travel is None else pull.start + pull.travel / pull.velocity
         i0, i1 = np.searchsorted(t, [pull.start, t_stop], side="left")
+        out[:i0] = 0.0
         if i1 > i0:
-            x = pull.velocity * (t[i0:i1] - pull.start)
+            x = t[i0:i1]
+            x -= pull.start
+            x *= pull.velocity
             out[i0:i1] = self._moving_force(pull, x)
-        if i1 < count:
+        if i1 < out.size:
             held = self._moving_force(pull, np.array([pull.travel]))
-            out[i1:] = held[0] * np.exp((t_stop - t[i1:]) / p.creep_time)
-        if p.force_noise > 0:
-            key = (FORCE, _SENSOR, pull.realization, _rate_key(rate))
-            Stream(self.seed, key).add_normal_range(out, first, p.force_noise)
-        return out
+            out[i1:] = held[0] * np.exp((t_stop - t[i1:]) / self.params.creep_time)
 
     def _moving_force(self, pull: Pull, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Noise-free force at travel ``x`` [m]: start-up transient, steady mean, fluctuations."""
@@ -213,23 +225,30 @@ class SignalGenerator:
 
         The drive phase runs on continuously across changes of frequency.
         """
-        t = np.arange(first, first + count, dtype=np.int64) / rate
         out = np.zeros(count)
-        if count and history.segments:
-            seg = history.segment_index(t)
+        if history.segments:
             cycles0 = _cycles_at_starts(history)
-            ks = np.arange(seg[0], seg[-1] + 1)
-            bounds = np.searchsorted(seg, np.append(ks, ks[-1] + 1))
-            for j, k in enumerate(ks):
-                lo, hi = int(bounds[j]), int(bounds[j + 1])
-                if k < 0 or hi == lo or history.voltages[k] == 0:
-                    continue
-                out[lo:hi] = self._harmonic_sum(
-                    history, int(k), float(cycles0[k]), first + lo, hi - lo, rate)
+            for lo in range(0, count, _CHUNK):  # chunks keep temporaries small
+                hi = min(count, lo + _CHUNK)
+                self._accel_chunk(history, cycles0, first + lo, rate, out[lo:hi])
         if self.params.accel_noise > 0:
             key = (ACCEL, _SENSOR, _rate_key(rate))
             Stream(self.seed, key).add_normal_range(out, first, self.params.accel_noise)
         return out
+
+    def _accel_chunk(self, history: VibrationHistory, cycles0: NDArray[np.float64], first: int,
+                     rate: float, out: NDArray[np.float64]) -> None:
+        """Harmonics at samples first .. first + out.size - 1, written into out (zeros)."""
+        t = np.arange(first, first + out.size, dtype=np.int64) / rate
+        seg = history.segment_index(t)
+        ks = np.arange(seg[0], seg[-1] + 1)
+        bounds = np.searchsorted(seg, np.append(ks, ks[-1] + 1))
+        for j, k in enumerate(ks):
+            lo, hi = int(bounds[j]), int(bounds[j + 1])
+            if k < 0 or hi == lo or history.voltages[k] == 0:
+                continue
+            out[lo:hi] = self._harmonic_sum(
+                history, int(k), float(cycles0[k]), first + lo, hi - lo, rate)
 
     def _harmonic_sum(
         self, history: VibrationHistory, k: int, cycles0: float, first: int, count: int,
