@@ -75,7 +75,11 @@ class PackingParams:
     Wire intruder (section 3) and its spring-block mapping (section 4):
         wire_surface: outer surface S_t [m^2]; wire_depth: default depth h [m].
         wire_mu0, wire_beta, wire_v0: local friction mu(V) = mu0 + beta ln(1 + V / V0):
-            log hardening above V0, a dynamical threshold mu0 below it.
+            log hardening above V0, a dynamical threshold mu0 below it. mu0 = 3 makes
+            the paper's V* and its measured grain velocity V_s = 1.2e-3 m/s agree through
+            its mu_eff = mu (sqrt 2 / pi) V / V_s (which gives mu = 3.1). beta is weak
+            (2 % of mu0 per e-fold) and V0 = 3e-5 m/s, so the log law spans the two
+            decades below 5e-3 m/s while mu(V) tilts the linear regime by < 6 %.
         linear_velocity: V*, the low-V slope mu_eff = V / V* at the maximal drive at
             drive_frequency_ref [m/s]; the wire's spring-block velocity scale V_c is
             derived from it (:attr:`DragModel.wire_velocity_scale`).
