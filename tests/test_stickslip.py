@@ -274,3 +274,11 @@ def test_trajectory_obeys_the_model():
     # In a slip the friction opposes the relative velocity.
     slip = ~stick
     assert np.all(np.sign(0.05 - tr.v[slip]) * tr.mode[slip] >= -1e-9)
+
+
+def test_package_docstring_example_runs():
+    import doctest
+
+    import simulators.stickslip as pkg
+
+    assert doctest.testmod(pkg).failed == 0

@@ -3,7 +3,7 @@
 >>> from simulators.stickslip import mean_force
 >>> r = mean_force(0.1, 7.0, 10.0)
 >>> r.regime.value, round(r.value, 4)
-('slipping', 0.0945)
+('slipping', 0.0927)
 
 Run ``python -m simulators.stickslip --help`` for the figure-4 reproductions.
 """

@@ -24,6 +24,7 @@ _CHUNK0 = 96
 _CHUNK_MAX = 16384
 _WINDOW = 4 * _MAX_CYCLE + 8  # records kept for cycle detection
 _ROUNDOFF = 1e-14
+_QUIET_SLIDING = 2000.0  # drive periods of one-way slip without a transition = sliding
 
 
 @dataclass
@@ -50,6 +51,7 @@ class _Records:
         self.total = 0
         self.chunks: list[tuple[float, float, int, int]] = []  # (dt, dI, onsets, events)
         self.amplitudes: list[float] = []  # largest section amplitude in each chunk
+        self.quiet_periods = 0.0  # drive periods of positive slip with no transition
 
     def add(self, bufs: tuple, n: int) -> None:
         for i in range(8):
@@ -60,6 +62,10 @@ class _Records:
         self.chunks.append((dt, di, int((bufs[0][:n] == kernel.REC_ONSET).sum()),
                             int(bufs[7][:n].sum())))
         strobe = bufs[0][:n] == kernel.REC_STROBE
+        if n and strobe.all() and (bufs[3][:n] > 0).all() and not bufs[7][:n].any():
+            self.quiet_periods += float(bufs[6][:n].sum())
+        else:
+            self.quiet_periods = 0.0
         amp = np.hypot(bufs[1][:n], np.where(strobe, bufs[2][:n], 0.0))
         amp[~strobe] = np.abs(bufs[2][:n][~strobe])  # onset records hold x in field b
         self.amplitudes.append(float(amp.max()) if n else 0.0)
@@ -259,7 +265,12 @@ def solve(
         if status == kernel.ST_STUCK:
             # Stuck forever: F = x + gamma sin(theta) averages to x.
             return Steady(value=float(out[1]), error=0.0, status="stuck", periods=periods)
-        if status == kernel.ST_SLIDING:
+        if status == kernel.ST_SLIDING or (recs.quiet_periods >= _QUIET_SLIDING
+                                           and periods >= min_periods):
+            # Proved (the crest of the spring velocity stays below V), or observed: a
+            # positive slip whose velocity only grazes V. Each graze lowers the free
+            # oscillation towards the crest bound, so no stick of non-zero length and
+            # no reversal can follow: F = 1.
             return Steady(value=1.0, error=0.0, status="sliding", periods=periods)
         if status == kernel.ST_BUDGET and recs.growing(1.0 + gamma + V):
             status = kernel.ST_UNBOUNDED

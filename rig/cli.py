@@ -1,0 +1,45 @@
+"""The operator's command line: ``rig``.
+
+Until the engine lands, ``rig demo`` runs the physics core of the simulated rig: the
+reproduction of the paper's figure 4 (spring-block model) and the packing model's
+summary figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from rig import __version__
+
+
+def _demo(out: Path) -> int:
+    # Imported here: the simulators are only needed by the commands that run them.
+    from simulators.packing.plots import write_figures
+    from simulators.stickslip import figures
+
+    t0 = time.perf_counter()
+    paths = [*figures.figure4a(out), *figures.figure4b(out), *write_figures(out)]
+    for path in paths:
+        print(path)
+    print(f"demo: {len(paths)} files in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="rig", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"sonorig {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
+    demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    args = parser.parse_args(argv)
+    if args.command == "demo":
+        return _demo(args.out)
+    parser.error(f"unknown command {args.command!r}")  # argparse already refuses these
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
