@@ -219,37 +219,43 @@ def _ours_point(mean_force, v, g, w, kwargs) -> dict:
             "time": time.perf_counter() - start}
 
 
-def _stress(mean_force, timeout: float, reference_cap: float) -> list[dict]:
-    """Edge cases for ``mean_force`` (and the reference, if ``reference_cap`` > 0)."""
+def _stress(mean_force, cfg: Settings) -> list[dict]:
+    """Edge cases for ``mean_force`` (and the reference, if its cap is > 0)."""
     rows = []
     cases = [(name, v, g, w, {"rtol": 1e-6}) for name, v, g, w in STRESS]
     option = _period_option(mean_force) if mean_force else None
+    long_name = f"{cfg.long_run_periods:.0e} drive periods"
     if option:
-        cases.append((f"10^7 drive periods ({option}=)", 0.1, 1.4, 10.0,
-                      {"rtol": 1e-6, option: 10**7}))
+        cases.append((f"{long_name} ({option}=)", 0.1, 1.4, 10.0,
+                      {"rtol": 1e-6, option: cfg.long_run_periods}))
     for name, v, g, w, kwargs in cases:
         row: dict[str, object] = {"case": name, "velocity": v, "gamma": g, "omega": w}
         if mean_force is not None:
             status, result = run_limited(_ours_point, mean_force, v, g, w, kwargs,
-                                         timeout=timeout)
+                                         timeout=cfg.stress_timeout)
             row["status"] = status
             if status == "ok":
                 row.update(result)
-                bad = not math.isfinite(result["value"]) or not math.isfinite(result["error"])
-                row["status"] = "nan" if bad else "ok"
+                finite = math.isfinite(result["value"]) and math.isfinite(result["error"])
+                if not finite:
+                    # No finite mean exists when the amplitude grows without bound.
+                    unbounded = result["regime"] == "unbounded"
+                    row["status"] = "ok (unbounded: no finite mean)" if unbounded else "nan"
             elif status == "error":
                 row["detail"] = result
-        if reference_cap > 0 and "unbounded" not in name and "10^7" not in name:
+        if cfg.stress_reference_cap > 0 and "unbounded" not in name and option not in kwargs:
             try:
-                value, info = reference_mean_force(v, g, w, wall_time_limit=reference_cap,
-                                                   max_transient_periods=3000)
+                value, info = reference_mean_force(v, g, w, max_transient_periods=3000,
+                                                   wall_time_limit=cfg.stress_reference_cap)
                 row["reference"] = value
                 row["reference_settled"] = info.settled
             except BudgetExceeded:
                 row["reference"] = "budget exceeded"
+            except RuntimeError as exc:  # a pinned switching instant, reported not hidden
+                row["reference"] = f"error: {exc}"
         rows.append(row)
     if not option:
-        rows.append({"case": "10^7 drive periods", "status": "skipped",
+        rows.append({"case": long_name, "status": "skipped",
                      "detail": "mean_force has no run-length option "
                                f"(looked for {', '.join(PERIOD_OPTIONS)})"})
     return rows
@@ -328,6 +334,7 @@ class Settings:
     reference_settle: float
     stress_timeout: float
     stress_reference_cap: float
+    long_run_periods: int  # the "long run" stress row
 
     def points(self) -> list[tuple[float, float, float]]:
         return [(v, g, FIGURE4A_OMEGA) for g in self.gammas for v in self.velocities]
@@ -335,12 +342,14 @@ class Settings:
 
 FULL = Settings(
     gammas=tuple(FIGURE4A_GAMMAS), velocities=tuple(float(v) for v in FIGURE4A_VELOCITIES),
-    scipy_rtols=(1e-4, 1e-7, 1e-10), naive_dts=(1e-2, 1e-3, 1e-4, 1e-5), budget=240.0,
-    point_cap=60.0, reference_settle=1e-11, stress_timeout=120.0, stress_reference_cap=60.0)
+    scipy_rtols=(1e-4, 1e-7, 1e-10), naive_dts=(1e-2, 1e-3, 1e-4, 1e-5), budget=180.0,
+    point_cap=60.0, reference_settle=1e-11, stress_timeout=120.0, stress_reference_cap=60.0,
+    long_run_periods=10**7)
 QUICK = Settings(
-    gammas=(0.4, 2.8), velocities=tuple(float(v) for v in FIGURE4A_VELOCITIES[[10, 25, 39]]),
-    scipy_rtols=(1e-4,), naive_dts=(1e-2, 1e-3), budget=3.0, point_cap=3.0,
-    reference_settle=1e-8, stress_timeout=20.0, stress_reference_cap=0.0)
+    gammas=(0.4, 2.8), velocities=tuple(float(v) for v in FIGURE4A_VELOCITIES[[25, 39]]),
+    scipy_rtols=(1e-4,), naive_dts=(1e-2, 1e-3), budget=1.0, point_cap=1.0,
+    reference_settle=1e-8, stress_timeout=20.0, stress_reference_cap=0.0,
+    long_run_periods=10**4)
 
 
 def _parse(argv: list[str] | None) -> argparse.Namespace:
@@ -422,7 +431,7 @@ def main(argv: list[str] | None = None) -> int:
     report["methods"] = [r.public() for r in rows]
     report["goals"] = _goals(rows)
     print("goals:", json.dumps(report["goals"], indent=1))
-    report["stress"] = _stress(mean_force, cfg.stress_timeout, cfg.stress_reference_cap)
+    report["stress"] = _stress(mean_force, cfg)
     for s in report["stress"]:
         print("  stress:", json.dumps({k: v for k, v in s.items() if k != "detail"}))
     if args.out:

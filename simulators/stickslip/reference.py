@@ -27,7 +27,7 @@ _BOUNDARY_TOL = 1e-10
 _ZERO_PIECE = 1e-13
 #: Consecutive zero-length pieces tolerated before the run is declared pinned.
 _MAX_ZERO_PIECES = 16
-#: Default step cap, per drive or natural period (whichever is shorter).
+#: Default step cap in a slip, per drive or natural period (whichever is shorter).
 _STEPS_PER_PERIOD = 40
 #: Longest piece, in drive periods: bounds the local time so the phase stays exact.
 _CHUNK_PERIODS = 64
@@ -87,8 +87,26 @@ class _Budget:
                 raise BudgetExceeded("wall-time limit reached")
 
 
-def _stick_piece(x0, phase0, velocity, gamma, omega, t_len, opts, budget):
-    """Integrate one stick piece; y = (x, integral of F). Returns (sol, event index)."""
+@dataclass
+class _Piece:
+    """The end of one smooth piece: its length, final state, event and cost."""
+
+    length: float
+    y_end: np.ndarray
+    event: int | None
+    nfev: int
+    max_abs_x: float
+    max_abs_v: float
+
+
+def _piece_of(sol, nfev: int) -> _Piece:
+    max_v = float(np.max(np.abs(sol.y[1]))) if sol.y.shape[0] == 3 else 0.0
+    return _Piece(float(sol.t[-1]), sol.y[:, -1], _fired(sol), nfev,
+                  float(np.max(np.abs(sol.y[0]))), max_v)
+
+
+def _stick_piece(x0, phase0, velocity, gamma, omega, t_len, opts, budget) -> _Piece:
+    """Integrate one stick piece; y = (x, integral of F)."""
 
     def rhs(t, y):
         budget.tick()
@@ -110,12 +128,13 @@ def _stick_piece(x0, phase0, velocity, gamma, omega, t_len, opts, budget):
 
     upper.terminal, upper.direction = True, 1.0
     lower.terminal, lower.direction = True, -1.0
-    sol = solve_ivp(rhs, (0.0, t_len), [x0, 0.0], events=(upper, lower), **opts)
-    return sol, _fired(sol)
+    # No step cap needed: x is linear in t, so the events are exact on any interpolant.
+    sol = solve_ivp(rhs, (0.0, t_len), [x0, 0.0], events=(upper, lower), **opts["stick"])
+    return _piece_of(sol, sol.nfev)
 
 
-def _slip_piece(x0, v0, sign, phase0, velocity, gamma, omega, t_len, opts, budget):
-    """Integrate one slip piece; y = (x, v, integral of F). Returns (sol, event index)."""
+def _slip_piece(x0, v0, sign, phase0, velocity, gamma, omega, t_len, opts, budget) -> _Piece:
+    """Integrate one slip piece; y = (x, v, integral of F)."""
 
     def rhs(t, y):
         budget.tick()
@@ -129,8 +148,8 @@ def _slip_piece(x0, v0, sign, phase0, velocity, gamma, omega, t_len, opts, budge
         return sign * (velocity - y[1])
 
     relative.terminal, relative.direction = True, -1.0
-    sol = solve_ivp(rhs, (0.0, t_len), [x0, v0, 0.0], events=(relative,), **opts)
-    return sol, _fired(sol)
+    sol = solve_ivp(rhs, (0.0, t_len), [x0, v0, 0.0], events=(relative,), **opts["slip"])
+    return _piece_of(sol, sol.nfev)
 
 
 def _fired(sol) -> int | None:
@@ -191,20 +210,18 @@ class _Runner:
         t_len = min(to_stop, _CHUNK_PERIODS * period)
         phase0 = omega * self.tau
         if mode == 0:
-            sol, event = _stick_piece(self.x, phase0, velocity, gamma, omega, t_len,
-                                      self.opts, self.budget)
+            piece = _stick_piece(self.x, phase0, velocity, gamma, omega, t_len,
+                                 self.opts, self.budget)
         else:
-            sol, event = _slip_piece(self.x, self.v, mode, phase0, velocity, gamma, omega,
-                                     t_len, self.opts, self.budget)
+            piece = _slip_piece(self.x, self.v, mode, phase0, velocity, gamma, omega,
+                                t_len, self.opts, self.budget)
         info.pieces += 1
-        info.nfev += sol.nfev
-        h = float(sol.t[-1])
-        y_end = sol.y[:, -1]
-        info.max_abs_x = max(info.max_abs_x, float(np.max(np.abs(sol.y[0]))))
+        info.nfev += piece.nfev
+        h, y_end, event = piece.length, piece.y_end, piece.event
+        info.max_abs_x = max(info.max_abs_x, piece.max_abs_x)
+        info.max_abs_v = max(info.max_abs_v, piece.max_abs_v)
         if mode == 0:
             self.stick_time += h
-        else:
-            info.max_abs_v = max(info.max_abs_v, float(np.max(np.abs(sol.y[1]))))
         # Advance the wrapped clock; land exactly on the stop when the piece reached it.
         if event is None and t_len == to_stop:
             self.n_done, self.tau = stop, 0.0
@@ -303,8 +320,9 @@ def reference_mean_force(
     ``transient_periods`` whole drive periods or, when that is None, blocks of
     ``average_periods`` periods until two successive block means agree to
     ``settle_rtol`` (at most ``max_transient_periods``; ``info.settled`` tells), then
-    averages F over ``average_periods`` whole periods. ``max_step`` defaults to 1/40 of
-    the shorter of the drive and the natural period. Raises :class:`BudgetExceeded`
+    averages F over ``average_periods`` whole periods. ``max_step`` defaults to none in
+    a stick and, in a slip, 1/40 of the shorter of the drive and the natural period.
+    Raises :class:`BudgetExceeded`
     past ``max_rhs_evals`` RHS calls or ``wall_time_limit`` seconds.
     """
     if velocity < 0 or gamma < 0 or omega <= 0:
@@ -312,12 +330,16 @@ def reference_mean_force(
     if average_periods < 1:
         raise ValueError("average_periods must be >= 1")
     start_wall = time.perf_counter()
+    base = {"method": method, "rtol": rtol, "atol": atol}
     if max_step is None:
-        # Long steps leave the events to the dense-output interpolant, which is less
-        # accurate than the steps themselves (measured: ~1e-10 relative in <F> with no
-        # cap, ~1e-13 with P/50 at rtol 1e-10).
-        max_step = min(2.0 * math.pi / omega, 2.0 * math.pi) / _STEPS_PER_PERIOD
-    opts = {"method": method, "rtol": rtol, "atol": atol, "max_step": max_step}
+        # Long slip steps cost accuracy at rtol 1e-10 (measured: <F> off by ~1e-10
+        # relative uncapped or capped at P/8, ~1e-13 at P/40-P/50), in the steps and in
+        # events found on their interpolant. A stick needs no cap: x is linear in t, so
+        # any interpolant places its events exactly.
+        slip_cap = min(2.0 * math.pi / omega, 2.0 * math.pi) / _STEPS_PER_PERIOD
+        opts = {"stick": {**base, "max_step": math.inf}, "slip": {**base, "max_step": slip_cap}}
+    else:
+        opts = {"stick": {**base, "max_step": max_step}, "slip": {**base, "max_step": max_step}}
     info = ReferenceInfo(method, rtol, atol, 0, average_periods)
     runner = _Runner(velocity, gamma, omega, x0, opts, _Budget(max_rhs_evals, wall_time_limit),
                      info)
