@@ -277,6 +277,29 @@ def _slip_root(s, x0, v0, th0, V, gamma, w, d):
 
 
 @njit(cache=True)
+def _put_record(recs, n, typ, a, b, sign, dt, di, dp, ev):
+    """Write record ``n``; ``recs`` is the tuple of record arrays."""
+    recs[0][n] = typ
+    recs[1][n] = a
+    recs[2][n] = b
+    recs[3][n] = sign
+    recs[4][n] = dt
+    recs[5][n] = di
+    recs[6][n] = dp
+    recs[7][n] = ev
+
+
+@njit(cache=True)
+def _put_piece(pieces, i, mode, x, v, th, tau, k):
+    pieces[i, 0] = mode
+    pieces[i, 1] = x
+    pieces[i, 2] = v
+    pieces[i, 3] = th
+    pieces[i, 4] = tau
+    pieces[i, 5] = k
+
+
+@njit(cache=True)
 def simulate(
     V,
     gamma,
@@ -311,6 +334,7 @@ def simulate(
     (stick onsets, slip ends) since the previous record.
     """
     T = TWO_PI / w
+    recs = (rec_type, rec_a, rec_b, rec_s, rec_dt, rec_di, rec_dp, rec_ev)
     n = 0
     npieces = 0
     maxp = pieces.shape[0]
@@ -344,25 +368,13 @@ def simulate(
             acc_dp += k + w * sigma / TWO_PI
             periods += k + w * sigma / TWO_PI
             if npieces < maxp:
-                pieces[npieces, 0] = 0.0
-                pieces[npieces, 1] = x
-                pieces[npieces, 2] = V
-                pieces[npieces, 3] = th
-                pieces[npieces, 4] = tau
-                pieces[npieces, 5] = k
+                _put_piece(pieces, npieces, 0.0, x, V, th, tau, k)
                 npieces += 1
             x = x + V * tau
             th = th1
             v = V
             mode = sign
-            rec_type[n] = REC_ONSET
-            rec_a[n] = th
-            rec_b[n] = x
-            rec_s[n] = sign
-            rec_dt[n] = acc_dt
-            rec_di[n] = acc_di
-            rec_dp[n] = acc_dp
-            rec_ev[n] = acc_ev + 1
+            _put_record(recs, n, REC_ONSET, th, x, sign, acc_dt, acc_di, acc_dp, acc_ev + 1)
             n += 1
             acc_dt = 0.0
             acc_di = 0.0
@@ -436,12 +448,7 @@ def simulate(
         if event == 2:
             th1 = 0.0
         if npieces < maxp and tau_ev > 0.0:
-            pieces[npieces, 0] = s
-            pieces[npieces, 1] = x
-            pieces[npieces, 2] = v
-            pieces[npieces, 3] = th
-            pieces[npieces, 4] = tau_ev
-            pieces[npieces, 5] = 0.0
+            _put_piece(pieces, npieces, s, x, v, th, tau_ev, 0.0)
             npieces += 1
         acc_dt += tau_ev
         acc_di += s * tau_ev
@@ -452,14 +459,7 @@ def simulate(
         periods += dp
         x, v, th = x1, v1, th1
         if event == 2:
-            rec_type[n] = REC_STROBE
-            rec_a[n] = x
-            rec_b[n] = v
-            rec_s[n] = mode
-            rec_dt[n] = acc_dt
-            rec_di[n] = acc_di
-            rec_dp[n] = acc_dp
-            rec_ev[n] = acc_ev
+            _put_record(recs, n, REC_STROBE, x, v, mode, acc_dt, acc_di, acc_dp, acc_ev)
             n += 1
             acc_dt = 0.0
             acc_di = 0.0
