@@ -282,3 +282,12 @@ def test_package_docstring_example_runs():
     import simulators.stickslip as pkg
 
     assert doctest.testmod(pkg).failed == 0
+
+
+@pytest.mark.parametrize("V,gamma,omega", [(3.0, 7.0, 10.0), (20.0, 3.0, 0.817)])
+def test_chattering_zero_length_sticks_end_as_sliding(V, gamma, omega):
+    """The slip velocity returns to V again and again with sticks of zero length (a
+    grazing cascade): the solver must neither stall on them nor call them stick-slip."""
+    r = mean_force(V, gamma, omega)
+    assert r.value == 1.0 and r.regime is Regime.SLIDING
+    assert r.method != "zeno" and r.periods < 3e5
