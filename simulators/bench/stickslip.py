@@ -19,6 +19,9 @@ import math
 import multiprocessing
 import os
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 import traceback
 from collections.abc import Callable
@@ -168,6 +171,33 @@ def _naive_rows(points, dts, budget: float) -> list[Row]:
     return rows
 
 
+_COLD_CALL = """
+import time
+from simulators.stickslip import mean_force
+start = time.perf_counter()
+mean_force(0.1, 1.4, 10.0)
+first = time.perf_counter() - start
+start = time.perf_counter()
+mean_force(0.1, 1.4, 10.0)
+print(first - (time.perf_counter() - start))
+"""
+
+
+def _cold_compile_time(timeout: float = 300.0) -> float | str:
+    """First-call overhead in a fresh interpreter with an empty numba cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        try:
+            proc = subprocess.run([sys.executable, "-c", _COLD_CALL], capture_output=True,
+                                  text=True, env=env, timeout=timeout, check=False)
+        except subprocess.TimeoutExpired:
+            return "timeout"
+    try:
+        return float(proc.stdout.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return f"failed: {proc.stderr.strip()[-300:]}"
+
+
 # ----------------------------------------------------------------- truth
 def _reference_grid(points, settle: float, point_cap: float) -> tuple[list[float], list[dict]]:
     values, infos = [], []
@@ -245,7 +275,7 @@ def _stress(mean_force, cfg: Settings) -> list[dict]:
                 row["detail"] = result
         if cfg.stress_reference_cap > 0 and "unbounded" not in name and option not in kwargs:
             try:
-                value, info = reference_mean_force(v, g, w, max_transient_periods=3000,
+                value, info = reference_mean_force(v, g, w, max_transient_periods=6000,
                                                    wall_time_limit=cfg.stress_reference_cap)
                 row["reference"] = value
                 row["reference_settled"] = info.settled
@@ -390,7 +420,12 @@ def main(argv: list[str] | None = None) -> int:
         first = time.perf_counter() - start
         start = time.perf_counter()
         mean_force(*points[0])
-        report["compile_time"] = first - (time.perf_counter() - start)
+        # With numba's on-disk cache warm this is mostly loading; the cold figure compiles.
+        report["compile_time_warm_cache"] = first - (time.perf_counter() - start)
+        if not args.quick:
+            report["compile_time_cold"] = _cold_compile_time()
+        print(f"first-call overhead: {report['compile_time_warm_cache']:.2f} s (warm cache), "
+              f"cold: {report.get('compile_time_cold', 'not measured in --quick')}")
         for rtol in TRUTH_RTOLS:
             try:
                 values, _ = _ours_grid(mean_force, points, rtol)

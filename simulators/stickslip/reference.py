@@ -34,6 +34,8 @@ _CHUNK_PERIODS = 64
 #: Periods per settling block and default averaging window: a multiple of 1..6 so a
 #: locked orbit of up to six drive periods averages exactly.
 _BLOCK = 60
+#: Longest block the free-oscillation rule below may ask for.
+_MAX_BLOCK = 6000
 
 
 class BudgetExceeded(RuntimeError):
@@ -51,19 +53,19 @@ class ReferenceInfo:
     average_periods: int
     stick_to_slip: int = 0
     slip_to_stick: int = 0
-    reversals: int = 0
-    grazings: int = 0
+    reversals: int = 0  # slip straight into the opposite slip
+    grazings: int = 0  # V - x' touched zero but the slip went on
     pieces: int = 0
-    zero_pieces: int = 0
+    zero_pieces: int = 0  # pieces shorter than 1e-13 periods (switch cascades)
     nfev: int = 0
     wall_time: float = 0.0
-    stick_fraction: float = 0.0
+    stick_fraction: float = 0.0  # of the averaging window
     max_abs_x: float = 0.0
     max_abs_v: float = 0.0
     final_mode: str = ""
-    settled: bool = True
-    settle_change: float = 0.0
-    settle_error: float = 0.0
+    settled: bool = True  # successive block means agreed to settle_rtol
+    settle_change: float = 0.0  # their last relative change
+    settle_error: float = 0.0  # geometric estimate of the change still to come
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -268,6 +270,21 @@ class _Runner:
         self.mode = new_mode
 
 
+def _default_block(omega: float) -> int:
+    """Block length in drive periods; also whole free periods when w is a whole number.
+
+    The undamped free oscillation lasts w drive periods. A block that does not hold a
+    whole number of them leaves its decaying remnant in the block means (measured at
+    w = 100: 1.5e-9 relative after 3000 periods with 60-period blocks, 3e-12 with 100).
+    """
+    whole = round(omega)
+    if omega > 1.0 and abs(omega - whole) < 1e-9:
+        block = math.lcm(_BLOCK, whole)
+        if block <= _MAX_BLOCK:
+            return block
+    return _BLOCK
+
+
 def _settle(runner: _Runner, block: int, tol: float, max_periods: int) -> tuple[int, list[float]]:
     """Run blocks until two successive block means agree to ``tol`` (relative).
 
@@ -306,7 +323,7 @@ def reference_mean_force(
     rtol: float = 1e-10,
     atol: float = 1e-12,
     transient_periods: int | None = None,
-    average_periods: int = _BLOCK,
+    average_periods: int | None = None,
     max_step: float | None = None,
     x0: float = 0.0,
     settle_rtol: float = 1e-11,
@@ -318,7 +335,8 @@ def reference_mean_force(
 
     The run starts stuck, phase 0, with the spring at ``x0``. It discards
     ``transient_periods`` whole drive periods or, when that is None, blocks of
-    ``average_periods`` periods until two successive block means agree to
+    ``average_periods`` periods (default: 60, or its least common multiple with w when w
+    is a whole number above 1) until two successive block means agree to
     ``settle_rtol`` (at most ``max_transient_periods``; ``info.settled`` tells), then
     averages F over ``average_periods`` whole periods. ``max_step`` defaults to none in
     a stick and, in a slip, 1/40 of the shorter of the drive and the natural period.
@@ -327,6 +345,8 @@ def reference_mean_force(
     """
     if velocity < 0 or gamma < 0 or omega <= 0:
         raise ValueError("need velocity >= 0, gamma >= 0, omega > 0")
+    if average_periods is None:
+        average_periods = _default_block(omega)
     if average_periods < 1:
         raise ValueError("average_periods must be >= 1")
     start_wall = time.perf_counter()
