@@ -39,7 +39,6 @@ class Steady:
     onsets: bool = False  # the steady motion contains sticks
     transitions: bool = False  # it contains any transition at all
     periods: float = 0.0  # drive periods integrated
-    growth: float = 0.0  # amplitude at the end (for unbounded)
 
 
 class _Records:
@@ -275,9 +274,7 @@ def solve(
         if status == kernel.ST_BUDGET and recs.growing(1.0 + gamma + V):
             status = kernel.ST_UNBOUNDED
         if status == kernel.ST_UNBOUNDED:
-            amp = math.hypot(out[1], out[2])
-            return Steady(value=math.nan, error=math.inf, status="unbounded", periods=periods,
-                          growth=amp)
+            return Steady(value=math.nan, error=math.inf, status="unbounded", periods=periods)
         if status == kernel.ST_ZENO:
             res = recs.averaged()
             res.status = "zeno"
