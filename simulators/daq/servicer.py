@@ -1,0 +1,271 @@
+"""The NI gRPC Device Server's NiDAQmx service, the subset the rig's AI tasks use.
+
+Every DAQmx failure goes back as the real server sends it: status UNKNOWN, the
+description as details, trailing metadata `ni-error=<code>` (and, for reads,
+`ni-samps-per-chan-read=<n>`), which the `nidaqmx` client turns into DaqError /
+DaqReadError with `.error_code`. RPCs not implemented here answer UNIMPLEMENTED, which
+the client reports as "upgrade the device server".
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import grpc
+import session_pb2  # the top-level module nidaqmx_pb2 itself imports
+from nidaqmx._stubs import nidaqmx_pb2 as pb
+from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
+
+from simulators.clock import VirtualClock
+from simulators.daq import ni, scaling
+from simulators.daq.devices import Chassis
+from simulators.daq.ni import NiFault
+from simulators.daq.source import SampleSource
+from simulators.daq.task import Channel, Faults, SimTask
+
+DRIVER_VERSION = (24, 8, 0)
+
+
+def _abort(context: grpc.ServicerContext, fault: NiFault) -> None:
+    meta = [("ni-error", str(fault.code))]
+    if fault.samps_per_chan_read is not None:
+        meta.append(("ni-samps-per-chan-read", str(fault.samps_per_chan_read)))
+    context.set_trailing_metadata(tuple(meta))
+    context.abort(grpc.StatusCode.UNKNOWN, fault.message)
+
+
+def rpc(method: Callable[..., Any]) -> Callable[..., Any]:
+    """Record the call and turn NiFault into the device server's error status."""
+
+    @functools.wraps(method)
+    def wrapper(self: DaqServicer, request: Any, context: grpc.ServicerContext) -> Any:
+        self.calls.append(method.__name__)
+        try:
+            return method(self, request, context)
+        except NiFault as fault:
+            _abort(context, fault)
+
+    return wrapper
+
+
+class DaqServicer(pb_grpc.NiDAQmxServicer):
+    def __init__(self, clock: VirtualClock, source: SampleSource, chassis: Chassis) -> None:
+        self.clock = clock
+        self.source = source
+        self.chassis = chassis
+        self.faults = Faults()
+        self.tasks: dict[str, SimTask] = {}
+        self.calls: list[str] = []  # RPC names in arrival order, for tests
+        self._lock = threading.Lock()
+        self._serial = 0
+
+    def _task(self, session: session_pb2.Session) -> SimTask:
+        task = self.tasks.get(session.name)
+        if task is None:
+            raise NiFault(ni.INVALID_TASK, f"Task specified is invalid or does not exist: "
+                          f"{session.name!r}")
+        return task
+
+    # -- system and task lifetime -----------------------------------------------------
+    @rpc
+    def GetSystemInfoAttributeUInt32(self, request, context):
+        versions = dict(zip((ni.SYS_MAJOR_VERSION, ni.SYS_MINOR_VERSION,
+                             ni.SYS_UPDATE_VERSION), DRIVER_VERSION, strict=True))
+        if request.attribute_raw not in versions:
+            raise NiFault(ni.ATTRIBUTE_NOT_SUPPORTED, f"Attribute {request.attribute_raw:#x} "
+                          "is not supported by the simulated system.")
+        return pb.GetSystemInfoAttributeUInt32Response(value=versions[request.attribute_raw])
+
+    @rpc
+    def CreateTask(self, request, context):
+        with self._lock:
+            name = request.session_name
+            if not name:
+                self._serial += 1
+                name = f"_unnamedTask<{self._serial}>"
+            if name in self.tasks:
+                raise NiFault(ni.DUPLICATE_TASK, f"A task named {name!r} already exists.")
+            self.tasks[name] = SimTask(name, self.clock, self.source, self.faults)
+        return pb.CreateTaskResponse(task=session_pb2.Session(name=name),
+                                     new_session_initialized=True)
+
+    @rpc
+    def StartTask(self, request, context):
+        self._task(request.task).start()
+        return pb.StartTaskResponse()
+
+    @rpc
+    def StopTask(self, request, context):
+        self._task(request.task).stop()
+        return pb.StopTaskResponse()
+
+    @rpc
+    def ClearTask(self, request, context):
+        with self._lock:
+            task = self.tasks.pop(request.task.name, None)
+        if task is not None:
+            task.stop()
+        return pb.ClearTaskResponse()
+
+    # -- channels ---------------------------------------------------------------------
+    def _add(self, request, kind: str, meas_type: int, make_scale) -> None:
+        task = self._task(request.task)
+        physicals = self.chassis.physical_channels(request.physical_channel)
+        names = [n.strip() for n in request.name_to_assign_to_channel.split(",") if n.strip()]
+        if names and len(names) != len(physicals):
+            names = [f"{names[0]}{i}" for i in range(len(physicals))]
+        for i, phys in enumerate(physicals):
+            if kind not in phys.model.kinds:
+                raise NiFault(ni.PHYS_CHAN_MEAS_TYPE,
+                              f"Measurement type not supported by the physical channel: "
+                              f"{phys.name} is on an {phys.model.product}, which cannot "
+                              f"measure {kind}.")
+            name = names[i] if names else phys.name
+            task.add_channel(Channel(name, phys, kind, meas_type, make_scale(phys.model)))
+
+    @rpc
+    def CreateAIVoltageChan(self, request, context):
+        self._add(request, "voltage", ni.MEAS_VOLTAGE,
+                  lambda m: scaling.voltage(request.units_raw, m.range_v))
+        return pb.CreateAIVoltageChanResponse()
+
+    @rpc
+    def CreateAIAccelChan(self, request, context):
+        self._add(request, "accel", ni.MEAS_ACCEL, lambda m: scaling.accel(
+            request.units_raw, request.sensitivity, request.sensitivity_units_raw,
+            request.current_excit_source_raw, request.current_excit_val, m.range_v))
+        return pb.CreateAIAccelChanResponse()
+
+    @rpc
+    def CreateAIForceBridgeTwoPointLinChan(self, request, context):
+        self._add(request, "bridge", ni.MEAS_FORCE_BRIDGE, lambda m: scaling.force_two_point(
+            request.units_raw, request.electrical_units_raw, request.first_electrical_val,
+            request.second_electrical_val, request.first_physical_val,
+            request.second_physical_val, m.range_v))
+        return pb.CreateAIForceBridgeTwoPointLinChanResponse()
+
+    @rpc
+    def CreateAIBridgeChan(self, request, context):
+        self._add(request, "bridge", ni.MEAS_BRIDGE,
+                  lambda m: scaling.bridge(request.units_raw, m.range_v))
+        return pb.CreateAIBridgeChanResponse()
+
+    # -- timing and buffer ------------------------------------------------------------
+    @rpc
+    def CfgSampClkTiming(self, request, context):
+        mode = request.sample_mode_raw or ni.SAMPLE_MODE_CONTINUOUS
+        if mode not in (ni.SAMPLE_MODE_CONTINUOUS, ni.SAMPLE_MODE_FINITE):
+            raise NiFault(ni.INVALID_ATTRIBUTE_VALUE, f"Unsupported sample mode {mode}.")
+        self._task(request.task).configure_timing(
+            request.rate, mode == ni.SAMPLE_MODE_CONTINUOUS, request.samps_per_chan)
+        return pb.CfgSampClkTimingResponse()
+
+    @rpc
+    def GetTimingAttributeDouble(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.TIMING_SAMP_CLK_RATE:
+            raise self._unsupported(request.attribute_raw)
+        return pb.GetTimingAttributeDoubleResponse(value=task.rate)
+
+    @rpc
+    def SetTimingAttributeDouble(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.TIMING_SAMP_CLK_RATE:
+            raise self._unsupported(request.attribute_raw)
+        task.configure_timing(request.value, task.continuous, task.samps_per_chan)
+        return pb.SetTimingAttributeDoubleResponse()
+
+    @rpc
+    def GetTimingAttributeInt32(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.TIMING_SAMP_QUANT_SAMP_MODE:
+            raise self._unsupported(request.attribute_raw)
+        mode = ni.SAMPLE_MODE_CONTINUOUS if task.continuous else ni.SAMPLE_MODE_FINITE
+        return pb.GetTimingAttributeInt32Response(value_raw=mode)
+
+    @rpc
+    def GetBufferAttributeUInt32(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.BUFFER_INPUT_SIZE:
+            raise self._unsupported(request.attribute_raw)
+        return pb.GetBufferAttributeUInt32Response(value=task.input_buffer_size)
+
+    @rpc
+    def SetBufferAttributeUInt32(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.BUFFER_INPUT_SIZE:
+            raise self._unsupported(request.attribute_raw)
+        task.buffer_size = int(request.value)
+        return pb.SetBufferAttributeUInt32Response()
+
+    @rpc
+    def ResetBufferAttribute(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.BUFFER_INPUT_SIZE:
+            raise self._unsupported(request.attribute_raw)
+        task.buffer_size = None
+        return pb.ResetBufferAttributeResponse()
+
+    # -- attributes the client reads around a read ------------------------------------
+    @rpc
+    def GetTaskAttributeString(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw == ni.TASK_NAME:
+            return pb.GetTaskAttributeStringResponse(value=task.name)
+        if request.attribute_raw == ni.TASK_CHANNELS:
+            return pb.GetTaskAttributeStringResponse(
+                value=", ".join(c.name for c in task.channels))
+        raise self._unsupported(request.attribute_raw)
+
+    @rpc
+    def GetReadAttributeString(self, request, context):
+        task = self._task(request.task)
+        if request.attribute_raw != ni.READ_CHANNELS_TO_READ:
+            raise self._unsupported(request.attribute_raw)
+        return pb.GetReadAttributeStringResponse(value=", ".join(c.name for c in task.channels))
+
+    @rpc
+    def GetReadAttributeUInt32(self, request, context):
+        task = self._task(request.task)
+        attr = request.attribute_raw
+        if attr == ni.READ_NUM_CHANS:
+            value = len(task.channels)
+        elif attr in (ni.READ_AVAIL_SAMP_PER_CHAN, ni.READ_DEFAULT_NUM_SAMPS):
+            value = task.available()
+        else:
+            raise self._unsupported(attr)
+        return pb.GetReadAttributeUInt32Response(value=value)
+
+    @rpc
+    def GetChanAttributeInt32(self, request, context):
+        task = self._task(request.task)
+        wanted = [n.strip() for n in request.channel.split(",") if n.strip()]
+        chans = [c for c in task.channels if not wanted or c.name in wanted]
+        if not chans:
+            raise NiFault(ni.PHYSICAL_CHAN_DOES_NOT_EXIST,
+                          f"Channel {request.channel!r} is not in task {task.name!r}.")
+        if request.attribute_raw == ni.CHAN_TYPE:
+            return pb.GetChanAttributeInt32Response(value_raw=ni.CHAN_TYPE_AI)
+        if request.attribute_raw == ni.AI_MEAS_TYPE:
+            return pb.GetChanAttributeInt32Response(value_raw=chans[0].meas_type)
+        raise self._unsupported(request.attribute_raw)
+
+    @staticmethod
+    def _unsupported(attr: int) -> NiFault:
+        return NiFault(ni.ATTRIBUTE_NOT_SUPPORTED,
+                       f"Attribute {attr:#x} is not supported by the simulated device server.")
+
+    # -- the data path ----------------------------------------------------------------
+    @rpc
+    def ReadAnalogF64(self, request, context):
+        task = self._task(request.task)
+        if request.fill_mode_raw != ni.FILL_GROUP_BY_CHANNEL:
+            raise NiFault(ni.INVALID_ATTRIBUTE_VALUE,
+                          "Only fill mode GROUP_BY_CHANNEL is simulated.", 0)
+        data = task.read(request.num_samps_per_chan, request.timeout,
+                         request.array_size_in_samps)
+        n = data.size // max(1, len(task.channels))
+        return pb.ReadAnalogF64Response(read_array=data, samps_per_chan_read=n)
