@@ -1,0 +1,95 @@
+"""The translation stage's configuration, checked once when it is read."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rig.errors import ConfigError
+
+_DIRECT = "<StageConfig>"
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """Where the stage is and what it may do; SI units."""
+
+    port: str  # any pyserial URL: /dev/ttyUSB0, /dev/pts/3, socket://127.0.0.1:55551
+    baud: int = 115200
+    device: int = 1
+    axis: int = 1
+    microstep_m: float = 0.047625e-6
+    travel_min_m: float = 0.0
+    travel_max_m: float = 0.1
+    max_velocity_m_s: float = 5e-3
+    accel_m_s2: float | None = None  # None: keep the device's own setting
+    reply_timeout_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check(self, _DIRECT)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<config>") -> StageConfig:
+        """Build from a mapping (e.g. parsed YAML); errors name ``source``, key and value."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{source}: the stage section must be a mapping, got {data!r}")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for key, value in data.items():
+            if key not in fields:
+                raise ConfigError(
+                    f"{source}: unknown stage key {key!r} (value {value!r}); "
+                    f"known keys: {', '.join(fields)}"
+                )
+        if "port" not in data:
+            raise ConfigError(f"{source}: stage key 'port' is missing (a pyserial URL)")
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            kwargs[key] = _coerce(source, key, value, fields[key].type)
+        try:
+            return cls(**kwargs)
+        except ConfigError as e:
+            raise ConfigError(str(e).replace(_DIRECT, source, 1)) from None
+
+
+def _coerce(source: str, key: str, value: Any, type_name: Any) -> Any:
+    kind = str(type_name)
+    bad = ConfigError(f"{source}: stage key {key!r} has a bad value {value!r} (expected {kind})")
+    if kind == "str":
+        if not isinstance(value, str) or not value:
+            raise bad
+        return value
+    if isinstance(value, bool):
+        raise bad
+    if kind == "int":
+        if not isinstance(value, int):
+            raise bad
+        return value
+    if value is None and "None" in kind:
+        return None
+    if not isinstance(value, int | float) or not math.isfinite(value):
+        raise bad
+    return float(value)
+
+
+def _check(c: StageConfig, source: str) -> None:
+    def fail(key: str, why: str) -> ConfigError:
+        return ConfigError(f"{source}: stage key {key!r} = {getattr(c, key)!r}: {why}")
+
+    if not isinstance(c.port, str) or not c.port:
+        raise fail("port", "must be a pyserial URL or device path")
+    if c.baud <= 0:
+        raise fail("baud", "must be positive")
+    if not 1 <= c.device <= 99:
+        raise fail("device", "device numbers run 1..99")
+    if not 0 <= c.axis <= 9:
+        raise fail("axis", "axis numbers run 0..9")
+    for key in ("microstep_m", "max_velocity_m_s", "reply_timeout_s"):
+        if not getattr(c, key) > 0:
+            raise fail(key, "must be positive")
+    if c.accel_m_s2 is not None and not c.accel_m_s2 > 0:
+        raise fail("accel_m_s2", "must be positive (or omitted to keep the device's)")
+    if not c.travel_min_m < c.travel_max_m:
+        raise fail("travel_max_m", f"must exceed travel_min_m = {c.travel_min_m!r}")

@@ -1,0 +1,325 @@
+"""Driver of a Zaber stage in the ASCII protocol, and the translation-stage role.
+
+The driver never sleeps on its own: a command is one write and the read of its reply.
+Waiting for a move belongs to the engine (poll ``is_busy()`` or call ``wait_idle`` with
+the engine's sleep).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import serial
+
+from rig.errors import (
+    ConfigError,
+    InstrumentError,
+    InstrumentRefused,
+    LinkDown,
+    StageDriverDisabled,
+    StageError,
+    StageLimit,
+    StageNotHomed,
+    StageStalled,
+)
+
+from .config import StageConfig
+from .protocol import Reply, format_command, parse_reply
+
+log = logging.getLogger(__name__)
+
+SPEED_FACTOR = 1.6384  # speed data per microstep/s
+ACCEL_FACTOR = 10000 / 1.6384  # microstep/s^2 per accel data unit
+STALL = frozenset({"FS", "WS"})
+LIMIT = frozenset({"FE", "WL"})
+DISABLED = frozenset({"FD", "FO"})
+UNHOMED = frozenset({"WR", "WH"})
+INTERRUPTED = "NI"
+_LINK_ERRORS = (OSError, serial.SerialException, TimeoutError)
+
+
+@dataclass(frozen=True)
+class StageIdentity:
+    device_id: int
+    serial: int
+    firmware: str
+    axis_count: int
+    resolution: int
+
+
+@runtime_checkable
+class TranslationStage(Protocol):
+    """What the engine needs of a stage; positions in m, velocities in m/s."""
+
+    def home(self) -> None: ...
+    def move_velocity(self, v_m_s: float) -> float: ...
+    def move_to(self, position_m: float) -> float: ...
+    def stop(self) -> None: ...
+    def estop(self) -> None: ...
+    def position(self) -> float: ...
+    def is_busy(self) -> bool: ...
+    def limits(self) -> tuple[float, float]: ...
+    def check(self) -> frozenset[str]: ...
+    def safe_state(self) -> str | None: ...
+    def identity(self) -> StageIdentity: ...
+
+
+SerialFactory = Callable[..., Any]
+
+
+class ZaberStage:
+    """One axis of a Zaber device on a serial port, pty or ``socket://`` URL."""
+
+    def __init__(
+        self, config: StageConfig, *, serial_factory: SerialFactory = serial.serial_for_url
+    ) -> None:
+        self.config = config
+        self._factory = serial_factory
+        self._port: Any = None
+        self._next_id = 0
+        self.alerts: list[str] = []  # '!' lines seen, oldest first
+
+    # ---- link -------------------------------------------------------------------
+    def open(self) -> None:
+        """Open the port (done lazily by the first command); applies ``accel_m_s2``."""
+        if self._port is not None:
+            return
+        self._port = self._open_port()
+        if self.config.accel_m_s2 is not None:
+            data = max(1, round(self.config.accel_m_s2 / self.config.microstep_m / ACCEL_FACTOR))
+            self.command(f"set accel {data}")
+
+    def close(self) -> None:
+        if self._port is not None:
+            try:
+                self._port.close()
+            except (OSError, serial.SerialException):
+                pass
+            self._port = None
+
+    def __enter__(self) -> ZaberStage:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _open_port(self) -> Any:
+        c = self.config
+        try:
+            return self._factory(c.port, baudrate=c.baud, timeout=c.reply_timeout_s)
+        except (OSError, ValueError, serial.SerialException) as e:
+            raise LinkDown(self._link_advice(f"cannot open the port: {e}")) from e
+
+    def _link_advice(self, what: str) -> str:
+        return (
+            f"Zaber stage on {self.config.port!r}: {what}. Check that the controller is "
+            f"powered, the cable (or network) is connected, the port URL and baud "
+            f"({self.config.baud}) are right and no other program holds the port."
+        )
+
+    def command(self, words: str, *, axis: int | None = None) -> Reply:
+        """Send ``words`` to the configured device and axis; the vetted reply.
+
+        A lost link or a missing reply gets one reconnect and one resend (every
+        command this driver sends is idempotent); then ``LinkDown``. ``RJ`` raises
+        ``InstrumentRefused``. ``axis`` overrides the configured one (0: the device).
+        """
+        axis = self.config.axis if axis is None else axis
+        if self._port is None:
+            self.open()
+        try:
+            reply = self._exchange(words, axis)
+        except _LINK_ERRORS as first:
+            log.warning("Zaber link trouble on %s (%s): reconnecting", self.config.port, first)
+            self.close()
+            self._port = self._open_port()
+            try:
+                reply = self._exchange(words, axis)
+            except _LINK_ERRORS as second:
+                self.close()
+                raise LinkDown(
+                    self._link_advice(f"no reply to {words!r} after reconnecting ({second})")
+                ) from second
+        if not reply.ok:
+            if reply.data == "DRIVERDISABLED":
+                raise StageDriverDisabled(
+                    f"the stage refused {words!r}: its motor driver is disabled; check the "
+                    "controller's power supply and temperature, then re-enable it"
+                )
+            raise InstrumentRefused(f"the Zaber stage refused {words!r}: RJ {reply.data}")
+        return reply
+
+    def _exchange(self, words: str, axis: int) -> Reply:
+        c = self.config
+        msg_id = self._next_id
+        self._next_id = (self._next_id + 1) % 100
+        self._port.reset_input_buffer()  # stale replies to commands that timed out
+        self._port.write(format_command(c.device, axis, msg_id, words))
+        deadline = time.monotonic() + c.reply_timeout_s
+        while time.monotonic() < deadline:
+            raw = self._port.readline()
+            if not raw:
+                break
+            if not raw.endswith(b"\n"):
+                continue  # partial line at a timeout
+            text = raw.decode("ascii", errors="replace").strip()
+            if text.startswith("!"):
+                self.alerts.append(text)
+            elif text.startswith("@"):
+                reply = parse_reply(text)
+                # wrong checksum, id or address: not ours, discarded as vendor clients do
+                if reply is not None and reply.id == msg_id and reply.device == c.device:
+                    return reply
+            # '#' info lines carry nothing this driver needs
+        raise TimeoutError(f"no valid reply within {c.reply_timeout_s} s")
+
+    # ---- units ------------------------------------------------------------------
+    def speed_data(self, v_m_s: float) -> int:
+        """Speed data for ``v_m_s`` (rounded to the nearest unit)."""
+        return round(v_m_s / self.config.microstep_m * SPEED_FACTOR)
+
+    def speed_of(self, data: int) -> float:
+        """Velocity [m/s] that speed data ``data`` commands."""
+        return data * self.config.microstep_m / SPEED_FACTOR
+
+    # ---- role -------------------------------------------------------------------
+    def home(self) -> None:
+        """Start homing (BUSY until done); the reference is set when it finishes."""
+        self.command("home")
+
+    def move_velocity(self, v_m_s: float) -> float:
+        """Move at ``v_m_s`` (signed) until stopped or a limit; the velocity commanded."""
+        vmax = self.config.max_velocity_m_s
+        if not abs(v_m_s) <= vmax:
+            raise ConfigError(f"stage velocity {v_m_s!r} m/s exceeds the configured {vmax} m/s")
+        data = self.speed_data(v_m_s)
+        if data == 0:
+            if v_m_s != 0:
+                raise ConfigError(
+                    f"stage velocity {v_m_s!r} m/s is below one speed unit "
+                    f"({self.speed_of(1):.3g} m/s)"
+                )
+            self.stop()
+            return 0.0
+        self.command(f"move vel {data}")
+        return self.speed_of(data)
+
+    def move_to(self, position_m: float) -> float:
+        """Move to an absolute position (needs a reference); the position commanded."""
+        lo, hi = self.limits()
+        if not lo <= position_m <= hi:
+            raise ConfigError(
+                f"stage target {position_m!r} m is outside the travel {lo:.6g}..{hi:.6g} m"
+            )
+        flags = self.warnings()
+        if flags & UNHOMED:
+            raise StageNotHomed(
+                f"the stage has no reference position ({' '.join(sorted(flags & UNHOMED))}): "
+                "home it before an absolute move"
+            )
+        steps = round(position_m / self.config.microstep_m)
+        self.command(f"move abs {steps}")
+        return steps * self.config.microstep_m
+
+    def stop(self) -> None:
+        """Decelerate to rest at the device's acceleration."""
+        self.command("stop")
+
+    def estop(self) -> None:
+        """Stop at once."""
+        self.command("estop")
+
+    def position(self) -> float:
+        return int(self.command("get pos").data) * self.config.microstep_m
+
+    def is_busy(self) -> bool:
+        """True while the axis moves; raises the typed error if a fault shows."""
+        reply = self.command("")
+        if reply.flag[0] == "F" or reply.flag in STALL | LIMIT:
+            self.check()
+        return reply.busy
+
+    def wait_idle(
+        self,
+        timeout: float,
+        poll: float = 0.05,
+        *,
+        sleep: Callable[[float], object] = time.sleep,
+        now: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """Poll until idle; ``sleep``/``now`` are injectable (a virtual clock's advance/now)."""
+        end = now() + timeout
+        while self.is_busy():
+            if now() >= end:
+                raise StageError(f"the stage was still moving after {timeout} s")
+            sleep(poll)
+        self.check()
+
+    def limits(self) -> tuple[float, float]:
+        """Travel [m]: the device's soft limits within the configured travel."""
+        m = self.config.microstep_m
+        lo = int(self.command("get limit.min").data) * m
+        hi = int(self.command("get limit.max").data) * m
+        return max(lo, self.config.travel_min_m), min(hi, self.config.travel_max_m)
+
+    def warnings(self) -> frozenset[str]:
+        """All warning flags now (read, not cleared)."""
+        return frozenset(self.command("warnings").data.split()[1:])
+
+    def clear_warnings(self) -> frozenset[str]:
+        """Read then clear the clearable flags; the flags that were present."""
+        return frozenset(self.command("warnings clear").data.split()[1:])
+
+    def check(self) -> frozenset[str]:
+        """Raise the typed error of a fault; else the flags present (NI: interrupted).
+
+        Clearable flags are cleared after being read, as vendor clients do after a
+        failed or interrupted move. WR/WH (not homed) are returned, not raised: they
+        matter only to absolute moves.
+        """
+        flags = self.warnings()
+        faults = {f for f in flags if f[0] == "F"} | (flags & (STALL | LIMIT))
+        if faults or INTERRUPTED in flags:
+            self.clear_warnings()
+        named = " ".join(sorted(faults))
+        if flags & STALL:
+            raise StageStalled(
+                f"the stage stalled ({named}): the drag force exceeded the motor's, or the "
+                "axis is blocked; check the wire and the packing, then home"
+            )
+        if flags & LIMIT:
+            raise StageLimit(f"the stage hit a limit ({named}); move it back into its travel")
+        if flags & DISABLED:
+            raise StageDriverDisabled(
+                f"the stage's motor driver is disabled ({named}); check the controller's "
+                "power supply and temperature"
+            )
+        if faults:
+            raise StageError(f"the stage reports a fault ({named}); see the Zaber manual")
+        return flags
+
+    def safe_state(self) -> str | None:
+        """Stop the stage; tolerate a dead link. None if stopped, else why not."""
+        try:
+            self.stop()
+        except InstrumentError as e:
+            log.error("stage safe state not confirmed: %s", e)
+            return f"stage stop not confirmed: {e}"
+        return None
+
+    def identity(self) -> StageIdentity:
+        def device_get(name: str) -> str:
+            return self.command(f"get {name}", axis=0).data  # device-scope settings
+
+        return StageIdentity(
+            device_id=int(device_get("deviceid")),
+            serial=int(device_get("system.serial")),
+            firmware=device_get("version"),
+            axis_count=int(device_get("system.axiscount")),
+            resolution=int(self.command("get resolution").data),
+        )
