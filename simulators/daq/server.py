@@ -64,8 +64,8 @@ class DaqGrpcServer:
 
     @property
     def calls(self) -> list[str]:
-        """RPC names in arrival order."""
-        return self.servicer.calls
+        """RPC names in arrival order (the last 100,000)."""
+        return list(self.servicer.calls)
 
     def __enter__(self) -> DaqGrpcServer:
         return self.start()

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import threading
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -58,7 +59,8 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
         self.chassis = chassis
         self.faults = Faults()
         self.tasks: dict[str, SimTask] = {}
-        self.calls: list[str] = []  # RPC names in arrival order, for tests
+        # RPC names in arrival order, for tests; bounded so long runs do not grow it.
+        self.calls: deque[str] = deque(maxlen=100_000)
         self._lock = threading.Lock()
         self._serial = 0
 

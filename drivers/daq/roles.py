@@ -1,0 +1,82 @@
+"""What the engine needs from a DAQ, as Protocols, and the block of samples it gets."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from drivers.daq.calibration import STANDARD_GRAVITY, accel_rms
+
+
+@dataclass(frozen=True)
+class Acceleration:
+    """One block of accelerometer samples in m/s^2."""
+
+    values: np.ndarray  # m/s^2
+
+    @property
+    def g(self) -> np.ndarray:
+        return self.values / STANDARD_GRAVITY
+
+    @property
+    def rms(self) -> float:
+        """Root mean square over the block, m/s^2."""
+        return accel_rms(self.values)
+
+    @property
+    def rms_g(self) -> float:
+        return self.rms / STANDARD_GRAVITY
+
+
+@dataclass(frozen=True)
+class Block:
+    """Calibrated samples of one read, per sensor; a sensor not configured is None.
+
+    Each sensor's arrays cover the same stretch of time at its own rate: from `start_s`
+    (seconds since the acquisition started) for `duration_s`.
+    """
+
+    start_s: float
+    duration_s: float
+    rates: Mapping[str, float]  # actual S/s per sensor role
+    force: np.ndarray | None = None  # N, tare subtracted
+    lid: np.ndarray | None = None  # m
+    accel: Acceleration | None = None
+
+
+class SafeState(Protocol):
+    def safe_state(self) -> None:
+        """Stop acquiring; never raises (called on every exit path)."""
+        ...
+
+
+class BlockSource(Protocol):
+    """A hardware-timed source of calibrated blocks, the clock of the run."""
+
+    def start(self, rates: Mapping[str, float] | None = None) -> Mapping[str, float]:
+        """Start acquiring at the requested S/s per role; returns the actual rates."""
+        ...
+
+    def read_block(self, n: int) -> Block:
+        """The next n samples of the pacing sensor and the same time span of the others."""
+        ...
+
+    @property
+    def actual_rate(self) -> float:
+        """Actual S/s of the pacing sensor (the first configured: force, lid, accel)."""
+        ...
+
+    def stop(self) -> None: ...
+
+
+class Tareable(Protocol):
+    def tare(self, n: int) -> float:
+        """Average n force samples, subtract that from now on; returns the tare in N."""
+        ...
+
+
+class Daq(BlockSource, Tareable, SafeState, Protocol):
+    """Everything the engine asks of the rig's DAQ."""
