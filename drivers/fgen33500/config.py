@@ -1,0 +1,123 @@
+"""Settings of the piezo drive generator, validated once, when the rig config is read."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+from rig.errors import ConfigError
+
+ANTIPHASE_METHODS = ("phase", "polarity")
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """How the 33522B is reached and how it may drive the piezos (SI units).
+
+    Volts are those at ``output_load`` (the generator's displayed values). The voltage
+    limits are programmed into VOLT:LIM so that no command, ours or a typo at the front
+    panel, can over-drive the piezos.
+    """
+
+    resource: str
+    timeout: float = 2.0  # s
+    frequency: float = 400.0  # Hz
+    channels: tuple[int, ...] = (1, 2)
+    antiphase: str = "phase"
+    output_load: float = math.inf  # ohm; the piezo amplifier input is high impedance
+    voltage_limit_low: float = -5.0  # V
+    voltage_limit_high: float = 5.0  # V
+    max_drive_vpp: float = 10.0  # V peak-to-peak
+    amplitude_vpp: float = 0.1  # V peak-to-peak after configure(), before any set_drive
+
+    def __post_init__(self) -> None:
+        self.validate("<config>")
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<config>") -> GeneratorConfig:
+        """Build from a YAML mapping; ConfigError names ``source``, the key and the value."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{source}: the generator section must be a mapping, not {data!r}")
+        known = {f.name for f in fields(cls)}
+        for key in data:
+            if key not in known:
+                raise ConfigError(f"{source}: unknown generator key {key!r}; "
+                                  f"known keys: {', '.join(sorted(known))}")
+        if "resource" not in data:
+            raise ConfigError(f"{source}: generator key 'resource' is missing "
+                              "(e.g. 'TCPIP::192.168.1.20::5025::SOCKET')")
+        values: dict[str, Any] = {}
+        for key, value in data.items():
+            values[key] = _convert(key, value, source)
+        config = object.__new__(cls)
+        for f in fields(cls):
+            object.__setattr__(config, f.name, values.get(f.name, f.default))
+        config.validate(source)
+        return config
+
+    def validate(self, source: str) -> None:
+        def bad(key: str, why: str) -> ConfigError:
+            return ConfigError(f"{source}: generator {key} = {getattr(self, key)!r}: {why}")
+
+        if not isinstance(self.resource, str) or "::" not in self.resource:
+            raise bad("resource", "expected a VISA resource like "
+                      "'TCPIP::<host>::5025::SOCKET'")
+        if not (0 < self.timeout <= 60):
+            raise bad("timeout", "must be in (0, 60] s")
+        if not (1e-6 <= self.frequency <= 30e6):
+            raise bad("frequency", "a square wave of the 33522B is 1 uHz .. 30 MHz")
+        if not self.channels or any(c not in (1, 2) for c in self.channels) or (
+            len(set(self.channels)) != len(self.channels)
+        ):
+            raise bad("channels", "channels are 1 and/or 2, each once")
+        if self.antiphase not in ANTIPHASE_METHODS:
+            raise bad("antiphase", f"one of {', '.join(ANTIPHASE_METHODS)}")
+        if not (math.isinf(self.output_load) or 1 <= self.output_load <= 10e3):
+            raise bad("output_load", "1 .. 10000 ohm or INF")
+        vmax = _vmax(self.output_load)
+        if not (-vmax <= self.voltage_limit_low < self.voltage_limit_high <= vmax):
+            raise bad("voltage_limit_high",
+                      f"limits need -{vmax:g} V <= low < high <= {vmax:g} V at this load "
+                      f"(low is {self.voltage_limit_low!r})")
+        room = 2 * min(self.voltage_limit_high, -self.voltage_limit_low)
+        if not (0 < self.max_drive_vpp <= room):
+            raise bad("max_drive_vpp", f"must be in (0, {room:g}] Vpp so that a zero-offset "
+                      "square wave stays inside the voltage limits")
+        if not (0 < self.amplitude_vpp <= self.max_drive_vpp):
+            raise bad("amplitude_vpp", "must be in (0, max_drive_vpp]")
+
+
+def _vmax(load: float) -> float:
+    """Largest |level| in V the 33522B reaches at ``load`` (5 V into 50 ohm)."""
+    return 10.0 if math.isinf(load) else 10.0 * load / (load + 50.0)
+
+
+def _convert(key: str, value: Any, source: str) -> Any:
+    def bad(why: str) -> ConfigError:
+        return ConfigError(f"{source}: generator {key} = {value!r}: {why}")
+
+    if key in ("resource", "antiphase"):
+        if not isinstance(value, str):
+            raise bad("expected a string")
+        return value
+    if key == "channels":
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, list | tuple) or not all(
+            isinstance(c, int) and not isinstance(c, bool) for c in value
+        ):
+            raise bad("expected a list of channel numbers, e.g. [1, 2]")
+        return tuple(value)
+    if key == "output_load" and value == math.inf:
+        return math.inf
+    if key == "output_load" and isinstance(value, str):
+        if value.strip().upper() in ("INF", "INFINITY"):
+            return math.inf
+        raise bad("expected ohms or 'INF'")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(
+        value
+    ):
+        raise bad("expected a finite number")
+    return float(value)
