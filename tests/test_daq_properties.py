@@ -1,0 +1,57 @@
+"""Properties of the lid calibration curve and of the modules' rate coercion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from drivers.daq import LidCurve
+from simulators.daq import MODELS, coerce_rate
+from simulators.daq.ni import NiFault
+
+
+@st.composite
+def curves(draw):
+    n = draw(st.integers(2, 12))
+    steps = st.floats(1e-3, 5.0)
+    dv = draw(st.lists(steps, min_size=n - 1, max_size=n - 1))
+    dh = draw(st.lists(st.floats(1e-5, 1e-2), min_size=n - 1, max_size=n - 1))
+    v0 = draw(st.floats(-10.0, 0.0))
+    sign = draw(st.sampled_from([1.0, -1.0]))
+    volts = v0 + np.concatenate([[0.0], np.cumsum(dv)])
+    metres = 0.05 + sign * np.concatenate([[0.0], np.cumsum(dh)])
+    return LidCurve.from_points(volts, metres)
+
+
+@settings(max_examples=200, deadline=None)
+@given(curves(), st.lists(st.floats(0.0, 1.0), min_size=2, max_size=50))
+def test_lid_curve_is_monotone_and_inverts(curve, fractions):
+    lo, hi = curve.volts[0], curve.volts[-1]
+    v = np.sort(lo + (hi - lo) * np.asarray(fractions))
+    h = curve.height(v)
+    d = np.diff(h)
+    assert np.all(d >= -1e-15) if curve.metres[-1] > curve.metres[0] else np.all(d <= 1e-15)
+    span_v = hi - lo
+    np.testing.assert_allclose(curve.volts_at(h), v, atol=1e-9 * max(1.0, span_v))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(sorted(MODELS)), st.floats(1.0, 1e5))
+def test_coerced_rate_is_allowed_and_never_below_the_request(product, requested):
+    model = MODELS[product]
+    if requested > model.max_rate:
+        with pytest.raises(NiFault):
+            coerce_rate(model, requested)
+        return
+    actual = coerce_rate(model, requested)
+    divisor = model.base_rate / actual
+    assert divisor == pytest.approx(round(divisor), abs=1e-6)
+    if model.max_divisor:
+        assert 1 <= round(divisor) <= model.max_divisor
+    slowest = model.base_rate / model.max_divisor if model.max_divisor else 0.0
+    assert actual >= min(requested, model.max_rate) * (1 - 1e-12) or actual == slowest
+    # The next slower allowed rate would be below the request: this is the closest above.
+    if round(divisor) < (model.max_divisor or 10**12):
+        assert model.base_rate / (round(divisor) + 1) < requested * (1 + 1e-12)
