@@ -144,6 +144,7 @@ class Generator33500Server:
             except OSError:
                 return
             conn.settimeout(_POLL)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no 40 ms ACK stalls
             with self._lock:
                 self._connections.append(conn)
             thread = threading.Thread(target=self._serve, args=(conn,),
