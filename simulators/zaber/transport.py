@@ -117,10 +117,14 @@ class ZaberTcpServer(_LineServer):
         self._spawn(self._accept_loop)
 
     def stop(self) -> None:
+        self._stop.set()
+        for c in list(self._conns):
+            try:
+                c.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
         super().stop()
         self._sock.close()
-        for c in self._conns:
-            c.close()
 
     def drop_link(self) -> None:
         super().drop_link()
