@@ -1,7 +1,8 @@
 """What DAQmx does between a channel's raw signal and the value a read returns.
 
 Each builder validates a Create*Chan request's settings and returns the function that
-maps the source's values (see `simulators.daq.source`) to the channel's units.
+maps the source's values (see `simulators.daq.source`) to the channel's units, writing
+into `out` (a slice of the reply) so a large read makes no extra copies.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from simulators.daq import ni
 from simulators.daq.ni import NiFault
 
-Scale = Callable[[np.ndarray], np.ndarray]
+Scale = Callable[[np.ndarray, np.ndarray], None]  # (raw, out)
 
 
 def _bad(what: str, value: object) -> NiFault:
@@ -23,7 +24,7 @@ def _bad(what: str, value: object) -> NiFault:
 def voltage(units_raw: int, range_v: float) -> Scale:
     if units_raw not in (ni.UNITS_VOLTS, 0):
         raise _bad("voltage units", units_raw)
-    return lambda v: np.clip(v, -range_v, range_v)
+    return lambda v, out: np.clip(v, -range_v, range_v, out=out)
 
 
 def accel(units_raw: int, sensitivity: float, sens_units_raw: int, excit_source_raw: int,
@@ -37,11 +38,16 @@ def accel(units_raw: int, sensitivity: float, sens_units_raw: int, excit_source_
     if factor is None:
         raise _bad("acceleration units", units_raw)
     if excit_source_raw == ni.EXCIT_NONE or excit_val == 0.0:
-        return lambda g: np.zeros_like(g)  # an unpowered IEPE sensor puts out nothing
+        return lambda g, out: out.fill(0.0)  # an unpowered IEPE sensor puts out nothing
     if abs(excit_val - 0.002) > 1e-9:
         raise _bad("IEPE excitation current (the NI 9234 gives 2 mA or none)", excit_val)
     g_max = range_v / (sensitivity * 1e-3)  # the input saturates at +/- range volts
-    return lambda g: np.clip(g, -g_max, g_max) * factor
+    def scale(g: np.ndarray, out: np.ndarray) -> None:
+        np.clip(g, -g_max, g_max, out=out)
+        if factor != 1.0:
+            out *= factor
+
+    return scale
 
 
 def _ratio_factor(units_raw: int, what: str) -> float:
@@ -55,7 +61,12 @@ def _ratio_factor(units_raw: int, what: str) -> float:
 
 def bridge(units_raw: int, range_mv_per_v: float) -> Scale:
     f = _ratio_factor(units_raw, "bridge units")
-    return lambda r: np.clip(r, -range_mv_per_v, range_mv_per_v) * f
+    def scale(r: np.ndarray, out: np.ndarray) -> None:
+        np.clip(r, -range_mv_per_v, range_mv_per_v, out=out)
+        if f != 1.0:
+            out *= f
+
+    return scale
 
 
 def force_two_point(units_raw: int, electrical_units_raw: int, e1: float, e2: float,
@@ -68,12 +79,11 @@ def force_two_point(units_raw: int, electrical_units_raw: int, e1: float, e2: fl
     f = _ratio_factor(electrical_units_raw, "electrical units")
     slope = (p2 - p1) / (e2 - e1)
 
-    def scale(r: np.ndarray) -> np.ndarray:
-        out = np.clip(r, -range_mv_per_v, range_mv_per_v)
+    def scale(r: np.ndarray, out: np.ndarray) -> None:
+        np.clip(r, -range_mv_per_v, range_mv_per_v, out=out)
         out *= f
         out -= e1
         out *= slope
         out += p1
-        return out
 
     return scale

@@ -10,7 +10,7 @@ from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
 
 from simulators.clock import VirtualClock
 from simulators.daq.devices import Chassis
-from simulators.daq.servicer import DaqServicer
+from simulators.daq.servicer import DaqServicer, fast_read_handler
 from simulators.daq.source import DefaultSource, SampleSource
 
 # Large blocks (millions of samples) must pass in one message.
@@ -34,6 +34,7 @@ class DaqGrpcServer:
 
     def start(self) -> DaqGrpcServer:
         server = grpc.server(futures.ThreadPoolExecutor(max_workers=8), options=UNLIMITED)
+        server.add_generic_rpc_handlers((fast_read_handler(self.servicer),))  # first wins
         pb_grpc.add_NiDAQmxServicer_to_server(self.servicer, server)
         port = server.add_insecure_port(f"{self._host}:{self._port}")
         if port == 0:

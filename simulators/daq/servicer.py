@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 import grpc
+import numpy as np
 import session_pb2  # the top-level module nidaqmx_pb2 itself imports
 from nidaqmx._stubs import nidaqmx_pb2 as pb
 from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
@@ -26,6 +27,7 @@ from simulators.daq.devices import Chassis
 from simulators.daq.ni import NiFault
 from simulators.daq.source import SampleSource
 from simulators.daq.task import Channel, Faults, SimTask
+from simulators.daq.wire import ReadReply
 
 DRIVER_VERSION = (24, 8, 0)
 
@@ -38,12 +40,13 @@ def _abort(context: grpc.ServicerContext, fault: NiFault) -> None:
     context.abort(grpc.StatusCode.UNKNOWN, fault.message)
 
 
-def rpc(method: Callable[..., Any]) -> Callable[..., Any]:
-    """Record the call and turn NiFault into the device server's error status."""
+def rpc(method: Callable[..., Any], name: str | None = None) -> Callable[..., Any]:
+    """Record the call (as RPC `name`) and turn NiFault into the server's error status."""
+    rpc_name = name or method.__name__
 
     @functools.wraps(method)
     def wrapper(self: DaqServicer, request: Any, context: grpc.ServicerContext) -> Any:
-        self.calls.append(method.__name__)
+        self.calls.append(rpc_name)
         try:
             return method(self, request, context)
         except NiFault as fault:
@@ -261,13 +264,38 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
                        f"Attribute {attr:#x} is not supported by the simulated device server.")
 
     # -- the data path ----------------------------------------------------------------
-    @rpc
-    def ReadAnalogF64(self, request, context):
+    def _read(self, request, alloc=np.empty) -> tuple[np.ndarray, int]:
         task = self._task(request.task)
         if request.fill_mode_raw != ni.FILL_GROUP_BY_CHANNEL:
             raise NiFault(ni.INVALID_ATTRIBUTE_VALUE,
                           "Only fill mode GROUP_BY_CHANNEL is simulated.", 0)
         data = task.read(request.num_samps_per_chan, request.timeout,
-                         request.array_size_in_samps)
-        n = data.size // max(1, len(task.channels))
+                         request.array_size_in_samps, alloc)
+        return data, data.size // max(1, len(task.channels))
+
+    @rpc
+    def ReadAnalogF64(self, request, context):
+        data, n = self._read(request)
         return pb.ReadAnalogF64Response(read_array=data, samps_per_chan_read=n)
+
+    @functools.partial(rpc, name="ReadAnalogF64")
+    def read_analog_f64_encoded(self, request, context) -> bytes:
+        """ReadAnalogF64 with the reply encoded by hand (see wire.py); same semantics."""
+        replies: list[ReadReply] = []
+
+        def alloc(size: int) -> np.ndarray:
+            replies.append(ReadReply(size))
+            return replies[-1].values
+
+        _, n = self._read(request, alloc)
+        return replies[-1].encode(n)
+
+
+def fast_read_handler(servicer: DaqServicer) -> grpc.GenericRpcHandler:
+    """Serves ReadAnalogF64 from pre-encoded bytes; add it before the standard handlers."""
+    handler = grpc.unary_unary_rpc_method_handler(
+        servicer.read_analog_f64_encoded,
+        request_deserializer=pb.ReadAnalogF64Request.FromString,
+        response_serializer=lambda b: b)
+    return grpc.method_handlers_generic_handler("nidaqmx_grpc.NiDAQmx",
+                                                {"ReadAnalogF64": handler})

@@ -31,7 +31,7 @@ class Channel:
     physical: PhysicalChannel
     kind: str  # "voltage", "bridge", "accel"
     meas_type: int
-    scale: Callable[[np.ndarray], np.ndarray]
+    scale: Callable[[np.ndarray, np.ndarray], None]  # (raw, out): see scaling.py
 
 
 @dataclass
@@ -123,8 +123,10 @@ class SimTask:
             avail = min(avail, self.samps_per_chan - self.read_pos)
         return max(0, avail)
 
-    def read(self, n: int, timeout: float, array_size: int) -> np.ndarray:
-        """Flat float64 array grouped by channel; raises NiFault on DAQmx errors."""
+    def read(self, n: int, timeout: float, array_size: int,
+             alloc: Callable[[int], np.ndarray] = np.empty) -> np.ndarray:
+        """Flat float64 array grouped by channel, in memory from `alloc(size)`; raises
+        NiFault on DAQmx errors."""
         with self.lock:
             if not self.running:
                 raise NiFault(ni.CANNOT_PERFORM_OP_WHEN_TASK_NOT_RUNNING,
@@ -163,13 +165,13 @@ class SimTask:
                     raise NiFault(ni.SAMPLES_NOT_YET_AVAILABLE,
                                   f"The read timed out after {timeout} s: read {got} of {n} "
                                   "samples per channel.", got)
-            return self._deliver_to(n)
+            return self._deliver_to(n, alloc)
 
-    def _deliver_to(self, n: int) -> np.ndarray:
+    def _deliver_to(self, n: int, alloc: Callable[[int], np.ndarray]) -> np.ndarray:
         first = self.read_pos
-        out = np.empty(n * len(self.channels))
+        out = alloc(n * len(self.channels))
         for k, chan in enumerate(self.channels):
             raw = self.source.samples(chan.physical.name, chan.kind, first, n, self.rate)
-            out[k * n:(k + 1) * n] = chan.scale(np.asarray(raw, dtype=np.float64))
+            chan.scale(np.asarray(raw, dtype=np.float64), out[k * n:(k + 1) * n])
         self.read_pos = first + n
         return out
