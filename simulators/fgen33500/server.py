@@ -188,12 +188,12 @@ class Generator33500Server:
         data += b"\n"
         if self._delay and not self._wait_delay():
             return False
+        with self._lock:  # logged first, so a client that has the reply sees it logged
+            self._log.append(("tx", data))
         try:
             conn.sendall(data)
         except OSError:
             return False
-        with self._lock:
-            self._log.append(("tx", data))
         return True
 
     def _wait_delay(self) -> bool:
