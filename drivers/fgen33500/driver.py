@@ -80,6 +80,7 @@ class Generator33500:
         self._rm = resource_manager
         self._res: Any = None
         self._intended: dict[int, dict[str, Any]] = {}
+        self._readback: dict[int, dict[str, Any]] = {}
         self.last_fault: InstrumentError | None = None
 
     # ---- life cycle -----------------------------------------------------------------
@@ -139,7 +140,9 @@ class Generator33500:
 
     def set_drive(self, amplitude_vpp: float, frequency: float | None = None) -> DriveSettings:
         c = self.config
-        if not (isinstance(amplitude_vpp, int | float) and 0 < amplitude_vpp <= c.max_drive_vpp):
+        if isinstance(amplitude_vpp, bool) or not (
+            isinstance(amplitude_vpp, int | float) and 0 < amplitude_vpp <= c.max_drive_vpp
+        ):
             raise ConfigError(f"drive amplitude {amplitude_vpp!r} Vpp is outside "
                               f"(0, {c.max_drive_vpp:g}] Vpp (max_drive_vpp of the rig config)")
         if frequency is not None and not (
