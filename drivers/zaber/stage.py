@@ -251,14 +251,17 @@ class ZaberStage:
         *,
         sleep: Callable[[float], object] = time.sleep,
         now: Callable[[], float] = time.monotonic,
-    ) -> None:
-        """Poll until idle; ``sleep``/``now`` are injectable (a virtual clock's advance/now)."""
+    ) -> frozenset[str]:
+        """Poll until idle, then ``check()``: its flags (NI if the move was interrupted).
+
+        ``sleep`` and ``now`` are injectable: a virtual clock's ``advance`` and ``now``.
+        """
         end = now() + timeout
         while self.is_busy():
             if now() >= end:
                 raise StageError(f"the stage was still moving after {timeout} s")
             sleep(poll)
-        self.check()
+        return self.check()
 
     def limits(self) -> tuple[float, float]:
         """Travel [m]: the device's soft limits within the configured travel."""
