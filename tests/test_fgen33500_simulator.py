@@ -92,6 +92,14 @@ def test_channels_are_independent_and_default_to_one(inst, server):
     assert server.channel_state(2).frequency == 700.0
 
 
+def test_compound_headers_follow_the_scpi_path_rule(inst, server):
+    inst.write("SOUR2:FREQ 300;VOLT 2;:VOLT 3")
+    inst.write("VOLT:LIM:HIGH 1;LOW -1")
+    assert inst.query("SOUR2:VOLT?;SOUR1:VOLT?;VOLT:LIM:LOW?") == (
+        f"{NR3(2.0)};{NR3(3.0)};{NR3(-1.0)}")
+    assert errors(inst) == []
+
+
 def test_min_max_def_numbers(inst):
     inst.write("FUNC SQU;FREQ MAX")
     assert inst.query("FREQ?") == NR3(30e6)

@@ -13,7 +13,9 @@ Reading of the manual where it is terse (documented here, tested in the tests):
   VOLT:LIM"). A limit set on the wrong side of the other one is refused (-221, nothing
   changes). Enabling limits clips the present levels the same way.
 - Each command of a ';' message is executed on its own; an error in one does not skip
-  the others. Every header is taken from the root (no SCPI relative-path rule).
+  the others. A header without a leading ':' is first tried relative to the previous
+  command's path, as IEEE 488.2 says (``SOUR2:FREQ 400;VOLT 1`` sets channel 2,
+  ``VOLT:LIM:HIGH 1;LOW -1`` the low limit), then from the root, as the 33500 accepts.
 """
 
 from __future__ import annotations
@@ -114,6 +116,7 @@ class InstrumentModel:
         self.idn = f"{vendor},33522B,{serial},{firmware}"
         self._lock = threading.RLock()
         self._errors: deque[tuple[int, str]] = deque()
+        self._path: tuple[tuple[str, int | None], ...] = ()  # SCPI current path in a message
         self._reset()
         self._commands = [_Command(compile_pattern(p), s, q) for p, s, q in self._table()]
 
@@ -127,6 +130,7 @@ class InstrumentModel:
                 self._push(exc.code, exc.text)
                 return None
             replies = []
+            self._path = ()
             for unit in units:
                 if not unit.strip():
                     continue
@@ -177,12 +181,11 @@ class InstrumentModel:
         params = [p.strip() for p in split_outside_quotes(param_text, ",")] if param_text else []
         if header.common:
             return self._common(header.nodes[0][0], header.query, params)
-        for command in self._commands:
-            suffixes = match_header(command.pattern, header.nodes)
-            if suffixes is not None:
-                break
-        else:
-            raise ScpiError(-113)
+        tries = [header.nodes]
+        if self._path and not head_text.startswith(":"):
+            tries.insert(0, self._path + header.nodes)
+        command, suffixes, nodes = self._lookup(tries)
+        self._path = nodes[:-1]
         channel = suffixes.get("SOUR") or suffixes.get("OUTP") or 1
         if channel not in (1, 2):
             raise ScpiError(-114)
@@ -190,6 +193,14 @@ class InstrumentModel:
         if handler is None:
             raise ScpiError(-113)
         return handler(channel, params)
+
+    def _lookup(self, tries: list) -> tuple[_Command, dict[str, int | None], tuple]:
+        for nodes in tries:
+            for command in self._commands:
+                suffixes = match_header(command.pattern, nodes)
+                if suffixes is not None:
+                    return command, suffixes, nodes
+        raise ScpiError(-113)
 
     def _common(self, name: str, query: bool, params: list[str]) -> str | None:
         if params:
