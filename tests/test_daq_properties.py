@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nidaqmx._stubs import nidaqmx_pb2 as pb
 
 from drivers.daq import LidCurve
 from simulators.daq import MODELS, coerce_rate
 from simulators.daq.ni import NiFault
+from simulators.daq.source import sine
+from simulators.daq.wire import ReadReply
 
 
 @st.composite
@@ -55,3 +61,25 @@ def test_coerced_rate_is_allowed_and_never_below_the_request(product, requested)
     # The next slower allowed rate would be below the request: this is the closest above.
     if round(divisor) < (model.max_divisor or 10**12):
         assert model.base_rate / (round(divisor) + 1) < requested * (1 + 1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 10**11), st.integers(0, 2100), st.floats(0.0, 0.5))
+def test_fast_sine_matches_an_exact_phase_reference(first, count, r):
+    exact = Fraction(r)
+    step = max(1, count // 40)  # exact phases are slow: check every step-th sample
+    idx = list(range(0, count, step))
+    ref = [math.sin(2 * math.pi * float(exact * (first + i) % 1)) for i in idx]
+    got = sine(first, count, r)
+    assert got.shape == (count,)
+    np.testing.assert_allclose(got[idx], ref, atol=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(allow_nan=False), max_size=300), st.integers(0, 2**31 - 1))
+def test_hand_encoded_read_reply_parses_as_protobuf(values, samps):
+    reply = ReadReply(len(values))
+    reply.values[:] = values
+    msg = pb.ReadAnalogF64Response.FromString(reply.encode(samps))
+    assert list(msg.read_array) == values
+    assert (msg.samps_per_chan_read, msg.status) == (samps, 0)

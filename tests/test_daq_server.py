@@ -268,3 +268,13 @@ def test_dropped_server_is_an_rpc_error(server, channel):
     assert err.value.rpc_code == grpc.StatusCode.UNAVAILABLE
     with pytest.raises(nidaqmx.errors.RpcError):
         t.close()
+
+
+def test_finite_task_reads_beyond_its_end_time_out_with_what_was_left(channel):
+    with task(channel) as t:
+        t.ai_channels.add_ai_voltage_chan("cDAQ1Mod2/ai0")
+        t.timing.cfg_samp_clk_timing(1000.0, samps_per_chan=20)  # nidaqmx default: finite
+        t.start()
+        assert len(t.read(15)) == 15
+        err = read_error(t, n=10)
+        assert (err.error_code, err.samps_per_chan_read) == (-200284, 5)

@@ -154,6 +154,13 @@ class SimTask:
                               f"within the specified timeout ({timeout} s); read {got} of "
                               f"{n} samples per channel.", got)
             end = self.read_pos + n
+            if not self.continuous and end > self.samps_per_chan:
+                # A finite acquisition stops at its last sample: the rest never comes.
+                got = max(0, self.samps_per_chan - self.read_pos)
+                self.read_pos += got
+                raise NiFault(ni.SAMPLES_NOT_YET_AVAILABLE,
+                              f"The finite acquisition has only {got} of the {n} samples "
+                              "per channel requested left.", got)
             if not self.clock.realtime:
                 # Virtual mode: the DAQ is the pacer, so time moves to the last sample.
                 self.clock.advance_to(self.t0 + end / self.rate)
