@@ -109,6 +109,25 @@ def test_min_max_def_numbers(inst):
     assert inst.query("FREQ?") == NR3(1e3)
 
 
+def test_queries_of_bounds(inst):
+    inst.write("FUNC RAMP;VOLT 2")
+    assert inst.query("FREQ? MAX;FREQ? MIN;VOLT? MAX;VOLT:OFFS? MAX;PHAS? MIN") == ";".join(
+        [NR3(200e3), NR3(1e-6), NR3(10.0), NR3(4.0), NR3(-360.0)])
+    inst.write("OUTP:LOAD INF")
+    assert inst.query("VOLT? MAX") == NR3(20.0)
+    assert errors(inst) == []
+
+
+def test_dbm_needs_a_finite_load(inst):
+    inst.write("FUNC SQU;VOLT 2;VOLT:UNIT DBM")
+    assert float(inst.query("VOLT?")) == pytest.approx(10 * math.log10(1.0 / 50 / 1e-3))
+    inst.write("OUTP:LOAD INF")
+    assert inst.query("VOLT:UNIT?") == "VPP"
+    inst.write("VOLT:UNIT DBM")
+    assert inst.query("VOLT:UNIT?") == "VPP"
+    assert [e.split(",")[0] for e in errors(inst)] == ["-221"]
+
+
 def test_enums_short_upper_and_booleans(inst):
     inst.write("FUNC square;OUTP1 ON;OUTP2:POL INVerted")
     assert inst.query("FUNC?;OUTP?;OUTP2:POL?;OUTP2?") == "SQU;1;INV;0"

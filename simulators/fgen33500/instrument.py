@@ -264,29 +264,35 @@ class InstrumentModel:
     def _table(self) -> Sequence[tuple[str, Callable | None, Callable | None]]:
         return [
             ("SYSTem:ERRor:[NEXT]", None, self._q_error),
-            ("[SOURce#]:FUNCtion:SQUare:DCYCle", self._s_dcyc, self._q("duty")),
+            ("[SOURce#]:FUNCtion:SQUare:DCYCle", self._s_dcyc,
+             self._q("duty", False, _duty_bounds)),
             ("[SOURce#]:FUNCtion:[SHAPe]", self._s_func, self._q_func),
-            ("[SOURce#]:FREQuency:[CW]", self._s_freq, self._q("frequency")),
+            ("[SOURce#]:FREQuency:[CW]", self._s_freq, self._q("frequency", False, _freq_bounds)),
             ("[SOURce#]:VOLTage:UNIT", self._s_unit, self._q_unit),
-            ("[SOURce#]:VOLTage:OFFSet", self._s_offset, self._q("offset", volts=True)),
+            ("[SOURce#]:VOLTage:OFFSet", self._s_offset, self._q("offset", True, _offset_bounds)),
             ("[SOURce#]:VOLTage:HIGH", self._s_level("high"), self._q_level("high")),
             ("[SOURce#]:VOLTage:LOW", self._s_level("low"), self._q_level("low")),
-            ("[SOURce#]:VOLTage:LIMit:HIGH", self._s_limit("high"), self._q("lim_high", True)),
-            ("[SOURce#]:VOLTage:LIMit:LOW", self._s_limit("low"), self._q("lim_low", True)),
+            ("[SOURce#]:VOLTage:LIMit:HIGH", self._s_limit("high"),
+             self._q("lim_high", True, _limit_bounds)),
+            ("[SOURce#]:VOLTage:LIMit:LOW", self._s_limit("low"),
+             self._q("lim_low", True, _limit_bounds)),
             ("[SOURce#]:VOLTage:LIMit:STATe", self._s_lim_state, self._q_bool("lim_on")),
             ("[SOURce#]:VOLTage:[LEVel]:[IMMediate]:[AMPLitude]", self._s_volt, self._q_volt),
             ("[SOURce#]:PHASe:SYNChronize", self._s_sync, None),
-            ("[SOURce#]:PHASe:[ADJust]", self._s_phase, self._q("phase")),
+            ("[SOURce#]:PHASe:[ADJust]", self._s_phase, self._q("phase", False, _phase_bounds)),
             ("[SOURce#]:TRACk", self._s_track, self._q_track),
             ("OUTPut#:LOAD", self._s_load, self._q_load),
             ("OUTPut#:POLarity", self._s_pol, self._q_pol),
             ("OUTPut#:[STATe]", self._s_output, self._q_output),
         ]
 
-    def _q(self, attr: str, volts: bool = False) -> Callable[[int, list[str]], str]:
+    def _q(self, attr: str, volts: bool = False,
+           bounds: Callable[[_Channel], tuple[float, float, float]] | None = None
+           ) -> Callable[[int, list[str]], str]:
         def query(n: int, params: list[str]) -> str:
-            _none(params)
             ch = self._channel(n)
+            if params:  # FREQ? MAX and the like: the bound, in displayed units
+                return format_nr3(_bound(params, ch, bounds))
             value = getattr(ch, attr)
             return format_nr3(value * ch.k if volts else value)
         return query
@@ -374,8 +380,9 @@ class InstrumentModel:
         self._limit_levels(ch, "amplitude")
 
     def _q_volt(self, n: int, params: list[str]) -> str:
-        _none(params)
         ch = self._channel(n)
+        if params:
+            return format_nr3(self._to_unit(ch, _bound(params, ch, _amp_bounds)))
         return format_nr3(self._to_unit(ch, ch.amp * ch.k))
 
     def _s_offset(self, n: int, params: list[str]) -> None:
@@ -488,3 +495,38 @@ def _one(params: list[str]) -> str:
 def _none(params: list[str]) -> None:
     if params:
         raise ScpiError(-108)
+
+
+def _bound(params: list[str], ch: _Channel,
+           bounds: Callable[[_Channel], tuple[float, float, float]] | None) -> float:
+    which = parse_number(_one(params))
+    if bounds is None or not isinstance(which, str):
+        raise ScpiError(-108)
+    lo, hi, default = bounds(ch)
+    return {"MIN": lo, "MAX": hi, "DEF": default}[which]
+
+
+def _offset_bounds(ch: _Channel) -> tuple[float, float, float]:
+    room = (EMF_MAX - ch.amp / 2) * ch.k
+    return -room, room, 0.0
+
+
+def _limit_bounds(ch: _Channel) -> tuple[float, float, float]:
+    top = EMF_MAX * ch.k
+    return -top, top, top
+
+
+def _amp_bounds(ch: _Channel) -> tuple[float, float, float]:
+    return AMP_EMF_MIN * ch.k, AMP_EMF_MAX * ch.k, 0.2 * ch.k
+
+
+def _freq_bounds(ch: _Channel) -> tuple[float, float, float]:
+    return 1e-6, FREQ_MAX[ch.function], 1e3
+
+
+def _duty_bounds(ch: _Channel) -> tuple[float, float, float]:
+    return 0.01, 99.99, 50.0
+
+
+def _phase_bounds(ch: _Channel) -> tuple[float, float, float]:
+    return -360.0, 360.0, 0.0
