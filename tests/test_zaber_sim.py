@@ -8,6 +8,8 @@ from collections.abc import Iterator
 
 import pytest
 import serial
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from simulators.clock import VirtualClock
 from simulators.zaber import (
@@ -18,6 +20,7 @@ from simulators.zaber import (
     ZaberPtyServer,
     ZaberTcpServer,
     lrc,
+    motion,
 )
 
 A = 205 * ACCEL_FACTOR  # default acceleration [ustep/s^2]
@@ -288,3 +291,48 @@ def test_segments_in_metres_are_continuous(rig: Rig) -> None:
         assert x0 + v0 * tau + 0.5 * a * tau * tau == pytest.approx(nxt[1], abs=1e-12)
         assert v0 + a * tau == pytest.approx(nxt[2], abs=1e-12)
     assert math.isinf(segs[-1][4]) and segs[-1][2] == 0
+
+
+def test_obstacle_below_stops_a_move_down_with_a_stall() -> None:
+    clock = VirtualClock()
+    axis = ZaberAxisSim(clock, AxisParams(start_position=100_000))
+    axis.set_obstacle(95_000.5, flag="FS")
+    assert axis.handle_line("/1 1 move vel -30000")[0].startswith("@01 1 OK BUSY")
+    clock.advance(60)
+    assert axis.position_at() == 95_000.5 and "FS" in axis.flags and not axis.is_busy()
+
+
+def test_server_as_context_manager_frees_its_port() -> None:
+    axis = ZaberAxisSim(VirtualClock())
+    with ZaberTcpServer(axis) as server:
+        port = serial.serial_for_url(server.url, timeout=0.2)
+        port.write(b"/1 1 get pos\n")
+        assert port.readline() == b"@01 1 OK IDLE WR 0\r\n"
+        port.close()
+    with pytest.raises(serial.SerialException):
+        serial.serial_for_url(server.url, timeout=0.2)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(-1e6, 1e6), v=st.floats(-2e5, 2e5), target=st.floats(-1e6, 1e6),
+    vmax=st.floats(10, 1.5e5), accel=st.floats(1e3, 1e7),
+)
+def test_planned_moves_are_continuous_bounded_and_end_at_rest_on_target(
+    x: float, v: float, target: float, vmax: float, accel: float
+) -> None:
+    plan = motion.plan_to(3.0, x, v, target, vmax, accel)
+    assert plan[0][0] == 3.0
+    assert plan[0][1] == pytest.approx(x, abs=1e-9) and plan[0][2] == pytest.approx(v, abs=1e-9)
+    # rounding scales with the size of the problem
+    tol_x = 1e-9 * max(1.0, abs(x), abs(target), v * v / accel)
+    tol_v = 1e-9 * max(1.0, vmax, abs(v))
+    for seg, nxt in itertools.pairwise(plan):
+        x1, v1 = motion.state_in(seg, seg[4])
+        assert seg[4] == nxt[0]
+        dt = 4 * math.ulp(seg[4])  # a segment's duration is known to a few ulps of its end
+        assert x1 == pytest.approx(nxt[1], abs=tol_x + max(vmax, abs(v)) * dt)
+        assert v1 == pytest.approx(nxt[2], abs=tol_v + accel * dt)
+        assert abs(seg[3]) in (0.0, accel)
+        assert abs(seg[2]) <= max(vmax, abs(v)) * (1 + 1e-9)
+    assert plan[-1][1:] == (target, 0.0, 0.0, math.inf)

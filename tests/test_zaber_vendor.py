@@ -13,9 +13,10 @@ import pytest
 from simulators.clock import VirtualClock
 from simulators.zaber import SPEED_FACTOR, AxisParams, ZaberAxisSim, ZaberPtyServer, ZaberTcpServer
 
-zm = pytest.importorskip(
-    "zaber_motion.ascii", reason="zaber-motion is not installed (pip install zaber-motion)"
+zaber_motion = pytest.importorskip(
+    "zaber_motion", reason="zaber-motion is not installed (pip install zaber-motion)"
 )
+zm = pytest.importorskip("zaber_motion.ascii")
 
 
 @pytest.fixture(params=["tcp", "pty"])
@@ -52,8 +53,7 @@ def test_vendor_client_moves_the_simulated_stage(vendor: tuple) -> None:
     clock.advance(1)
     reply = conn.generic_command("warnings clear", device=1, axis=1)
     assert reply.data.split() == ["02", "WR", "NI"]
-    with pytest.raises(zm.exceptions.CommandFailedException if hasattr(zm, "exceptions")
-                       else Exception, match="BADDATA"):
+    with pytest.raises(zaber_motion.CommandFailedException, match="BADDATA"):
         conn.generic_command("move abs 99999999", device=1, axis=1)
     devices = conn.detect_devices(identify_devices=False)
     assert [d.device_address for d in devices] == [1]

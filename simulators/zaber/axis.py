@@ -66,7 +66,7 @@ class ZaberAxisSim:
         self.limit_min = self.p.limit_min
         self.limit_max = self.p.limit_max
         self.comm_alert = 0
-        self.flags: set[str] = {"WR"}  # no reference position until homed
+        self._flags: set[str] = {"WR"}  # no reference position until homed
         self.driver_enabled = True
         t0 = clock.now()
         self.segments: list[motion.Segment] = [
@@ -79,6 +79,13 @@ class ZaberAxisSim:
         self._reject_next: str | None = None
         self.log: list[str] = []  # every command line received, for tests
         self._lock = threading.RLock()
+
+    @property
+    def flags(self) -> frozenset[str]:
+        """Warning flags present now."""
+        with self._lock:
+            self._sync()
+            return frozenset(self._flags)
 
     # ---- kinematics -------------------------------------------------------------
     def position_at(self, t: float | None = None) -> float:
@@ -133,7 +140,7 @@ class ZaberAxisSim:
     def enable_driver(self) -> None:
         with self._lock:
             self.driver_enabled = True
-            self.flags.discard("FD")
+            self._flags.discard("FD")
 
     def set_obstacle(self, position: float, flag: str = "FE") -> None:
         """Block the axis at ``position`` [microsteps] from its current side."""
@@ -217,9 +224,9 @@ class ZaberAxisSim:
         if verb == "warnings" and len(w) <= 2:
             if len(w) == 2 and w[1] != "clear":
                 raise Reject("BADCOMMAND")
-            present = [f for f in PRIORITY if f in self.flags]
+            present = [f for f in PRIORITY if f in self._flags]
             if len(w) == 2:
-                self.flags -= CLEARABLE
+                self._flags -= CLEARABLE
             return " ".join([f"{len(present):02d}", *present]), []
         if verb == "help" and len(w) == 1:
             return "0", ["commands: home move stop estop get set warnings help"]
@@ -321,7 +328,7 @@ class ZaberAxisSim:
 
     def _interrupt(self) -> None:
         if self.is_busy():
-            self.flags.add("NI")
+            self._flags.add("NI")
 
     def _halt(self, flag: str) -> None:
         with self._lock:
@@ -329,7 +336,7 @@ class ZaberAxisSim:
             now = self.clock.now()
             x, _ = motion.state_at(self.segments, now)
             self._install([(now, x, 0.0, 0.0, motion.INF)])
-            self.flags.add(flag)
+            self._flags.add(flag)
 
     def segments_after_now(self) -> list[motion.Segment]:
         """The part of the plan from now on (the current segment re-based at now)."""
@@ -390,13 +397,13 @@ class ZaberAxisSim:
         self._events = [e for e in self._events if e[0] > now]
         for _, what in due:
             if what == "homed":
-                self.flags -= {"WR", "WH"}
+                self._flags -= {"WR", "WH"}
             else:
-                self.flags.add(what)
+                self._flags.add(what)
 
     def _top_flag(self) -> str:
         self._sync()
-        return next((f for f in PRIORITY if f in self.flags), "--")
+        return next((f for f in PRIORITY if f in self._flags), "--")
 
 
 def _int(raw: str) -> int:
