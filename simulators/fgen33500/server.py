@@ -14,6 +14,7 @@ from types import TracebackType
 from simulators.fgen33500.instrument import ChannelState, GeneratorSnapshot, InstrumentModel
 
 _POLL = 0.05  # s: how often blocked threads look at the stop flags
+_QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 
 
 class Generator33500Server:
@@ -163,6 +164,8 @@ class Generator33500Server:
                 break
             if not chunk:
                 break
+            if _QUICKACK is not None:  # ack at once: Nagle on the client waits for it
+                conn.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
             buffer += chunk
             while b"\n" in buffer:
                 raw, buffer = buffer.split(b"\n", 1)
