@@ -80,6 +80,14 @@ def test_config_errors_name_source_key_and_value(data, key):
     assert text.startswith("rig.yaml: ") and key in text
 
 
+def test_direct_construction_normalises_like_from_dict():
+    cfg = GeneratorConfig(resource="A::B", channels=[2], output_load="inf", frequency=400)
+    assert cfg.channels == (2,) and math.isinf(cfg.output_load)
+    assert isinstance(cfg.frequency, float) and hash(cfg)
+    with pytest.raises(ConfigError, match="<config>: generator frequency"):
+        GeneratorConfig(resource="A::B", frequency=math.nan)
+
+
 def test_config_without_resource_is_refused():
     with pytest.raises(ConfigError, match=r"rig\.yaml: .*'resource' is missing"):
         GeneratorConfig.from_dict({}, "rig.yaml")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import socket
+import threading
 
 import pytest
 import pyvisa
@@ -329,3 +330,27 @@ def test_garbled_reply_is_one_line_of_noise(inst, server):
     noisy = inst.query("*OPC?")
     assert noisy != "1"
     assert inst.query("*OPC?") == "1"
+
+
+def test_snapshots_never_see_half_a_message(server, rm, inst):
+    """Each message runs under the instrument lock: readers see whole settings."""
+    done = threading.Event()
+    seen = set()
+
+    def read() -> None:
+        while not done.is_set():
+            state = server.channel_state(1)
+            seen.add((state.frequency, state.amplitude_vpp))
+
+    reader = threading.Thread(target=read)
+    reader.start()
+    try:
+        for i in range(60):
+            freq, vpp = (100.0, 1.0) if i % 2 else (200.0, 2.0)
+            inst.write(f"FREQ {freq};VOLT {vpp}")
+        sync(inst)
+    finally:
+        done.set()
+        reader.join()
+    assert seen <= {(1000.0, 0.1), (100.0, 1.0), (200.0, 2.0)}
+    assert server.channel_state(1).frequency == 100.0

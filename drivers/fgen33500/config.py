@@ -33,6 +33,9 @@ class GeneratorConfig:
     amplitude_vpp: float = 0.1  # V peak-to-peak after configure(), before any set_drive
 
     def __post_init__(self) -> None:
+        # Same normalisation as from_dict: a list of channels, "INF", ints as floats.
+        for f in fields(self):
+            object.__setattr__(self, f.name, _convert(f.name, getattr(self, f.name), "<config>"))
         self.validate("<config>")
 
     @classmethod
