@@ -147,7 +147,8 @@ class ZaberAxisSim:
         with self._lock:
             side = 1.0 if position >= self.position_at() else -1.0
             self._obstacle = (float(position), side, flag)
-            self._install(self.segments_after_now())
+            homing = any(what == "homed" for _, what in self._events)
+            self._install(self.segments_after_now(), on_end="homed" if homing else None)
 
     def clear_obstacle(self) -> None:
         with self._lock:
@@ -168,7 +169,7 @@ class ZaberAxisSim:
             except BadMessageId as e:
                 if e.device not in (0, self.p.device):
                     return []
-                return [self._reply(e.device or self.p.device, e.axis, None, e.checksummed,
+                return [self._reply(e.axis, None, e.checksummed,
                                     ok=False, data="BADMESSAGEID")]
             except BadFrame:
                 return []  # corrupted or foreign frame: ignored, the client resends
@@ -188,7 +189,7 @@ class ZaberAxisSim:
                 return []
             return [format_alert(self.p.device, 1, False, self._top_flag())]
 
-    def _reply(self, device: int, axis: int, msg_id: int | None, cs: bool, *, ok: bool = True,
+    def _reply(self, axis: int, msg_id: int | None, cs: bool, *, ok: bool = True,
                data: str = "0") -> str:
         return format_reply(self.p.device, axis, msg_id, ok, self.is_busy(), self._top_flag(),
                             data, checksummed=cs)
@@ -204,9 +205,9 @@ class ZaberAxisSim:
                 raise Reject(reason)
             data, extra = self._execute(cmd)
         except Reject as r:
-            return [self._reply(cmd.device, cmd.axis, cmd.id, cmd.checksummed, ok=False,
+            return [self._reply(cmd.axis, cmd.id, cmd.checksummed, ok=False,
                                 data=str(r))]
-        head = self._reply(cmd.device, cmd.axis, cmd.id, cmd.checksummed, data=data)
+        head = self._reply(cmd.axis, cmd.id, cmd.checksummed, data=data)
         info = [format_info(self.p.device, cmd.axis, cmd.id, t, checksummed=cmd.checksummed)
                 for t in extra]
         return [head, *info]
