@@ -268,7 +268,8 @@ def test_polarity_and_tracking_invert_channel_two(inst, server):
     ("command", "code"),
     [("FOO 1", -113), ("FREQ:BOGUS 3", -113), ("FUNC BLAH", -224), ("OUTP MAYBE", -224),
      ("FUNC 3ABC", -141), ("FREQ 4..2", -102), ("FREQ 4 XYZ", -131), ("FREQ", -109),
-     ("FREQ 4,5", -108), ("SOUR3:FREQ 4", -114), ("FREQ abc", -224), ("FREQ? 3", -108),
+     ("FREQ 4,5", -108), ("SOUR3:FREQ 4", -114), ("OUTP0 ON", -114),
+     ("FREQ abc", -224), ("FREQ? 3", -108),
      ('FUNC "SQU', -102), ("VOLT 2 HZ", -131), ("SYST:ERR 1", -113)],
 )
 def test_error_codes_leave_settings_unchanged(inst, server, command, code):

@@ -186,7 +186,8 @@ class InstrumentModel:
             tries.insert(0, self._path + header.nodes)
         command, suffixes, nodes = self._lookup(tries)
         self._path = nodes[:-1]
-        channel = suffixes.get("SOUR") or suffixes.get("OUTP") or 1
+        given = [n for n in (suffixes.get("SOUR"), suffixes.get("OUTP")) if n is not None]
+        channel = given[0] if given else 1
         if channel not in (1, 2):
             raise ScpiError(-114)
         handler = command.query if header.query else command.setter

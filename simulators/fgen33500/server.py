@@ -187,7 +187,8 @@ class Generator33500Server:
         if self._garble:
             self._garble = False
             # Line noise: every byte corrupted, but the line still ends so reads return.
-            data = bytes(b ^ 0x20 for b in data) + b"\x7f"
+            data = bytes(b ^ 0x20 for b in data).replace(b"\n", b"?").replace(b"\r", b"?")
+            data += b"\x7f"
         data += b"\n"
         if self._delay and not self._wait_delay():
             return False
