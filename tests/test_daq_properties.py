@@ -78,8 +78,8 @@ def test_fast_sine_matches_an_exact_phase_reference(first, count, r):
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.floats(allow_nan=False), max_size=300), st.integers(0, 2**31 - 1))
 def test_hand_encoded_read_reply_parses_as_protobuf(values, samps):
-    reply = ReadReply(len(values))
+    reply = ReadReply(len(values), samps)
     reply.values[:] = values
-    msg = pb.ReadAnalogF64Response.FromString(reply.encode(samps))
+    msg = pb.ReadAnalogF64Response.FromString(reply.encode())
     assert list(msg.read_array) == values
     assert (msg.samps_per_chan_read, msg.status) == (samps, 0)

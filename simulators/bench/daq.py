@@ -106,10 +106,13 @@ def _breakdown(block: int, repeats: int = 3) -> dict[str, float]:
         return min(times)
 
     src = best(lambda: [source.samples(c, "voltage", 0, block, RATE) for c in chans])
-    reply = ReadReply(block * N_CHANNELS)
-    reply.values[:] = 1.0
-    enc = best(lambda: reply.encode(block))
-    wire = reply.encode(block)
+    def encode() -> Any:  # a fresh reply each time, as the server makes one per read
+        reply = ReadReply(block * N_CHANNELS, block)
+        reply.values[:] = 1.0
+        return reply.encode()
+
+    enc = best(encode)
+    wire = encode()
     dec = best(lambda: pb.ReadAnalogF64Response.FromString(wire))
     msg = pb.ReadAnalogF64Response.FromString(wire)
     out = np.empty((N_CHANNELS, block))

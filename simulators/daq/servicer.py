@@ -282,13 +282,14 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
     def read_analog_f64_encoded(self, request, context) -> bytes:
         """ReadAnalogF64 with the reply encoded by hand (see wire.py); same semantics."""
         replies: list[ReadReply] = []
+        nchan = max(1, len(self._task(request.task).channels))
 
         def alloc(size: int) -> np.ndarray:
-            replies.append(ReadReply(size))
+            replies.append(ReadReply(size, size // nchan))
             return replies[-1].values
 
-        _, n = self._read(request, alloc)
-        return replies[-1].encode(n)
+        self._read(request, alloc)
+        return replies[-1].encode()
 
 
 def fast_read_handler(servicer: DaqServicer) -> grpc.GenericRpcHandler:

@@ -28,13 +28,15 @@ def varint(value: int) -> bytes:
 class ReadReply:
     """A reply's bytes with the doubles exposed as a writable float64 array."""
 
-    def __init__(self, count: int) -> None:
+    def __init__(self, count: int, samps_per_chan_read: int) -> None:
         head = _READ_ARRAY_TAG + varint(8 * count) if count else b""
-        self._head = len(head)
-        self._buf = bytearray(self._head + 8 * count)
-        self._buf[:self._head] = head
-        self.values = np.frombuffer(self._buf, dtype="<f8", count=count, offset=self._head)
-
-    def encode(self, samps_per_chan_read: int) -> bytes:
         tail = _SAMPS_TAG + varint(samps_per_chan_read) if samps_per_chan_read else b""
-        return bytes(self._buf) + tail
+        n = len(head) + 8 * count
+        self._buf = bytearray(n + len(tail))
+        self._buf[:len(head)] = head
+        self._buf[n:] = tail
+        self.values = np.frombuffer(self._buf, dtype="<f8", count=count, offset=len(head))
+
+    def encode(self) -> bytes:
+        """The message as bytes (grpc needs bytes: a bytearray reply hangs the call)."""
+        return bytes(self._buf)
