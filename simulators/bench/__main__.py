@@ -1,4 +1,4 @@
-"""Dispatch ``python -m simulators.bench {stickslip,packing} [options]``."""
+"""Dispatch ``python -m simulators.bench {stickslip,packing,daq} [options]``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 BENCHMARKS = {
     "stickslip": "simulators.bench.stickslip",
     "packing": "simulators.bench.packing",
+    "daq": "simulators.bench.daq",
 }
 
 
