@@ -99,8 +99,9 @@ def _reference_point(point: tuple[float, float]) -> tuple[float, float]:
 
 @pytest.fixture(scope="module")
 def subset_reference() -> tuple[np.ndarray, np.ndarray]:
-    # Two workers: the reference is the slow part of this file.
-    with multiprocessing.get_context("fork").Pool(2) as pool:
+    # Two workers: the reference is the slow part of this file. Spawned, not forked:
+    # other tests leave gRPC threads in this process, and a fork under them deadlocks.
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
         results = pool.map(_reference_point, SUBSET, chunksize=1)
     means, tails = (np.array(col) for col in zip(*results, strict=True))
     return means, tails
