@@ -66,6 +66,8 @@ def _construct(node: yaml.Node, path: KeyPath, lines: dict[KeyPath, int],
                 raise ConfigError(f"{source}:{key_node.start_mark.line + 1}: "
                                   f"key {format_path((*path, key))!r} appears twice")
             out[key] = _construct(value_node, (*path, key), lines, loader, source)
+            # A person looks for the key, not for where its block value starts.
+            lines[(*path, key)] = key_node.start_mark.line + 1
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_construct(item, (*path, i), lines, loader, source)

@@ -30,7 +30,7 @@ def test_every_key_path_knows_its_line():
     assert src.line(("generator", "frequency")) == 6
     assert src.where(("stage", "travel", 1)) == "rigs/sim.yaml:4 stage.travel[1]"
     # A key that is missing points at its enclosing section.
-    assert src.where(("generator", "voltage")) == "rigs/sim.yaml:6 generator.voltage"
+    assert src.where(("generator", "voltage")) == "rigs/sim.yaml:5 generator.voltage"
 
 
 def test_syntax_error_names_file_and_line():

@@ -1,0 +1,173 @@
+"""The rig config: which instruments, where they are, their calibrations and limits.
+
+One YAML file per rig (``protocols/rigs/lab.yaml`` for the real one, ``sim.yaml`` for the
+simulated one). Each instrument section is validated by its driver's config class; the
+``cell`` section holds the apparatus numbers the protocol checks need. Every error
+names the file, the line and the key.
+
+Addresses that are only known at run time (the simulated rig's ports) are written
+``${name}`` and filled from an endpoints JSON file, the one ``rig sim serve
+--ports-file`` writes; its path is the top-level ``endpoints`` key (relative to the
+YAML file) or the ``endpoints`` argument of :func:`load_rig_config`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from drivers.daq.config import DaqConfig
+from drivers.fgen33500.config import GeneratorConfig
+from drivers.zaber.config import StageConfig
+from rig.errors import ConfigError
+from rig.units import to_si
+from rig.yamlsource import Source, load
+
+STANDARD_GRAVITY = 9.80665
+_PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.]*)\}")
+SECTIONS = ("rig", "endpoints", "generator", "stage", "daq", "cell")
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    """Apparatus numbers (SI) that limits and derived quantities need."""
+
+    wire_surface: float = 6e-5  # m^2, outer surface of the wire in the packing
+    wire_depth: float = 0.013  # m
+    grain_diameter: float = 1.2e-3  # m
+    grain_density: float = 2600.0  # kg/m^3
+    mass_light: float = 0.2  # kg, M1
+    mass_heavy: float = 0.5  # kg, M2, rests on the force probe
+    probe_stiffness: float = 1e5  # N/m
+
+    @property
+    def force_limit(self) -> float:
+        """(M2 - M1) g: a drag above it lifts M2 off the probe and the reading is lost."""
+        return (self.mass_heavy - self.mass_light) * STANDARD_GRAVITY
+
+
+_CELL_UNITS = {"wire_surface": "m**2", "wire_depth": "m", "grain_diameter": "m",
+               "grain_density": "kg/m**3", "mass_light": "kg", "mass_heavy": "kg",
+               "probe_stiffness": "N/m"}
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    name: str
+    path: Path
+    generator: GeneratorConfig | None
+    stage: StageConfig | None
+    daq: DaqConfig | None
+    cell: CellConfig
+
+
+def load_rig_config(path: str | Path, *, endpoints: str | Path | None = None) -> RigConfig:
+    """Read and validate a rig config; nothing is contacted."""
+    path = Path(path)
+    data, src = load(path)
+    if not isinstance(data, Mapping):
+        raise src.error((), "a rig config must be a mapping of sections "
+                            f"({', '.join(SECTIONS)})")
+    for key in data:
+        if key not in SECTIONS:
+            raise src.error((key,), f"unknown section {key!r}; known: {', '.join(SECTIONS)}")
+    name = data.get("rig")
+    if not isinstance(name, str) or not name:
+        raise src.error(("rig",), "the rig needs a name, e.g. 'rig: lab-1'")
+    ports = _endpoints(data, src, path, endpoints)
+    data = _fill(data, (), src, ports)
+    generator = _section(data, src, "generator", GeneratorConfig.from_dict)
+    stage = _section(data, src, "stage", StageConfig.from_dict)
+    daq = _section(data, src, "daq", DaqConfig.from_dict)
+    cell = _cell(data.get("cell", {}), src)
+    if daq is not None and daq.force is not None and daq.force.range_n < cell.force_limit:
+        raise src.error(("daq", "force", "range_n"),
+                        f"the force channel's range {daq.force.range_n:g} N is below the "
+                        f"tension limit (M2 - M1) g = {cell.force_limit:g} N")
+    return RigConfig(name, path, generator, stage, daq, cell)
+
+
+def _section(data: Mapping[str, Any], src: Source, key: str, build):
+    if key not in data or data[key] is None:
+        return None
+    return build(data[key], src.where((key,)))
+
+
+def _cell(raw: Any, src: Source) -> CellConfig:
+    if not isinstance(raw, Mapping):
+        raise src.error(("cell",), f"the cell section must be a mapping, got {raw!r}")
+    values = {}
+    for key, value in raw.items():
+        if key not in _CELL_UNITS:
+            raise src.error(("cell", key), f"unknown key; known: {', '.join(_CELL_UNITS)}")
+        number = to_si(value, _CELL_UNITS[key], where=src.where(("cell", key)))
+        if not number > 0:
+            raise src.error(("cell", key), f"must be > 0, got {value!r}")
+        values[key] = number
+    cell = CellConfig(**values)
+    if not cell.force_limit > 0:
+        raise src.error(("cell", "mass_heavy"),
+                        f"M2 ({cell.mass_heavy:g} kg) must exceed M1 ({cell.mass_light:g} kg):"
+                        " the heavier mass must rest on the force probe")
+    return cell
+
+
+def _endpoints(data: Mapping[str, Any], src: Source, path: Path,
+               override: str | Path | None) -> dict[str, Any]:
+    where = src.where(("endpoints",))
+    file = Path(override) if override is not None else None
+    if file is None and data.get("endpoints") is not None:
+        raw = data["endpoints"]
+        if not isinstance(raw, str):
+            raise src.error(("endpoints",), f"must be a path to a JSON file, got {raw!r}")
+        file = (path.parent / raw) if not Path(raw).is_absolute() else Path(raw)
+    if file is None:
+        return {}
+    try:
+        ports = json.loads(file.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{where}: cannot read the endpoints file {file}: "
+                          f"{exc.strerror or exc} (is 'rig sim serve --ports-file {file}' "
+                          "running?)") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{where}: {file} is not valid JSON: {exc}") from None
+    if not isinstance(ports, Mapping):
+        raise ConfigError(f"{where}: {file} must hold a JSON object")
+    return dict(ports)
+
+
+def _lookup(ports: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = ports
+    for part in dotted.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            raise KeyError(dotted)
+        value = value[part]
+    return value
+
+
+def _fill(value: Any, path: tuple, src: Source, ports: Mapping[str, Any]) -> Any:
+    """Replace ``${name}`` placeholders from the endpoints, recursively."""
+    if isinstance(value, Mapping):
+        return {k: _fill(v, (*path, k), src, ports) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_fill(v, (*path, i), src, ports) for i, v in enumerate(value)]
+    if isinstance(value, str) and "${" in value:
+        def sub(match: re.Match[str]) -> str:
+            try:
+                return str(_lookup(ports, match.group(1)))
+            except KeyError:
+                known = ", ".join(sorted(ports)) or "none: no endpoints file given"
+                raise src.error(path, f"placeholder ${{{match.group(1)}}} is not in the "
+                                      f"endpoints ({known})") from None
+        whole = _PLACEHOLDER.fullmatch(value)
+        if whole:  # keep the endpoint's own type (a port number stays a number)
+            try:
+                return _lookup(ports, whole.group(1))
+            except KeyError:
+                return sub(whole)
+        return _PLACEHOLDER.sub(sub, value)
+    return value

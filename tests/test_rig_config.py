@@ -1,0 +1,96 @@
+"""The rig config: the shipped files load, and bad input names file, line and key."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from rig.config import load_rig_config
+from rig.errors import ConfigError
+
+RIGS = Path(__file__).resolve().parents[1] / "protocols" / "rigs"
+
+MINIMAL = """\
+rig: bench-test
+endpoints: ports.json
+generator:
+  resource: ${fgen}
+stage:
+  port: ${stage}
+daq:
+  grpc_address: ${daq}
+  force: {physical_channel: "${daq_channels.force}", rate_hz: 1000.0, mode: bridge,
+          electrical_mv_per_v: [0.0, 2.0], newtons: [0.0, 10.0], range_n: 10.0}
+cell:
+  mass_light: 200 g
+  mass_heavy: 0.5 kg
+"""
+
+PORTS = {"fgen": "TCPIP::127.0.0.1::5025::SOCKET", "stage": "socket://127.0.0.1:4001",
+         "stage_pty": "/dev/pts/9", "daq": "127.0.0.1:31763",
+         "daq_channels": {"force": "cDAQ1Mod1/ai0", "lid": "cDAQ1Mod2/ai0",
+                          "accelerometer": "cDAQ1Mod3/ai0"}}
+
+
+def _write(tmp_path: Path, text: str, ports: dict | None = PORTS) -> Path:
+    if ports is not None:
+        (tmp_path / "ports.json").write_text(json.dumps(ports))
+    path = tmp_path / "rig.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_the_lab_rig_config_validates():
+    cfg = load_rig_config(RIGS / "lab.yaml")
+    assert cfg.name == "lab-1"
+    assert cfg.generator.voltage_limit_high == 5.0
+    assert cfg.stage.port == "/dev/ttyUSB0"
+    assert cfg.daq.lid.curve.height(1.2) == pytest.approx(0.004)
+    assert cfg.cell.force_limit == pytest.approx(0.3 * 9.80665)
+
+
+def test_placeholders_come_from_the_endpoints_file(tmp_path):
+    cfg = load_rig_config(_write(tmp_path, MINIMAL))
+    assert cfg.generator.resource == PORTS["fgen"]
+    assert cfg.stage.port == PORTS["stage"]
+    assert cfg.daq.grpc_address == PORTS["daq"]
+    assert cfg.daq.force.physical_channel == "cDAQ1Mod1/ai0"
+    assert cfg.cell.mass_light == pytest.approx(0.2)
+
+
+def test_missing_endpoints_file_says_to_start_the_simulator(tmp_path):
+    path = _write(tmp_path, MINIMAL, ports=None)
+    with pytest.raises(ConfigError, match=r"rig\.yaml:2 endpoints: cannot read .*rig sim serve"):
+        load_rig_config(path)
+
+
+@pytest.mark.parametrize("edit,message", [
+    (("  resource: ${fgen}", "  resource: ${nope}"),
+     r"rig\.yaml:4 generator\.resource: placeholder \$\{nope\} is not in the endpoints"),
+    (("cell:", "cel:"), r"rig\.yaml:11 cel: unknown section 'cel'"),
+    (("  mass_heavy: 0.5 kg", "  mass_heavy: 0.1 kg"),
+     r"rig\.yaml:13 cell\.mass_heavy: M2 \(0\.1 kg\) must exceed M1"),
+    (("  mass_light: 200 g", "  mass_light: 200 mm"),
+     r"rig\.yaml:12 cell\.mass_light: '200 mm' is not in units of kg"),
+    (("range_n: 10.0}", "range_n: 1.0}"),
+     r"rig\.yaml:\d+ daq\.force\.range_n: the force channel's range 1 N is below"),
+    (("  port: ${stage}", "  port: ${stage}\n  max_velocity_m_s: -1"),
+     r"rig\.yaml:5 stage"),
+    (("rig: bench-test", "rig: 7"), r"rig\.yaml:1 rig: the rig needs a name"),
+])
+def test_bad_values_name_file_line_and_key(tmp_path, edit, message):
+    old, new = edit
+    assert old in MINIMAL
+    with pytest.raises(ConfigError, match=message):
+        load_rig_config(_write(tmp_path, MINIMAL.replace(old, new)))
+
+
+def test_driver_errors_carry_the_section_location(tmp_path):
+    text = MINIMAL.replace("  resource: ${fgen}", "  resource: ${fgen}\n  frequency: fast")
+    with pytest.raises(ConfigError) as err:
+        load_rig_config(_write(tmp_path, text))
+    assert re.search(r"rig\.yaml:3 generator", str(err.value))
+    assert "frequency" in str(err.value) and "fast" in str(err.value)
