@@ -16,7 +16,10 @@ from simulators.simrig.config import (
 )
 from simulators.simrig.physics import DriveState, Move, RigPhysics, pulls_of
 from simulators.simrig.rig import CHANNELS, SimulatedRig
+from simulators.simrig.wiring import DEFAULT_RATES, driver_sections
 
-__all__ = ["CHANNELS", "DriveState", "ForceProbe", "LidSensor", "Move", "PiezoDrive",
-           "RigPhysics", "SimConfigError", "SimRigConfig", "SimulatedRig", "lid_table",
-           "pulls_of"]
+__all__ = [
+    "CHANNELS", "DEFAULT_RATES", "DriveState", "ForceProbe", "LidSensor", "Move", "PiezoDrive",
+    "RigPhysics", "SimConfigError", "SimRigConfig", "SimulatedRig", "driver_sections",
+    "lid_table", "pulls_of",
+]

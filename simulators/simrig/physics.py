@@ -17,7 +17,9 @@ deceleration at the end of a move belongs to the segment before it, and the pull
 travel is the whole move, so after it the force relaxes (the model's creep). A move
 with no constant-velocity part (a short triangular move) is one pull at its peak
 speed. Before the first move the drag is zero. A change of drive during a pull
-changes the steady level at once, keeping the pull's travel (no new start-up).
+changes the steady level at once, keeping the pull's travel (no new start-up); once
+the stage has stopped, the held force relaxes with the drive it had at the stop (a
+drive change at rest does not make the force jump).
 
 Only what is read is computed: each call synthesises one channel's block.
 """
@@ -170,6 +172,8 @@ class RigPhysics:
         return None
 
     def _pull(self, k: int, m: Move, history: VibrationHistory, t: float) -> Pull:
+        if m.travel is not None:  # once stopped, the held force keeps the drive it had
+            t = min(t, m.start + m.travel / m.velocity - 1e-9)
         drive = history.drive_at(t)
         phi = round(float(history.phi(m.start)), 6)  # rounded: a stable cache key
         return Pull(m.start, m.velocity, voltage=float(drive.voltage),
