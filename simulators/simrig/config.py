@@ -7,7 +7,7 @@ Every section and key is optional:
     force:  {mode: bridge, full_scale_n: 10.0, mv_per_v_at_full_scale: 2.0,
              volts_per_newton: 0.5, overload_fraction: 1.5, preload_n: 1.0}
     lid:    {mount_height_m: 0.082, gap_min_m: 0.0005, gap_max_m: 0.012,
-             gap_scale_m: 0.005, volts_at_gap_max: 9.0, table_points: 41}
+             gap_scale_m: 0.005, volts_at_gap_max: 9.0, table_points: 201}
     accelerometer: {sensitivity_mv_per_g: 100.0}
     drive:  {channel: 1, amplifier_gain: 20.0, piezo_vpp_at_max_drive: 100.0}
     stage:  {microstep_m: 4.7625e-8, start_position_m: 0.01}
@@ -77,7 +77,7 @@ class LidSensor:
     gap_max_m: float = 12e-3
     gap_scale_m: float = 5e-3
     volts_at_gap_max: float = 9.0
-    table_points: int = 41
+    table_points: int = 201
 
     def volts(self, height_m: np.ndarray) -> np.ndarray:
         """Sensor output [V] for lid heights [m] (new array)."""
@@ -168,7 +168,8 @@ def lid_table(lid: LidSensor) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """The lid sensor's curve as a calibration table: (volts increasing, metres).
 
     Heights fall as volts rise (a larger gap). Give both lists to the DAQ driver's lid
-    calibration; piecewise-linear interpolation of 41 points is within ~1e-8 m.
+    calibration; piecewise-linear interpolation of 201 points errs by < 1e-7 m
+    (41 points: 2e-6 m, twice the lid noise).
     """
     gaps = np.linspace(lid.gap_min_m, lid.gap_max_m, lid.table_points)
     heights = lid.mount_height_m - gaps
