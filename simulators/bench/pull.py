@@ -13,6 +13,16 @@ sensor, timed inside the server), and the rest, which is the drivers, `nidaqmx`,
 and the simulated servers' scaling. The rig serves from threads of this process, so
 client and server share one GIL.
 
+Measured (x86_64, Python 3.11, 1 h at 1e-5 m/s; "run" = setup + pull + stop):
+  10 s blocks: run 2.4 s, rig in a thread (2.9 s with the rig in a child process)
+   1 s blocks: run 10.8 s (11.4 s)
+so the 1 s goal is missed by about 2.5x at the largest block the lid's 1000-sample
+DAQmx buffer allows (10 s at 100 S/s). Where it goes, 10 s blocks: the physics 0.57 s
+(force 0.38 s for 5.8 M samples, lid 0.07 s, accelerometer 0.11 s for 1.5 M); 720
+force/lid reads at ~1.2 ms of gRPC and client overhead each (0.9 s); 60 accelerometer
+snapshots at ~16 ms each (1.0 s), mostly `nidaqmx.Task` construction (a new gRPC stub
+per task). Closing the stage's pyserial socket costs 0.3 s more (a sleep inside it).
+
 This module imports the drivers: benchmarks, like tests, sit above both layers.
 """
 
@@ -21,14 +31,19 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import signal
+import subprocess
+import sys
+import tempfile
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import Any
 
 from drivers.daq import DaqConfig, NiDaq
 from drivers.fgen33500 import Generator33500, GeneratorConfig
 from drivers.zaber import StageConfig, ZaberStage
-from simulators.simrig import SimulatedRig, driver_sections
+from simulators.simrig import SimRigConfig, SimulatedRig, driver_sections
 
 GOAL_S = 1.0
 RATES = {"force": 1000.0, "lid": 100.0, "accel": 25_600.0}
@@ -49,93 +64,142 @@ def _timed_source(rig: SimulatedRig, spent: dict[str, float]) -> None:
     rig.physics.samples = samples  # type: ignore[method-assign]
 
 
-def run_pull(block_s: float, hours: float, velocity: float) -> dict[str, Any]:
-    """One pull; wall seconds per phase and per physics sensor."""
-    phases: dict[str, float] = {}
+def run_pull(block_s: float, hours: float, velocity: float,
+             server: str = "thread") -> dict[str, Any]:
+    """One pull; wall seconds per phase and (thread mode) per physics sensor."""
     physics: dict[str, float] = defaultdict(float)
     t_all = time.perf_counter()
-    with SimulatedRig() as rig:
-        _timed_source(rig, physics)
-        ep = rig.endpoints()
-        main = driver_sections(ep, rig.config, rates=RATES, sensors=("force", "lid"))
-        snap = driver_sections(ep, rig.config, rates=RATES, sensors=("accel",))
-        gen = Generator33500(GeneratorConfig.from_dict(main["generator"]))
-        stage = ZaberStage(StageConfig.from_dict(main["stage"]))
-        daq = NiDaq(DaqConfig.from_dict(main["daq"]))
-        accel = NiDaq(DaqConfig.from_dict(snap["daq"]))
-        blocks = samples = 0
-        try:
+    if server == "thread":
+        with SimulatedRig() as rig:
+            _timed_source(rig, physics)
+            start_s = time.perf_counter() - t_all
+            out = _drive(rig.endpoints(), SimRigConfig(), block_s, hours, velocity, rig)
             t = time.perf_counter()
-            gen.configure()
-            rate = daq.start()["force"]
-            daq.tare(round(rate))
-            gen.set_drive(main["generator"]["max_drive_vpp"])
-            gen.output(True)
-            stage.home()
-            while stage.is_busy():
-                daq.read_block(round(rate / 10))
-            stage.move_velocity(velocity)
-            phases["setup (connect, tare, home)"] = time.perf_counter() - t
-            n = round(block_s * rate)
-            t_start = rig.clock.now()
-            next_snap = t_start
-            t_read = t_snap = 0.0
-            while rig.clock.now() - t_start < hours * 3600.0 - 1e-9:
-                if rig.clock.now() >= next_snap:
-                    t = time.perf_counter()
-                    a_rate = accel.start()["accel"]
-                    b = accel.read_block(round(a_rate))
-                    accel.stop()
-                    assert b.accel is not None
-                    samples += b.accel.values.size
-                    next_snap += 60.0
-                    t_snap += time.perf_counter() - t
+        out["phases_s"]["teardown (servers stop)"] = time.perf_counter() - t
+    else:
+        with _ChildRig() as child:
+            start_s = time.perf_counter() - t_all
+            out = _drive(child.endpoints, SimRigConfig(), block_s, hours, velocity, None)
+    out["phases_s"] = {"rig start": start_s, **out["phases_s"]}
+    ph = out["phases_s"]
+    run_s = (ph["setup (connect, tare, home)"] + out["pull_loop_s"] + ph["stop, safe state"])
+    out.update(server=server, wall_s=time.perf_counter() - t_all, run_s=run_s,
+               physics_s=dict(physics) if server == "thread" else None,
+               physics_total_s=sum(physics.values()) if server == "thread" else None)
+    return out
+
+
+class _ChildRig:
+    """`python -m simulators.simrig` in a child process: the rig gets its own GIL."""
+
+    def __enter__(self) -> _ChildRig:
+        self._dir = tempfile.TemporaryDirectory()
+        ports = Path(self._dir.name) / "ports.json"
+        self._proc = subprocess.Popen([sys.executable, "-m", "simulators.simrig",
+                                       "--ports-file", str(ports)],
+                                      stdout=subprocess.DEVNULL)
+        deadline = time.monotonic() + 60.0
+        while not ports.exists():  # bounded poll of the filesystem
+            if self._proc.poll() is not None or time.monotonic() > deadline:
+                self.__exit__()
+                raise RuntimeError("the simulated rig did not start")
+            time.sleep(0.01)
+        self.endpoints = json.loads(ports.read_text())
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._proc.send_signal(signal.SIGTERM)
+        self._proc.wait(timeout=30)
+        self._dir.cleanup()
+
+
+def _drive(ep: dict[str, Any], config: SimRigConfig, block_s: float, hours: float,
+           velocity: float, rig: SimulatedRig | None) -> dict[str, Any]:
+    """The pull through the drivers; `rig` (in-process only) gives the physics' pull."""
+    phases: dict[str, float] = {}
+    main = driver_sections(ep, config, rates=RATES, sensors=("force", "lid"))
+    snap = driver_sections(ep, config, rates=RATES, sensors=("accel",))
+    gen = Generator33500(GeneratorConfig.from_dict(main["generator"]))
+    stage = ZaberStage(StageConfig.from_dict(main["stage"]))
+    daq = NiDaq(DaqConfig.from_dict(main["daq"]))
+    accel = NiDaq(DaqConfig.from_dict(snap["daq"]))
+    blocks = samples = 0
+    steady = None
+    try:
+        t = time.perf_counter()
+        gen.configure()
+        rate = daq.start()["force"]
+        daq.tare(round(rate))
+        gen.set_drive(main["generator"]["max_drive_vpp"])
+        gen.output(True)
+        stage.home()
+        while stage.is_busy():
+            daq.read_block(round(rate / 10))
+        stage.move_velocity(velocity)
+        phases["setup (connect, tare, home)"] = time.perf_counter() - t
+        n = round(block_s * rate)
+        total = round(hours * 3600.0 / block_s)
+        per_snap = max(1, round(60.0 / block_s))
+        t_read = t_snap = 0.0
+        for k in range(total):
+            if k % per_snap == 0:  # a 1 s snapshot every virtual minute
                 t = time.perf_counter()
-                block = daq.read_block(n)
-                t_read += time.perf_counter() - t
-                blocks += 1
-                samples += sum(a.size for a in (block.force, block.lid) if a is not None)
-            phases["pull: force+lid blocks"] = t_read
-            phases["pull: accelerometer snapshots"] = t_snap
+                a_rate = accel.start()["accel"]
+                b = accel.read_block(round(a_rate))
+                accel.stop()
+                assert b.accel is not None
+                samples += b.accel.values.size
+                t_snap += time.perf_counter() - t
             t = time.perf_counter()
+            block = daq.read_block(n)
+            t_read += time.perf_counter() - t
+            blocks += 1
+            samples += sum(a.size for a in (block.force, block.lid) if a is not None)
+        phases["pull: force+lid blocks"] = t_read
+        phases["pull: accelerometer snapshots"] = t_snap
+        t = time.perf_counter()
+        if rig is not None:
             pull = rig.physics.pull_at(rig.clock.now())
-            travel = stage.position()
-            stage.stop()
-            gen.safe_state()
-            phases["stop, safe state"] = time.perf_counter() - t
-        finally:
-            t = time.perf_counter()
-            for d in (daq, accel):
-                d.safe_state()
-            gen.close()
-            stage.safe_state()
-            stage.close()
-    phases["teardown (servers stop)"] = time.perf_counter() - t
-    total = time.perf_counter() - t_all
-    loop = phases["pull: force+lid blocks"] + phases["pull: accelerometer snapshots"]
+            steady = rig.model.signals.steady_force(pull) if pull is not None else None
+        travel = stage.position()
+        stage.stop()
+        gen.safe_state()
+        phases["stop, safe state"] = time.perf_counter() - t
+    finally:
+        t = time.perf_counter()
+        for d in (daq, accel):
+            d.safe_state()
+        gen.close()
+        stage.safe_state()
+        stage.close()
+        phases["drivers close"] = time.perf_counter() - t
     return {
         "block_s": block_s, "hours": hours, "velocity_m_s": velocity,
-        "wall_s": total, "pull_loop_s": loop, "blocks": blocks, "samples": samples,
-        "travel_m": travel, "steady_force_n": rig.model.signals.steady_force(pull)
-        if pull is not None else None,
-        "phases_s": phases, "physics_s": dict(physics),
-        "physics_total_s": sum(physics.values()),
+        "pull_loop_s": phases["pull: force+lid blocks"] + phases["pull: accelerometer snapshots"],
+        "blocks": blocks, "samples": samples, "travel_m": travel, "steady_force_n": steady,
+        "phases_s": phases,
     }
 
 
 def _table(results: list[dict[str, Any]]) -> str:
-    lines = [f"{'block':>7} {'wall s':>8} {'loop s':>8} {'physics s':>10} "
-             f"{'force':>7} {'lid':>7} {'accel':>7} {'other s':>8} {'blocks':>7} goal"]
+    def num(x: float | None) -> str:
+        return "n/a" if x is None else f"{x:.3f}"
+
+    lines = [f"{'server':>7} {'block':>6} {'wall s':>7} {'run s':>6} {'loop s':>7} "
+             f"{'physics':>7} {'force':>6} {'lid':>6} {'accel':>6} {'blocks':>6} goal"]
     for r in results:
-        ph = r["physics_s"]
+        ph = r["physics_s"] or {}
         lines.append(
-            f"{r['block_s']:>6g}s {r['wall_s']:>8.3f} {r['pull_loop_s']:>8.3f} "
-            f"{r['physics_total_s']:>10.3f} {ph.get('force', 0):>7.3f} {ph.get('lid', 0):>7.3f} "
-            f"{ph.get('accelerometer', 0):>7.3f} "
-            f"{r['wall_s'] - r['physics_total_s']:>8.3f} {r['blocks']:>7} "
-            f"{'met' if r['wall_s'] < GOAL_S else 'MISSED'}")
-    lines.append("phases (s), last run: " + ", ".join(
-        f"{k} {v:.3f}" for k, v in results[-1]["phases_s"].items()))
+            f"{r['server']:>7} {r['block_s']:>5g}s {r['wall_s']:>7.3f} {r['run_s']:>6.3f} "
+            f"{r['pull_loop_s']:>7.3f} {num(r['physics_total_s']):>7} "
+            f"{num(ph.get('force')):>6} {num(ph.get('lid')):>6} "
+            f"{num(ph.get('accelerometer')):>6} {r['blocks']:>6} "
+            f"{'met' if r['run_s'] < GOAL_S else 'MISSED'}")
+    lines.append("run s = setup + pull loop + stop (rig start, driver close and teardown "
+                 "excluded); physics = the DAQ's sample source (thread mode only)")
+    for r in results:
+        lines.append(f"phases (s), {r['server']} {r['block_s']:g} s blocks: " + ", ".join(
+            f"{k} {v:.3f}" for k, v in r["phases_s"].items()))
     return "\n".join(lines)
 
 
@@ -147,6 +211,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated block lengths in virtual seconds (default 1,10)")
     parser.add_argument("--hours", type=float, default=1.0, help="pull duration (default 1)")
     parser.add_argument("--velocity", type=float, default=1e-5, help="m/s (default 1e-5)")
+    parser.add_argument("--server", default="thread,process",
+                        help="where the rig runs: thread (this process, physics timed), "
+                             "process (python -m simulators.simrig); default both")
     args = parser.parse_args(argv)
     try:
         blocks = [float(x) for x in args.block_s.split(",")]
@@ -154,7 +221,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--block-s must be numbers separated by commas, not {args.block_s!r}")
     if not all(b > 0 for b in blocks) or not args.hours > 0:
         parser.error("block lengths and hours must be positive")
-    results = [run_pull(b, args.hours, args.velocity) for b in blocks]
+    servers = args.server.split(",")
+    if not set(servers) <= {"thread", "process"}:
+        parser.error(f"--server must be thread and/or process, not {args.server!r}")
+    results = [run_pull(b, args.hours, args.velocity, srv) for srv in servers for b in blocks]
     print(f"one {args.hours:g} h pull at V = {args.velocity:g} m/s through the drivers "
           f"(goal < {GOAL_S:g} s wall)")
     print(_table(results))
