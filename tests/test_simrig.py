@@ -180,7 +180,6 @@ def test_the_accelerometer_reads_the_drive_only_when_on() -> None:
             off = daq.read_block(round(rate)).accel.rms
             gen.set_drive(sections["generator"]["max_drive_vpp"])
             gen.output(True)
-            daq.read_block(256)  # the drive is seen at the next read
             on = daq.read_block(round(rate)).accel.rms
         gen.safe_state()
         gen.close()
@@ -230,3 +229,35 @@ def test_instrument_faults_pass_through_to_the_drivers(bench: Bench) -> None:
     with pytest.raises(LinkDown):
         bench.gen.set_drive(1.0)
     bench.rig.restore_generator_link()
+
+
+# ---- coupling: compaction and the intruder -------------------------------------------
+def test_a_fresh_packing_compacts_under_vibration_and_the_lid_sinks() -> None:
+    for bench in _bench(SimRigConfig(preparation="fresh")):
+        rig = bench.rig
+        before = bench.daq.read_block(bench.block).lid.mean()
+        bench.gen.set_drive(bench.sections["generator"]["max_drive_vpp"])
+        bench.gen.output(True)
+        blocks = [bench.daq.read_block(5 * bench.block) for _ in range(120)]  # 10 minutes
+        history = rig.physics.poll_drive()
+        (on,) = history.segments  # stamped when the command came, between two reads
+        assert on.start == pytest.approx(blocks[0].start_s, abs=1e-6)
+        after = blocks[-1].lid
+        t_mid = rig.clock.now() - 2.5  # the middle of the last block
+        assert after.mean() == pytest.approx(float(history.lid_height(t_mid)), abs=2e-6)
+        assert before - after.mean() > 1e-3  # millimetres: a fresh packing sinks fast
+        assert before == pytest.approx(float(history.lid_height(0.0)), abs=2e-6)
+
+
+def test_a_bead_on_the_wire_adds_its_drag() -> None:
+    forces = {}
+    for bead in (None, 4e-3):
+        for bench in _bench(SimRigConfig(bead_diameter_m=bead)):
+            bench.daq.tare(bench.block)
+            bench.home()
+            f, pull = bench.pull(90)
+            assert pull.bead_diameter == bead
+            assert f[45:].mean() == pytest.approx(
+                bench.rig.model.signals.steady_force(pull), rel=0.05)
+            forces[bead] = f[45:].mean()
+    assert forces[4e-3] > 1.5 * forces[None]

@@ -6,9 +6,11 @@ moved the clock to the block's end, so t0 = now - count / rate. Times are then p
 the packing model's absolute grid n / rate, rounded to the nearest sample.
 
 Drive. The generator is polled on every read; a change of its output (on/off, Vpp,
-frequency) is recorded as a new `DriveSegment` starting at the clock's time of that
-poll. So the drive history has the resolution of one DAQ block: a change mid-block is
-seen at the next block's read. Samples already acquired keep the drive they had.
+frequency) is recorded as a new `DriveSegment` starting at the previous poll's time,
+the earliest it can have happened. In virtual time that is exact: time stands still
+between reads, so a command sent between two reads happened at the first one's end.
+In real time the resolution is one DAQ block (the change may be stamped up to a block
+early). Samples already delivered keep the drive they had.
 
 Force. The stage's motion history is cut into pulls: each constant-velocity segment
 is a `Pull` at its |velocity|. An acceleration ramp belongs to the constant-velocity
@@ -128,6 +130,7 @@ class RigPhysics:
                         else CompactionState())
         self._segments: list[DriveSegment] = []
         self._last: DriveState | None = None
+        self._last_poll: float | None = None
         self._history = VibrationHistory(p, [], self.initial)
         self._motion_key: list[Segment] | None = None
         self._moves: list[Move] = []
@@ -138,8 +141,11 @@ class RigPhysics:
         """Record a change of the generator's output; the drive history so far."""
         state = self._drive()
         with self._lock:
+            now = self._now()
+            # The change happened after the previous poll: stamp it there, the earliest
+            # it can be (exact in virtual time, where commands fall between reads).
+            t, self._last_poll = (now if self._last_poll is None else self._last_poll), now
             if state != self._last:
-                t = self._now()
                 was = self._last
                 self._last = state
                 v = (self.config.drive.model_voltage(state.amplitude_vpp, self.model.params)
