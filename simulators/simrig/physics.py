@@ -84,9 +84,9 @@ def pulls_of(segments: list[Segment]) -> list[Move]:
         moves.append(current)
     out: list[Move] = []
     for move in moves:
-        t_end = move[-1][4]
-        x_end = move[-1][1] + move[-1][2] * (t_end - move[-1][0]) \
-            + 0.5 * move[-1][3] * (t_end - move[-1][0]) ** 2 if math.isfinite(t_end) else None
+        t0, x0, v0, a, t_end = move[-1]
+        x_end = x0 + (v0 + 0.5 * a * (t_end - t0)) * (t_end - t0) \
+            if math.isfinite(t_end) else None  # None: still moving, no end planned
         cruises = [s for s in move if s[3] == 0.0]
         if not cruises:
             peak = max(max(abs(s[2]), abs(s[2] + s[3] * (s[4] - s[0]))) for s in move)
@@ -229,7 +229,7 @@ class RigPhysics:
             k = next((j for j, m in enumerate(moves) if m.start <= t < m.until), None)
             if k is None:
                 piece[:] = 0.0
-                if sig.params.force_noise > 0:
+                if sig.params.force_noise > 0:  # realization 2**30: no pull's number
                     Stream(sig.seed, (1, 0, 1 << 30, round(rate * 1000))).add_normal_range(
                         piece, lo, sig.params.force_noise)
             else:
