@@ -2,7 +2,7 @@
 
 Until the engine lands, ``rig demo`` runs the physics core of the simulated rig: the
 reproduction of the paper's figure 4 (spring-block model) and the packing model's
-summary figures.
+summary figures. ``rig sim serve`` runs the simulated instruments on loopback.
 """
 
 from __future__ import annotations
@@ -34,9 +34,19 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
-    args = parser.parse_args(argv)
+    sim = sub.add_parser("sim", help="the simulated rig")
+    sim_sub = sim.add_subparsers(dest="sim_command", required=True)
+    sim_sub.add_parser("serve", add_help=False,
+                       help="serve the simulated instruments on loopback (see --help)")
+    args, rest = parser.parse_known_args(argv)
     if args.command == "demo":
+        if rest:
+            parser.error(f"unrecognized arguments: {' '.join(rest)}")
         return _demo(args.out)
+    if args.command == "sim" and args.sim_command == "serve":
+        from simulators.simrig.serve import main as serve
+
+        return serve(rest)
     parser.error(f"unknown command {args.command!r}")  # argparse already refuses these
     return 2
 

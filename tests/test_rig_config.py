@@ -94,3 +94,30 @@ def test_driver_errors_carry_the_section_location(tmp_path):
         load_rig_config(_write(tmp_path, text))
     assert re.search(r"rig\.yaml:3 generator", str(err.value))
     assert "frequency" in str(err.value) and "fast" in str(err.value)
+
+
+def test_sim_rig_config_matches_the_simulator_and_reaches_it(tmp_path):
+    """protocols/rigs/sim.yaml + the endpoints `rig sim serve` writes -> working drivers."""
+    from drivers.daq import NiDaq
+    from drivers.fgen33500 import Generator33500
+    from drivers.zaber import ZaberStage
+    from simulators.packing import PackingParams, prepared_state
+    from simulators.simrig import SimRigConfig, SimulatedRig, lid_table
+
+    volts, metres = lid_table(SimRigConfig().lid)
+    with SimulatedRig() as sim:
+        ports = tmp_path / "ports.json"
+        ports.write_text(json.dumps(sim.endpoints()))
+        cfg = load_rig_config(RIGS / "sim.yaml", endpoints=ports)
+        assert cfg.daq.lid.curve.volts == pytest.approx(volts, abs=1e-6)
+        assert cfg.daq.lid.curve.metres == pytest.approx(metres, abs=1e-9)
+        with Generator33500(cfg.generator) as gen:
+            assert "33522B" in gen.identity().model
+        with ZaberStage(cfg.stage) as stage:
+            assert stage.position() == pytest.approx(sim.axis.position_m(), abs=1e-7)
+        with NiDaq(cfg.daq) as daq:
+            daq.start()
+            block = daq.read_block(100)
+            expected = prepared_state(PackingParams()).lid_height(PackingParams())
+            assert block.lid.size > 0
+            assert float(block.lid.mean()) == pytest.approx(expected, abs=1e-5)
