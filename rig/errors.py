@@ -58,3 +58,12 @@ class DaqTimeout(DaqError):
 
 class DaqChannelError(DaqError):
     """A DAQ channel does not exist or cannot be configured as asked."""
+
+
+class ForceOverload(DaqError):
+    """The force probe read at or beyond its range: the drag exceeds the load cell, or the
+    mass M2 lifted off the probe. ``block`` holds the samples read, so none are lost."""
+
+    def __init__(self, message: str, block: object | None = None) -> None:
+        super().__init__(message)
+        self.block = block

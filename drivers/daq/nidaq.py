@@ -41,6 +41,7 @@ from rig.errors import (
     DaqChannelError,
     DaqError,
     DaqTimeout,
+    ForceOverload,
     LinkDown,
 )
 
@@ -213,11 +214,26 @@ class NiDaq:
             for k, role in enumerate(g.roles):
                 values[role] = data[k]
         accel = values.get("accel")
-        return Block(
+        force = self._force(values["force"]) if "force" in values else None
+        block = Block(
             start_s=start_s, duration_s=end_s - start_s, rates=self.actual_rates,
-            force=self._force(values["force"]) if "force" in values else None,
+            force=force,
             lid=self.config.lid.curve.height(values["lid"]) if self.config.lid else None,
             accel=Acceleration(accel * STANDARD_GRAVITY) if accel is not None else None)
+        if force is not None:
+            self._check_overload(force, block)
+        return block
+
+    def _check_overload(self, force: np.ndarray, block: Block) -> None:
+        # The probe's own reading (before the tare) at its range means saturation.
+        s = self.config.force
+        assert s is not None
+        peak = float(np.max(np.abs(force + self.tare_n))) if force.size else 0.0
+        if peak >= s.range_n:
+            raise ForceOverload(
+                f"the force probe on {s.physical_channel} reads {peak:.4g} N, at its range "
+                f"of {s.range_n:g} N: the drag exceeds the load cell or M2 lifted off the "
+                "probe; stop the pull and check the intruder and the masses", block)
 
     def _read(self, g: _Group, k: int) -> np.ndarray:
         nchan = len(g.roles)

@@ -17,6 +17,7 @@ daq:
     mode: bridge
     electrical_mv_per_v: [0.0, 2.0]
     newtons: [0.0, 10.0]
+    range_n: 10.0           # the load cell's full scale: a reading there is an overload
   lid:
     physical_channel: ${daq_channels.lid}
     rate_hz: 100.0
