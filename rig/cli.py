@@ -43,12 +43,10 @@ def main(argv: list[str] | None = None) -> int:
         if rest:
             parser.error(f"unrecognized arguments: {' '.join(rest)}")
         return _demo(args.out)
-    if args.command == "sim" and args.sim_command == "serve":
-        from simulators.simrig.serve import main as serve
+    # argparse admits only the subcommands above: what is left is `rig sim serve`.
+    from simulators.simrig.serve import main as serve
 
-        return serve(rest)
-    parser.error(f"unknown command {args.command!r}")  # argparse already refuses these
-    return 2
+    return serve(rest)
 
 
 if __name__ == "__main__":

@@ -329,9 +329,8 @@ def simulate(
     (n, 7) array that receives (mode, x, v, theta, duration, k_periods, 0) of every
     piece when its length is > 0 (for trajectories), else it is ignored.
     Returns ``(n_records, status, n_pieces)``; ``state_out`` receives the final
-    ``(mode, x, v, th, periods, steps)`` and what accumulated after the last record
-    ``(dt, integral of F, periods, transitions)``. ``rec_ev`` counts the transitions
-    (stick onsets, slip ends) since the previous record.
+    ``(mode, x, v, th, periods)``. ``rec_ev`` counts the transitions (stick onsets,
+    slip ends) since the previous record.
     """
     T = TWO_PI / w
     recs = (rec_type, rec_a, rec_b, rec_s, rec_dt, rec_di, rec_dp, rec_ev)
@@ -488,12 +487,8 @@ def simulate(
     state_out[2] = v
     state_out[3] = th
     state_out[4] = periods
-    state_out[5] = steps
-    # Flush what accumulated after the last record so callers can count it.
-    state_out[6] = acc_dt
-    state_out[7] = acc_di
-    state_out[8] = acc_dp
-    state_out[9] = acc_ev
+    # What accumulated after the last record is dropped: means are taken over whole
+    # records only.
     return n, status, npieces
 
 
@@ -509,7 +504,7 @@ def new_buffers(max_records: int, max_pieces: int = 0):
         np.zeros(max_records),
         np.zeros(max_records, np.int64),
         np.zeros((max_pieces, 7)),
-        np.zeros(10),
+        np.zeros(5),
     )
 
 

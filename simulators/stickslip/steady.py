@@ -34,7 +34,6 @@ class Steady:
     value: float
     error: float
     status: str  # locked, converging, averaged, stuck, sliding, unbounded, zeno, budget
-    cycle_records: int = 0
     cycle_periods: float = 0.0
     onsets: bool = False  # the steady motion contains sticks
     transitions: bool = False  # it contains any transition at all
@@ -118,7 +117,7 @@ class _Records:
             if err <= tol(value):
                 return Steady(
                     value=value, error=err, status="locked",
-                    cycle_records=p, cycle_periods=float(dp[last].sum()),
+                    cycle_periods=float(dp[last].sum()),
                     onsets=bool(onset.any()), transitions=bool(ev[last].sum() > 0),
                 )
         return None
