@@ -1,15 +1,17 @@
 """The rig's DAQ through the real `nidaqmx` package: local NI-DAQmx or an NI gRPC server.
 
 One DAQmx task per module (device): modules of different timebases cannot share a
-task. The first configured sensor paces the reads; the others read the same span of
-time at their own rates, counted from the start so they never drift.
+task. A start acquires some or all of the configured sensors; the first of them paces
+the reads, the others read the same span of time at their own rates, counted from the
+start so they never drift. Stopped tasks stay configured: starting the same sensors at
+the same rates again is a DAQmx Start, not a new task (about 15 ms less per start).
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -56,7 +58,8 @@ class _Group:
     """One DAQmx task: the sensors of one module, read together."""
 
     device: str
-    roles: list[str]
+    roles: tuple[str, ...]
+    requested: float  # S/s asked for; with `roles` it decides whether the task is reused
     task: Any = None
     reader: Any = None
     rate: float = 0.0
@@ -65,49 +68,79 @@ class _Group:
 
 
 class NiDaq:
-    """Implements `drivers.daq.roles.Daq` with `nidaqmx` tasks."""
+    """Implements `drivers.daq.roles.Daq` with `nidaqmx` tasks.
+
+    `start(roles=...)` acquires a subset of the configured sensors; `stop()` keeps the
+    tasks configured, so the next start of the same roles at the same rates restarts them
+    (DAQmx Stop/Start) instead of building new ones; `close()` releases everything.
+    """
 
     def __init__(self, config: DaqConfig) -> None:
         self.config = config
         self.sensors = config.roles()
         self.tare_n = 0.0  # N
         self._channel: grpc.Channel | None = None
-        self._groups: list[_Group] = []
+        self._groups: dict[str, _Group] = {}  # configured tasks by device, running or not
+        self._active: list[_Group] = []  # the tasks of the current acquisition
         self._pacer = next(iter(self.sensors))
         self._ref_total = 0
 
     # -- lifetime ---------------------------------------------------------------------
-    def start(self, rates: Mapping[str, float] | None = None) -> dict[str, float]:
-        if self._groups:
+    def start(self, rates: Mapping[str, float] | None = None, *,
+              roles: Iterable[str] | None = None) -> dict[str, float]:
+        """Acquire `roles` (default: every configured sensor), paced by the first listed;
+        returns the actual rates of the roles acquired."""
+        if self._active:
             raise DaqError("the DAQ is already acquiring: stop it before starting again")
-        requested = {role: float((rates or {}).get(role, s.rate_hz))
-                     for role, s in self.sensors.items()}
         unknown = set(rates or {}) - set(self.sensors)
         if unknown:
             raise ConfigError(f"rates given for sensors not configured: {sorted(unknown)}")
+        chosen = list(dict.fromkeys(self.sensors if roles is None else roles))
+        missing = [r for r in chosen if r not in self.sensors]
+        if missing or not chosen:
+            raise ConfigError(f"cannot acquire {missing or 'no sensor'}: the configured "
+                              f"sensors are {sorted(self.sensors)}")
+        requested = {role: float((rates or {}).get(role, self.sensors[role].rate_hz))
+                     for role in chosen}
         by_device: dict[str, list[str]] = {}
-        for role, s in self.sensors.items():
-            by_device.setdefault(s.physical_channel.split("/")[0], []).append(role)
-        groups = [_Group(dev, roles) for dev, roles in by_device.items()]
-        for g in groups:
-            wanted = {requested[r] for r in g.roles}
+        for role in self.sensors:  # config order inside a task: a stable reuse key
+            if role in requested:
+                by_device.setdefault(self._device(role), []).append(role)
+        for dev, members in by_device.items():
+            wanted = {requested[r] for r in members}
             if len(wanted) > 1:
-                raise ConfigError(f"sensors {g.roles} share module {g.device}, so they share "
+                raise ConfigError(f"sensors {members} share module {dev}, so they share "
                                   f"one sample clock; give them one rate, not {sorted(wanted)}")
-        self._groups = groups
+        active = []
         try:
-            for g in groups:
-                self._open(g, requested[g.roles[0]])
-            for g in groups:
+            for dev, members in by_device.items():
+                g = self._groups.get(dev)
+                if g is None or g.roles != tuple(members) or g.requested != requested[
+                        members[0]]:
+                    if g is not None:  # what differs is rebuilt
+                        del self._groups[dev]
+                        with self._errors(g):
+                            g.task.close()
+                    g = _Group(dev, tuple(members), requested[members[0]])
+                    self._groups[dev] = g
+                    self._open(g)
+                active.append(g)
+            for g in active:
                 with self._errors(g):
                     g.task.start()
+                g.read_total = 0
         except BaseException:
             self.safe_state()
             raise
+        self._active = active
+        self._pacer = chosen[0]
         self._ref_total = 0
         return self.actual_rates
 
-    def _open(self, g: _Group, rate: float) -> None:
+    def _device(self, role: str) -> str:
+        return self.sensors[role].physical_channel.split("/")[0]
+
+    def _open(self, g: _Group) -> None:
         name = f"{self.config.task_prefix}-{g.device}"
         with self._errors(g):
             if self.config.grpc_address is None:
@@ -123,7 +156,8 @@ class NiDaq:
             with self._errors(g, role):
                 self._add_channel(g.task, role, self.sensors[role])
         with self._errors(g):
-            g.task.timing.cfg_samp_clk_timing(rate, sample_mode=AcquisitionType.CONTINUOUS)
+            g.task.timing.cfg_samp_clk_timing(g.requested,
+                                              sample_mode=AcquisitionType.CONTINUOUS)
             g.rate = float(g.task.timing.samp_clk_rate)
             g.reader = AnalogMultiChannelReader(g.task.in_stream)
             g.reader.verify_array_shape = False  # we size the arrays; skip an RPC per read
@@ -160,15 +194,30 @@ class NiDaq:
                 s.iepe_current_a)
 
     def stop(self) -> None:
-        """Stop and release every task; the first error is raised after all are closed."""
+        """Stop acquiring; the tasks stay configured for the next `start`. The first
+        error is raised after every task was stopped."""
+        active, self._active = self._active, []
         first: BaseException | None = None
-        for g in self._groups:
+        for g in active:
+            try:
+                with self._errors(g):
+                    g.task.stop()
+            except DaqError as exc:
+                first = first or exc
+        if first is not None:
+            raise first
+
+    def close(self) -> None:
+        """Stop and release every task and the link; the first error is raised after all
+        are closed."""
+        groups, self._groups, self._active = list(self._groups.values()), {}, []
+        first: BaseException | None = None
+        for g in groups:
             try:
                 with self._errors(g):
                     g.task.close()
             except DaqError as exc:
                 first = first or exc
-        self._groups = []
         if self._channel is not None:
             self._channel.close()
             self._channel = None
@@ -177,8 +226,8 @@ class NiDaq:
 
     def safe_state(self) -> None:
         with contextlib.suppress(Exception):
-            self.stop()
-        self._groups = []
+            self.close()
+        self._groups, self._active = {}, []
 
     def __enter__(self) -> NiDaq:
         return self
@@ -189,16 +238,22 @@ class NiDaq:
     # -- reading ----------------------------------------------------------------------
     @property
     def actual_rates(self) -> dict[str, float]:
-        return {role: g.rate for g in self._groups for role in g.roles}
+        return {role: g.rate for g in self._active for role in g.roles}
 
     @property
     def actual_rate(self) -> float:
-        if not self._groups:
+        if not self._active:
             raise DaqError("the DAQ is not acquiring: start it first")
         return self.actual_rates[self._pacer]
 
+    @property
+    def roles(self) -> tuple[str, ...]:
+        """The sensors being acquired, the pacing one first (empty when stopped)."""
+        acquired = [r for g in self._active for r in g.roles]
+        return tuple(sorted(acquired, key=lambda r: r != self._pacer))
+
     def read_block(self, n: int) -> Block:
-        if not self._groups:
+        if not self._active:
             raise DaqError("the DAQ is not acquiring: start it first")
         if n <= 0:
             raise ValueError(f"a block needs at least one sample, not {n}")
@@ -207,7 +262,7 @@ class NiDaq:
         self._ref_total += n
         end_s = self._ref_total / ref_rate
         values: dict[str, np.ndarray] = {}
-        for g in self._groups:
+        for g in self._active:
             # Whole samples this module has taken by the block's end, counted from start.
             target = math.floor(end_s * g.rate + 1e-6)
             data = self._read(g, target - g.read_total)
@@ -218,7 +273,8 @@ class NiDaq:
         block = Block(
             start_s=start_s, duration_s=end_s - start_s, rates=self.actual_rates,
             force=force,
-            lid=self.config.lid.curve.height(values["lid"]) if self.config.lid else None,
+            lid=self.config.lid.curve.height(values["lid"])
+            if self.config.lid is not None and "lid" in values else None,
             accel=Acceleration(accel * STANDARD_GRAVITY) if accel is not None else None)
         if force is not None:
             self._check_overload(force, block)
@@ -257,6 +313,9 @@ class NiDaq:
     def tare(self, n: int) -> float:
         if self.config.force is None:
             raise DaqError("no force probe is configured, so there is nothing to tare")
+        if not any("force" in g.roles for g in self._active):
+            raise DaqError("the force probe is not being acquired: start it with "
+                           "roles including 'force' before taring")
         block = self.read_block(n)
         assert block.force is not None
         self.tare_n += float(np.mean(block.force))

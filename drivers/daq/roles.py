@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -56,8 +56,10 @@ class SafeState(Protocol):
 class BlockSource(Protocol):
     """A hardware-timed source of calibrated blocks, the clock of the run."""
 
-    def start(self, rates: Mapping[str, float] | None = None) -> Mapping[str, float]:
-        """Start acquiring at the requested S/s per role; returns the actual rates."""
+    def start(self, rates: Mapping[str, float] | None = None, *,
+              roles: Iterable[str] | None = None) -> Mapping[str, float]:
+        """Start acquiring `roles` ("force", "lid", "accel"; default all configured) at
+        the requested S/s per role, paced by the first; returns their actual rates."""
         ...
 
     def read_block(self, n: int) -> Block:
@@ -66,10 +68,16 @@ class BlockSource(Protocol):
 
     @property
     def actual_rate(self) -> float:
-        """Actual S/s of the pacing sensor (the first configured: force, lid, accel)."""
+        """Actual S/s of the pacing sensor (the first of the roles started)."""
         ...
 
-    def stop(self) -> None: ...
+    def stop(self) -> None:
+        """Stop acquiring; a later start of the same roles and rates reuses the tasks."""
+        ...
+
+    def close(self) -> None:
+        """Stop and release every task and the link."""
+        ...
 
 
 class Tareable(Protocol):

@@ -54,10 +54,11 @@ def _timed_source(rig: SimulatedRig, spent: dict[str, float]) -> None:
     inner = rig.physics.samples
     roles = {v: k for k, v in rig.physics.channels.items()}
 
-    def samples(physical_channel: str, kind: str, first: int, count: int, rate: float) -> Any:
+    def samples(physical_channel: str, kind: str, first: int, count: int, rate: float,
+                start_s: float) -> Any:
         t = time.perf_counter()
         try:
-            return inner(physical_channel, kind, first, count, rate)
+            return inner(physical_channel, kind, first, count, rate, start_s)
         finally:
             spent[roles.get(physical_channel, "other")] += time.perf_counter() - t
 

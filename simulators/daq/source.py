@@ -7,8 +7,9 @@ samples a client reads. What a source returns, per channel kind:
   "accel"    the acceleration the sensor feels, in g (NI 9234 with IEPE excitation)
 The server then applies what DAQmx would: clipping to the module's range, the force
 bridge two-point linear scale (mV/V -> N), V/V or mV/V for a plain bridge, g or m/s^2
-for an accelerometer. Sample index 0 is the first sample after StartTask; time of
-sample i is i / rate.
+for an accelerometer. Sample index 0 is the first sample after StartTask, taken at
+`start_s` on the rig's clock (each StartTask of a task starts its count again); time of
+sample i is start_s + i / rate.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ class SampleSource(Protocol):
     """Stateless, vectorised: sample indices -> values of one physical channel."""
 
     def samples(self, physical_channel: str, kind: str, first_index: int, count: int,
-                rate: float) -> np.ndarray:
-        """`count` float64 samples of `physical_channel` from `first_index`, units by kind."""
+                rate: float, start_s: float) -> np.ndarray:
+        """`count` float64 samples of `physical_channel` from `first_index` of a task
+        started at clock time `start_s`, units by kind."""
         ...
 
 
@@ -57,7 +59,8 @@ class DefaultSource:
         self.per_kind = {**DEFAULT_SIGNALS, **(per_kind or {})}
 
     def samples(self, physical_channel: str, kind: str, first_index: int, count: int,
-                rate: float) -> np.ndarray:
+                rate: float, start_s: float = 0.0) -> np.ndarray:
+        # Phase counted from the task's start: every start reads the same sine.
         sig = self.per_channel.get(physical_channel) or self.per_kind[kind]
         if sig.amplitude == 0.0:
             return np.full(count, sig.offset)

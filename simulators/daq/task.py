@@ -99,10 +99,13 @@ class SimTask:
         if not self.channels:
             raise NiFault(ni.INVALID_ATTRIBUTE_VALUE, "The task has no channels.")
         with self.lock:
+            # DAQmx refuses to start a running task; a stopped one starts afresh: an
+            # empty buffer, sample 0 at this start.
+            self._refuse_if_running()
             self.running, self.t0, self.read_pos = True, self.clock.now(), 0
 
     def stop(self) -> None:
-        with self.lock:
+        with self.lock:  # stopping a stopped task is no error in DAQmx
             self.running = False
 
     def _refuse_if_running(self) -> None:
@@ -178,7 +181,8 @@ class SimTask:
         first = self.read_pos
         out = alloc(n * len(self.channels))
         for k, chan in enumerate(self.channels):
-            raw = self.source.samples(chan.physical.name, chan.kind, first, n, self.rate)
+            raw = self.source.samples(chan.physical.name, chan.kind, first, n, self.rate,
+                                      self.t0)
             chan.scale(np.asarray(raw, dtype=np.float64), out[k * n:(k + 1) * n])
         self.read_pos = first + n
         return out

@@ -1,9 +1,8 @@
 """The simulated DAQ's `SampleSource`: the packing physics coupled to stage and generator.
 
-Timing. A DAQ task's sample i is at t0 + i / rate, but the source is only given i; t0
-is taken from the clock at a channel's first read (index 0): the simulated DAQ has just
-moved the clock to the block's end, so t0 = now - count / rate. Times are then put on
-the packing model's absolute grid n / rate, rounded to the nearest sample.
+Timing. A DAQ task's sample i is at start_s + i / rate; the DAQ server gives the source
+both, so a task stopped and started again counts from its new start. Times are put on
+the packing model's absolute grid n / rate, the start rounded to the nearest sample.
 
 Drive. The generator is polled on every read; a change of its output (on/off, Vpp,
 frequency) is recorded as a new `DriveSegment` starting at the previous poll's time,
@@ -124,7 +123,6 @@ class RigPhysics:
         self.channels = dict(channels)  # role -> physical channel
         self._roles = {v: k for k, v in self.channels.items()}
         self._lock = threading.Lock()
-        self._t0: dict[str, float] = {}
         p = model.params
         self.initial = (model.prepared() if config.preparation == "prepared"
                         else CompactionState())
@@ -188,14 +186,11 @@ class RigPhysics:
 
     # ---- SampleSource ----------------------------------------------------------------
     def samples(self, physical_channel: str, kind: str, first_index: int, count: int,
-                rate: float) -> np.ndarray:
+                rate: float, start_s: float) -> np.ndarray:
         role = self._roles.get(physical_channel)
         if role is None or count == 0:
             return np.zeros(count)  # nothing wired to this input
-        if first_index == 0:
-            self._t0[physical_channel] = self._now() - count / rate
-        t0 = self._t0.get(physical_channel, 0.0)
-        first = round(t0 * rate) + first_index
+        first = round(start_s * rate) + first_index
         history = self.poll_drive()
         if role == "force":
             return self.config.force.output(self.force_n(first, count, rate, history))
