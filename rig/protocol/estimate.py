@@ -1,0 +1,103 @@
+"""How long a plan takes and how much data it stores, from its steps and the rig.
+
+Durations: the written durations, pulls at their velocity (plus the return at the
+stage's max velocity), a home as a full-travel move at max velocity (an upper bound),
+operator steps as zero (a person's time is unknown). Data volume: 8 bytes per stored
+value (float64, before compression, without metadata).
+"""
+
+from __future__ import annotations
+
+import math
+
+from rig.protocol.check import Limits
+from rig.protocol.model import (
+    FrequencyResponse,
+    Home,
+    Operator,
+    Prepare,
+    Pull,
+    Record,
+    Step,
+    Tare,
+    Wait,
+)
+
+BYTES_PER_VALUE = 8
+AUTO_SAMPLE_SPACING_M = 1e-6  # "auto" stores one sample per micrometre of travel
+AUTO_MIN_RATE_HZ = 1.0
+STATIC_AUTO = Record("stats", interval_s=1.0)  # "auto" where nothing moves
+STATS_VALUES = 4  # mean, rms, min, max per interval
+
+
+def auto_rate(velocity_m_s: float, hardware_rate_hz: float) -> float:
+    """The stored rate of an ``auto`` channel during a pull at ``velocity_m_s``: one
+    sample per 1 um of travel, at least 1 S/s, at most the hardware rate. So a 1 um/s
+    pull stores 1 S/s for its 5 hours, and a 5 mm/s pull the full hardware rate."""
+    wanted = abs(velocity_m_s) / AUTO_SAMPLE_SPACING_M
+    return min(hardware_rate_hz, max(AUTO_MIN_RATE_HZ, wanted))
+
+
+def resolve_auto(record: Record, velocity_m_s: float | None, hardware_rate_hz: float) -> Record:
+    """What ``auto`` means for one channel: during a pull, decimation to
+    :func:`auto_rate`; where nothing moves, 1 s statistics. Other policies unchanged."""
+    if record.mode != "auto":
+        return record
+    if velocity_m_s is None:
+        return STATIC_AUTO
+    return Record("decimate", rate_hz=auto_rate(velocity_m_s, hardware_rate_hz))
+
+
+def record_bytes(record: Record, span_s: float, hardware_rate_hz: float,
+                 velocity_m_s: float | None = None) -> float:
+    """Bytes one channel stores over ``span_s`` under ``record``."""
+    r = resolve_auto(record, velocity_m_s, hardware_rate_hz)
+    if r.mode == "off" or span_s <= 0:
+        return 0.0
+    if r.mode in ("raw", "decimate"):
+        rate = r.rate_hz if r.rate_hz is not None else hardware_rate_hz
+        return rate * span_s * BYTES_PER_VALUE
+    intervals = math.ceil(span_s / r.interval_s - 1e-9)  # type: ignore[operator]
+    if r.mode == "stats":
+        return intervals * STATS_VALUES * BYTES_PER_VALUE
+    return intervals * r.length_s * hardware_rate_hz * BYTES_PER_VALUE  # type: ignore[operator]
+
+
+def pull_time_s(pull: Pull) -> float:
+    """Time the stage moves during the pull itself."""
+    if pull.duration_s is not None:
+        return pull.duration_s
+    return pull.distance_m / pull.velocity_m_s  # type: ignore[operator]
+
+
+def step_seconds(step: Step, limits: Limits) -> float:
+    if isinstance(step, Prepare | Tare | Wait):
+        return step.duration_s
+    if isinstance(step, Pull):
+        back = step.travel_m / limits.max_velocity_m_s if step.return_to_start else 0.0
+        return step.settle_s + pull_time_s(step) + back
+    if isinstance(step, FrequencyResponse):
+        return len(step.frequencies_hz) * step.dwell_s
+    if isinstance(step, Home):
+        return limits.travel_m / limits.max_velocity_m_s
+    assert isinstance(step, Operator)
+    return 0.0
+
+
+def step_bytes(step: Step, limits: Limits) -> float:
+    record = getattr(step, "record", None)
+    if not record:
+        return 0.0
+    velocity = None
+    if isinstance(step, Pull):
+        span = step.settle_s + pull_time_s(step)  # the return is not recorded
+        velocity = step.velocity_m_s
+    else:
+        span = step_seconds(step, limits)
+    return sum(record_bytes(r, span, limits.rate(ch), velocity) for ch, r in record.items())
+
+
+def steps_estimate(steps: tuple[Step, ...], limits: Limits) -> tuple[float, int]:
+    """(seconds, bytes) of a sequence of steps."""
+    seconds = sum(step_seconds(s, limits) for s in steps)
+    return seconds, round(sum(step_bytes(s, limits) for s in steps))

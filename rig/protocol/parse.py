@@ -1,0 +1,689 @@
+"""Protocol YAML -> a parsed document, collecting every problem with its file:line key.
+
+A problem never stops the parse: each is recorded and the parse goes on with what it
+can read, so that ``rig validate`` lists them all at once.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from rig.errors import ConfigError
+from rig.protocol.check import Limits, check_record, check_velocity, check_vibration
+from rig.protocol.model import (
+    CHANNELS,
+    FAULT_ACTIONS,
+    FAULT_KINDS,
+    ORDERS,
+    RECORD_OFF,
+    WIRE,
+    FaultPolicy,
+    FrequencyResponse,
+    Home,
+    Interlocks,
+    Operator,
+    Plateau,
+    Prepare,
+    Pull,
+    Record,
+    Step,
+    Tare,
+    Vibration,
+    Wait,
+)
+from rig.protocol.values import parse_intruder, parse_record, parse_vibration
+from rig.units import to_si
+from rig.yamlsource import Source
+
+Path_ = tuple[Hashable, ...]
+
+TOP_KEYS = ("protocol", "description", "rig", "attended", "seed", "steps", "on_fault",
+            "interlocks", "resume", "record")
+STEP_KEYS: dict[str, tuple[str, ...]] = {
+    "prepare": ("vibration", "duration", "until_plateau", "record", "name"),
+    "tare": ("duration", "name"),
+    "pull": ("intruder", "velocity", "distance", "duration", "vibration", "return", "settle",
+             "record", "name"),
+    "sweep": ("over", "repeats", "order", "seed", "each", "name"),
+    "frequency_response": ("frequencies", "vibration", "dwell", "record", "name"),
+    "wait": ("duration", "vibration", "record", "name"),
+    "home": ("name",),
+    "operator": ("message", "name"),
+}
+RECORDING_STEPS = ("prepare", "pull", "frequency_response", "wait")
+SWEEP_VARIABLES = {"vibration": ("prepare", "pull", "wait", "frequency_response"),
+                   "velocity": ("pull",), "intruder": ("pull",)}
+CHANNEL_ALIASES = {"accelerometer": "accel"}
+_S = Record("stats", interval_s=1.0)
+_SNAP = Record("snapshot", interval_s=60.0, length_s=1.0)
+AUTO = Record("auto")
+# What each step records unless the protocol says otherwise (docs/protocols.md).
+DEFAULT_RECORD: dict[str, dict[str, Record]] = {
+    "prepare": {"force": RECORD_OFF, "lid": _S, "accel": _SNAP},
+    "pull": {"force": AUTO, "lid": AUTO, "accel": _SNAP},
+    "frequency_response": {"force": RECORD_OFF, "lid": RECORD_OFF, "accel": _S},
+    "wait": {"force": RECORD_OFF, "lid": _S, "accel": RECORD_OFF},
+}
+DEFAULT_DWELL_S = 2.0
+DEFAULT_TARE_S = 1.0
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    values: Mapping[str, Any]  # variable -> Vibration | float (m/s) | Intruder
+    steps: tuple[Step, ...]
+
+
+@dataclass(frozen=True)
+class Sweep:
+    number: int  # 1-based among the protocol's sweeps
+    variables: tuple[str, ...]
+    points: tuple[SweepPoint, ...]  # the product, the last variable varying fastest
+    repeats: int
+    order: str
+    seed: int | None
+    where: str
+    name: str | None = None
+
+
+@dataclass(frozen=True)
+class Document:
+    name: str
+    rig: str | None
+    attended: bool
+    seed: int | None
+    items: tuple[Step | Sweep, ...]
+    on_fault: FaultPolicy
+    interlocks: Interlocks
+    reprepare_after_idle_s: float | None
+    resume_prepare: str  # 'first' or a step name
+    resume_where: str
+
+
+class Problems:
+    """Every problem found, in the order found, without duplicates."""
+
+    def __init__(self, src: Source) -> None:
+        self.src = src
+        self.items: list[str] = []
+
+    def add(self, path: Sequence[Hashable], message: str) -> None:
+        self.raw(f"{self.src.where(path)}: {message}")
+
+    def raw(self, text: str) -> None:
+        if text not in self.items:
+            self.items.append(text)
+
+    def attempt(self, fn: Callable[[], Any], default: Any = None) -> Any:
+        """``fn()``, or ``default`` after recording its ConfigError."""
+        try:
+            return fn()
+        except ConfigError as exc:
+            for line in str(exc).splitlines():
+                self.raw(line)
+            return default
+
+
+def suggest(key: object, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown key {key!r}{hint} (known: {', '.join(known)})"
+
+
+class Parser:
+    def __init__(self, data: Any, src: Source, limits: Limits) -> None:
+        self.data = data
+        self.src = src
+        self.p = Problems(src)
+        self.limits = limits
+        self.record_defaults = {k: dict(v) for k, v in DEFAULT_RECORD.items()}
+        self.sweeps = 0
+
+    # -- helpers -------------------------------------------------------------------
+    def where(self, path: Path_) -> str:
+        return self.src.where(path)
+
+    def keys(self, raw: Mapping[str, Any], known: Sequence[str], path: Path_) -> None:
+        for key in raw:
+            if key not in known:
+                self.p.add((*path, key), suggest(key, known))
+
+    def mapping(self, raw: Any, path: Path_, what: str) -> Mapping[str, Any] | None:
+        if raw is None:
+            return {}
+        if not isinstance(raw, Mapping):
+            self.p.add(path, f"{what} must be a mapping, got {raw!r}")
+            return None
+        return raw
+
+    def quantity(self, raw: Any, unit: str, path: Path_, *, positive: bool = True,
+                 what: str = "value") -> float | None:
+        number = self.p.attempt(lambda: to_si(raw, unit, where=self.where(path)))
+        if number is None:
+            return None
+        if positive and not number > 0:
+            self.p.add(path, f"the {what} must be > 0, got {raw!r}")
+            return None
+        return number
+
+    def vibration(self, raw: Any, path: Path_) -> Vibration | None:
+        v = self.p.attempt(lambda: parse_vibration(raw, self.where(path)))
+        if v is not None:
+            problem = check_vibration(v, self.limits)
+            if problem:
+                self.p.add(path, f"{problem} (value {raw!r})")
+                return None
+        return v
+
+    def velocity(self, raw: Any, path: Path_) -> float | None:
+        v = self.quantity(raw, "m/s", path, what="velocity")
+        if v is not None:
+            problem = check_velocity(v, self.limits)
+            if problem:
+                self.p.add(path, f"{problem} (value {raw!r})")
+                return None
+        return v
+
+    def boolean(self, raw: Any, path: Path_) -> bool | None:
+        if not isinstance(raw, bool):
+            self.p.add(path, f"must be true or false, got {raw!r}")
+            return None
+        return raw
+
+    def integer(self, raw: Any, path: Path_, minimum: int) -> int | None:
+        if isinstance(raw, bool) or not isinstance(raw, int) or raw < minimum:
+            self.p.add(path, f"must be an integer >= {minimum}, got {raw!r}")
+            return None
+        return raw
+
+    def records(self, raw: Any, path: Path_) -> dict[str, Record] | None:
+        raw = self.mapping(raw, path, "record")
+        if raw is None:
+            return None
+        out: dict[str, Record] = {}
+        for key, value in raw.items():
+            channel = CHANNEL_ALIASES.get(key, key)
+            if channel not in CHANNELS:
+                self.p.add((*path, key), suggest(key, [*CHANNELS, *CHANNEL_ALIASES]))
+                continue
+            where = self.where((*path, key))
+            r = self.p.attempt(lambda v=value, w=where: parse_record(v, w))
+            if r is None:
+                continue
+            problem = check_record(channel, r, self.limits)
+            if problem:
+                self.p.add((*path, key), f"{problem} (value {value!r})")
+                continue
+            if r.mode == "raw" and r.rate_hz is None and self.limits.known:
+                r = replace(r, rate_hz=self.limits.rate(channel))
+            out[channel] = r
+        return out
+
+    # -- top level -----------------------------------------------------------------
+    def document(self) -> Document:
+        data = self.data
+        if not isinstance(data, Mapping):
+            self.p.add((), "a protocol must be a mapping with at least 'protocol' and 'steps'")
+            data = {}
+        self.keys(data, TOP_KEYS, ())
+        name = data.get("protocol")
+        if not isinstance(name, str) or not name.strip():
+            self.p.add(("protocol",), f"the protocol needs a name, e.g. 'protocol: demo', "
+                                      f"got {name!r}")
+            name = "unnamed"
+        rig = data.get("rig")
+        if rig is not None and not isinstance(rig, str):
+            self.p.add(("rig",), f"must be a path to a rig config, got {rig!r}")
+            rig = None
+        attended = False
+        if "attended" in data:
+            attended = bool(self.boolean(data["attended"], ("attended",)))
+        seed = None
+        if data.get("seed") is not None:
+            seed = self.integer(data["seed"], ("seed",), 0)
+        if "record" in data:
+            self.top_records(data["record"])
+        on_fault = self.on_fault(data.get("on_fault"))
+        interlocks = self.interlocks(data.get("interlocks"))
+        idle, prepare = self.resume(data.get("resume"))
+        steps = data.get("steps")
+        items: list[Step | Sweep] = []
+        if not isinstance(steps, list) or not steps:
+            self.p.add(("steps",), f"steps must be a non-empty list, got {steps!r}")
+        else:
+            for i, raw in enumerate(steps):
+                item = self.step(raw, ("steps", i), top=True)
+                if item is not None:
+                    items.append(item)
+        return Document(name, rig, attended, seed, tuple(items), on_fault, interlocks, idle,
+                        prepare, self.where(("resume", "prepare")))
+
+    def top_records(self, raw: Any) -> None:
+        raw = self.mapping(raw, ("record",), "record")
+        if raw is None:
+            return
+        for kind, value in raw.items():
+            if kind not in RECORDING_STEPS:
+                self.p.add(("record", kind), suggest(kind, RECORDING_STEPS))
+                continue
+            got = self.records(value, ("record", kind))
+            if got:
+                self.record_defaults[kind].update(got)
+
+    def on_fault(self, raw: Any) -> FaultPolicy:
+        raw = self.mapping(raw, ("on_fault",), "on_fault")
+        by_kind: dict[str, Any] = {}
+        default, retries = "abort", 1
+        for key, value in (raw or {}).items():
+            path = ("on_fault", key)
+            if key == "retries":
+                retries = self.integer(value, path, 1) or 1
+                continue
+            if key not in (*FAULT_KINDS, "default"):
+                self.p.add(path, suggest(key, [*FAULT_KINDS, "default", "retries"]))
+                continue
+            if value not in FAULT_ACTIONS:
+                close = difflib.get_close_matches(str(value), FAULT_ACTIONS, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                self.p.add(path, f"unknown action {value!r}{hint} "
+                                 f"(known: {', '.join(FAULT_ACTIONS)})")
+                continue
+            if key == "default":
+                default = value
+            else:
+                by_kind[key] = value
+        return FaultPolicy(by_kind, default, retries)
+
+    def interlocks(self, raw: Any) -> Interlocks:
+        raw = self.mapping(raw, ("interlocks",), "interlocks")
+        if not raw:
+            return Interlocks()
+        self.keys(raw, ("accel_rms", "lid_jump", "settle", "hysteresis"), ("interlocks",))
+        lo = hi = jump = None
+        settle, hysteresis = Interlocks.settle_s, Interlocks.hysteresis
+        band = raw.get("accel_rms")
+        if band is not None:
+            path = ("interlocks", "accel_rms")
+            band = self.mapping(band, path, "accel_rms (a band {min: 0.25 g, max: 0.45 g})")
+            if band is not None:
+                self.keys(band, ("min", "max"), path)
+                if "min" in band:
+                    lo = self.quantity(band["min"], "m/s**2", (*path, "min"), positive=False)
+                if "max" in band:
+                    hi = self.quantity(band["max"], "m/s**2", (*path, "max"), what="max")
+                if lo is not None and hi is not None and not lo < hi:
+                    self.p.add(path, f"min must be below max, got {dict(band)!r}")
+        if "lid_jump" in raw:
+            jump = self.quantity(raw["lid_jump"], "m", ("interlocks", "lid_jump"),
+                                 what="lid jump")
+        if "settle" in raw:
+            settle = self.quantity(raw["settle"], "s", ("interlocks", "settle"),
+                                   positive=False, what="settle time")
+            if settle is not None and settle < 0:
+                self.p.add(("interlocks", "settle"), f"must be >= 0, got {raw['settle']!r}")
+                settle = None
+            settle = Interlocks.settle_s if settle is None else settle
+        if "hysteresis" in raw:
+            h = self.quantity(raw["hysteresis"], "", ("interlocks", "hysteresis"),
+                              positive=False)
+            if h is not None and not 0 <= h < 1:
+                self.p.add(("interlocks", "hysteresis"),
+                           f"must be in 0 .. 100 %, got {raw['hysteresis']!r}")
+            elif h is not None:
+                hysteresis = h
+        return Interlocks(lo, hi, jump, settle, hysteresis)
+
+    def resume(self, raw: Any) -> tuple[float | None, str]:
+        raw = self.mapping(raw, ("resume",), "resume")
+        if not raw:
+            return None, "first"
+        self.keys(raw, ("reprepare_after_idle", "prepare"), ("resume",))
+        idle = None
+        if raw.get("reprepare_after_idle") is not None:
+            idle = self.quantity(raw["reprepare_after_idle"], "s",
+                                 ("resume", "reprepare_after_idle"), what="idle time")
+        prepare = raw.get("prepare", "first")
+        if not isinstance(prepare, str) or not prepare:
+            self.p.add(("resume", "prepare"), f"must be 'first' or the name of a prepare "
+                                              f"step, got {prepare!r}")
+            prepare = "first"
+        return idle, prepare
+
+    # -- steps ---------------------------------------------------------------------
+    def split(self, raw: Any, path: Path_) -> tuple[str, Any] | None:
+        """``- pull: {...}`` -> ("pull", {...}); ``- tare`` -> ("tare", {})."""
+        if isinstance(raw, str):
+            kind, body = raw, {}
+        elif isinstance(raw, Mapping) and len(raw) == 1:
+            (kind, body), = raw.items()
+        else:
+            self.p.add(path, "a step is a mapping with one key, the step's kind "
+                             f"({', '.join(STEP_KEYS)}), e.g. '- tare: {{}}'; got {raw!r}")
+            return None
+        if kind not in STEP_KEYS:
+            close = difflib.get_close_matches(str(kind), list(STEP_KEYS), n=1, cutoff=0.5)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            self.p.add(path, f"unknown step {kind!r}{hint} (known: {', '.join(STEP_KEYS)})")
+            return None
+        if kind == "operator" and isinstance(body, str):
+            body = {"message": body}
+        body = self.mapping(body, (*path, kind), f"the {kind} step")
+        if body is None:
+            return None
+        self.keys(body, STEP_KEYS[kind], (*path, kind))
+        return kind, body
+
+    def step(self, raw: Any, path: Path_, *, top: bool) -> Step | Sweep | None:
+        split = self.split(raw, path)
+        if split is None:
+            return None
+        kind, body = split
+        if kind == "sweep":
+            if not top:
+                self.p.add(path, "a sweep cannot be nested inside another sweep's each")
+                return None
+            return self.sweep(body, (*path, kind))
+        return self.build(kind, body, (*path, kind), {})
+
+    def build(self, kind: str, body: Mapping[str, Any], path: Path_,
+              fill: Mapping[str, Any]) -> Step | None:
+        """One step; ``fill`` holds sweep values for the parameters the step leaves out."""
+        ok = [True]
+        where = self.where(path)
+        name = body.get("name")
+        if name is not None and not isinstance(name, str):
+            self.p.add((*path, "name"), f"must be a text, got {name!r}")
+            name = None
+
+        def need(key: str, value: Any) -> Any:
+            if value is None:
+                ok[0] = False
+            return value
+
+        def missing(key: str, hint: str) -> None:
+            self.p.add(path, f"{kind} needs '{key}' ({hint})")
+            ok[0] = False
+
+        def duration(key: str, *, default: float | None = None, allow_zero: bool = False):
+            if key not in body:
+                return default
+            v = self.quantity(body[key], "s", (*path, key), positive=not allow_zero,
+                              what=key)
+            if v is not None and v < 0:
+                self.p.add((*path, key), f"the {key} must be >= 0, got {body[key]!r}")
+                v = None
+            return need(key, v)
+
+        def vibration(required: bool):
+            if "vibration" in body:
+                return need("vibration", self.vibration(body["vibration"],
+                                                        (*path, "vibration")))
+            if "vibration" in fill:
+                return fill["vibration"]
+            if required:
+                missing("vibration", "e.g. 100 %, 3 Vpp or 0.2 g, here or in a sweep")
+            return None
+
+        def record() -> dict[str, Record]:
+            merged = dict(self.record_defaults[kind])
+            if "record" in body:
+                got = self.records(body["record"], (*path, "record"))
+                if got is None:
+                    ok[0] = False
+                else:
+                    merged.update(got)
+            return merged
+
+        if kind == "prepare":
+            vib = vibration(True)
+            dur = duration("duration")
+            if "duration" not in body:
+                missing("duration", "e.g. 4 h")
+            plateau = self.plateau(body.get("until_plateau"), (*path, "until_plateau"), ok)
+            rec = record()
+            if ok[0]:
+                return Prepare(vib, dur, plateau, rec, where, name)
+            return None
+        if kind == "tare":
+            dur = duration("duration", default=DEFAULT_TARE_S)
+            return Tare(dur, where, name) if ok[0] else None
+        if kind == "pull":
+            return self.pull(body, path, fill, vibration(True), duration, record, ok, name)
+        if kind == "frequency_response":
+            freqs = self.frequencies(body.get("frequencies"), (*path, "frequencies"))
+            if freqs is None:
+                ok[0] = False
+            vib = vibration(False)
+            vib = Vibration("fraction", 1.0) if vib is None and ok[0] else vib
+            dwell = duration("dwell", default=DEFAULT_DWELL_S)
+            rec = record()
+            if ok[0]:
+                return FrequencyResponse(freqs, vib, dwell, rec, where, name)
+            return None
+        if kind == "wait":
+            dur = duration("duration")
+            if "duration" not in body:
+                missing("duration", "e.g. 10 min")
+            vib = vibration(False)
+            rec = record()
+            return Wait(dur, vib, where, rec, name) if ok[0] else None
+        if kind == "home":
+            return Home(where, name)
+        message = body.get("message")
+        if not isinstance(message, str) or not message.strip():
+            self.p.add((*path, "message"), f"an operator step needs a message, got {message!r}")
+            return None
+        return Operator(message.strip(), where, name)
+
+    def pull(self, body, path, fill, vib, duration, record, ok, name) -> Pull | None:
+        if "intruder" in body:
+            intruder = self.p.attempt(
+                lambda: parse_intruder(body["intruder"], self.where((*path, "intruder"))))
+            ok[0] = ok[0] and intruder is not None
+        else:
+            intruder = fill.get("intruder", WIRE)
+        if "velocity" in body:
+            velocity = self.velocity(body["velocity"], (*path, "velocity"))
+            ok[0] = ok[0] and velocity is not None
+        elif "velocity" in fill:
+            velocity = fill["velocity"]
+        else:
+            self.p.add(path, "pull needs 'velocity' (e.g. 33 um/s), here or in a sweep")
+            velocity, ok[0] = None, False
+        distance = pull_duration = None
+        if ("distance" in body) == ("duration" in body):
+            self.p.add(path, "pull needs exactly one of 'distance' (e.g. 20 mm) and "
+                             "'duration' (e.g. 10 min)")
+            ok[0] = False
+        elif "distance" in body:
+            distance = self.quantity(body["distance"], "m", (*path, "distance"),
+                                     what="distance")
+            ok[0] = ok[0] and distance is not None
+        else:
+            pull_duration = duration("duration")
+        back = False
+        if "return" in body:
+            back = self.boolean(body["return"], (*path, "return"))
+            ok[0] = ok[0] and back is not None
+        settle = duration("settle", default=0.0, allow_zero=True)
+        rec = record()
+        if not ok[0]:
+            return None
+        return Pull(intruder, velocity, distance, pull_duration, vib, bool(back), settle, rec,
+                    self.where(path), name)
+
+    def plateau(self, raw: Any, path: Path_, ok: list[bool]) -> Plateau | None:
+        if raw is None:
+            return None
+        raw = self.mapping(raw, path, "until_plateau")
+        if raw is None:
+            ok[0] = False
+            return None
+        self.keys(raw, ("window", "tolerance"), path)
+        window = tolerance = None
+        for key in ("window", "tolerance"):
+            if key not in raw:
+                self.p.add(path, f"until_plateau needs '{key}' (e.g. window: 10 min, "
+                                 "tolerance: 5 um)")
+        if "window" in raw:
+            window = self.quantity(raw["window"], "s", (*path, "window"), what="window")
+        if "tolerance" in raw:
+            tolerance = self.quantity(raw["tolerance"], "m", (*path, "tolerance"),
+                                      what="tolerance")
+        if window is None or tolerance is None:
+            ok[0] = False
+            return None
+        return Plateau(window, tolerance)
+
+    def frequencies(self, raw: Any, path: Path_) -> tuple[float, ...] | None:
+        if raw is None:
+            self.p.add(path, "frequency_response needs 'frequencies': a list, or "
+                             "{from: 50 Hz, to: 1000 Hz, step: 10 Hz} or {..., points: 40, "
+                             "log: true}")
+            return None
+        if isinstance(raw, list):
+            if not raw:
+                self.p.add(path, "the list of frequencies is empty")
+                return None
+            out = [self.quantity(f, "Hz", (*path, i), what="frequency")
+                   for i, f in enumerate(raw)]
+            freqs = None if None in out else tuple(out)
+        else:
+            freqs = self.frequency_range(raw, path)
+        if freqs is None:
+            return None
+        nyquist = self.limits.accel_rate_hz / 2
+        if self.limits.known and max(freqs) > nyquist:
+            self.p.add(path, f"{max(freqs):g} Hz is above half the accelerometer's rate "
+                             f"({nyquist:g} Hz): its rms could not be measured")
+            return None
+        return freqs
+
+    def frequency_range(self, raw: Any, path: Path_) -> tuple[float, ...] | None:
+        raw = self.mapping(raw, path, "frequencies")
+        if raw is None:
+            return None
+        self.keys(raw, ("from", "to", "step", "points", "log"), path)
+        lo = self.quantity(raw.get("from"), "Hz", (*path, "from"), what="from")
+        hi = self.quantity(raw.get("to"), "Hz", (*path, "to"), what="to")
+        log = bool(self.boolean(raw["log"], (*path, "log"))) if "log" in raw else False
+        if ("step" in raw) == ("points" in raw):
+            self.p.add(path, "give exactly one of 'step' (e.g. 10 Hz) and 'points' (e.g. 40)")
+            return None
+        if lo is None or hi is None:
+            return None
+        if not lo < hi:
+            self.p.add(path, f"'from' ({raw['from']!r}) must be below 'to' ({raw['to']!r})")
+            return None
+        if "points" in raw:
+            n = self.integer(raw["points"], (*path, "points"), 2)
+            if n is None:
+                return None
+            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
+            return tuple(float(f) for f in grid)
+        if log:
+            self.p.add((*path, "log"), "log needs 'points', not 'step'")
+            return None
+        step = self.quantity(raw["step"], "Hz", (*path, "step"), what="step")
+        if step is None:
+            return None
+        n = int(np.floor((hi - lo) / step * (1 + 1e-12))) + 1
+        return tuple(float(lo + k * step) for k in range(n))
+
+    # -- sweeps --------------------------------------------------------------------
+    def sweep(self, body: Mapping[str, Any], path: Path_) -> Sweep | None:
+        self.sweeps += 1
+        number = self.sweeps
+        ok = True
+        over = self.mapping(body.get("over"), (*path, "over"), "over")
+        variables: list[str] = []
+        lists: list[list[Any]] = []
+        if not over:
+            self.p.add((*path, "over"), "a sweep needs 'over', e.g. {velocity: [1 um/s, "
+                                        "10 um/s], vibration: [0 %, 100 %]}")
+            ok = False
+        for var, values in (over or {}).items():
+            vpath = (*path, "over", var)
+            if var not in SWEEP_VARIABLES:
+                self.p.add(vpath, suggest(var, list(SWEEP_VARIABLES)))
+                ok = False
+                continue
+            if not isinstance(values, list) or not values:
+                self.p.add(vpath, f"must be a non-empty list, got {values!r}")
+                ok = False
+                continue
+            parsed = [self.sweep_value(var, v, (*vpath, i)) for i, v in enumerate(values)]
+            if any(v is None for v in parsed):
+                ok = False
+            variables.append(var)
+            lists.append(parsed)
+        repeats = 1
+        if "repeats" in body:
+            repeats = self.integer(body["repeats"], (*path, "repeats"), 1) or 1
+        order = body.get("order", "sequential")
+        if order not in ORDERS:
+            close = difflib.get_close_matches(str(order), ORDERS, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            self.p.add((*path, "order"), f"unknown order {order!r}{hint} "
+                                         f"(known: {', '.join(ORDERS)})")
+            order = "sequential"
+        seed = None
+        if body.get("seed") is not None:
+            seed = self.integer(body["seed"], (*path, "seed"), 0)
+        each = body.get("each")
+        templates: list[tuple[str, Mapping[str, Any], Path_]] = []
+        if not isinstance(each, list) or not each:
+            self.p.add((*path, "each"), f"each must be a non-empty list of steps, got {each!r}")
+            ok = False
+        else:
+            for i, raw in enumerate(each):
+                spath = (*path, "each", i)
+                split = self.split(raw, spath)
+                if split is None:
+                    ok = False
+                elif split[0] == "sweep":
+                    self.p.add(spath, "a sweep cannot be nested inside another sweep's each")
+                    ok = False
+                else:
+                    templates.append((split[0], split[1], (*spath, split[0])))
+        for var in variables:  # a variable that fills nothing is a typo or a mistake
+            if not any(kind in SWEEP_VARIABLES[var] and var not in b
+                       for kind, b, _ in templates):
+                self.p.add((*path, "over", var), f"the sweep over {var} fills no step of "
+                           f"'each' (a {'/'.join(SWEEP_VARIABLES[var])} step without its "
+                           f"own '{var}')")
+                ok = False
+        if not ok:
+            for kind, b, spath in templates:  # still report the steps' own problems
+                self.build(kind, b, spath, {})
+            return None
+        points = []
+        for combo in itertools.product(*lists):
+            fill = dict(zip(variables, combo, strict=True))
+            steps = [self.build(kind, b, spath, fill) for kind, b, spath in templates]
+            if any(s is None for s in steps):
+                return None
+            points.append(SweepPoint(fill, tuple(steps)))  # type: ignore[arg-type]
+        name = body.get("name") if isinstance(body.get("name"), str) else None
+        return Sweep(number, tuple(variables), tuple(points), repeats, order, seed,
+                     self.where(path), name)
+
+    def sweep_value(self, var: str, raw: Any, path: Path_) -> Any:
+        if var == "vibration":
+            return self.vibration(raw, path)
+        if var == "velocity":
+            return self.velocity(raw, path)
+        return self.p.attempt(lambda: parse_intruder(raw, self.where(path)))
+
+
+def parse_document(data: Any, src: Source, limits: Limits) -> tuple[Document, list[str]]:
+    """The parsed document and every problem found (empty when valid)."""
+    parser = Parser(data, src, limits)
+    doc = parser.document()
+    return doc, parser.p.items
