@@ -190,9 +190,16 @@ class ChannelWriter:
     """One channel: samples at `rate_hz` from `t0_s`, or irregular with timestamps."""
 
     def __init__(self, run: RunFile, path: str, time_path: str | None) -> None:
+        self._run = run
         self._data = _Appendable(run, path)
         self._time = _Appendable(run, time_path) if time_path else None
         self.path = path
+
+    def set_attrs(self, **attrs: Any) -> None:
+        """Attributes of the channel's dataset (a structure change: not per block)."""
+        with self._run._structure() as h5:
+            for k, v in attrs.items():
+                h5[self.path].attrs[k] = _attr(v)
 
     @property
     def length(self) -> int:
