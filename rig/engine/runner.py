@@ -1,0 +1,384 @@
+"""The engine: runs a plan's units on the instruments, journalled, recorded, safe.
+
+One `Engine` runs one run: units in the plan's order, each a fresh attempt from its
+first step; pause and resume between units only; faults handled by the protocol's
+policy (suspend until the condition clears, retry, skip the unit, abort); the safe
+state on every way out. Each unit's start and end go to the journal (fsynced) before
+anything else happens, so ``rig resume`` knows exactly which units are finished.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rig.engine.executor import Executor, Instruments, Interrupted
+from rig.engine.faults import RunFaulted, action_for, fault_kind
+from rig.engine.interlocks import Interlocks, InterlockTrip, Limits
+from rig.engine.states import State, StateMachine
+from rig.engine.steps import run_step
+from rig.engine.vibration import DriveResolver
+from rig.errors import LinkDown, RigError
+
+log = logging.getLogger("rig.engine")
+
+EXIT_DONE, EXIT_FAULTED, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
+MAX_RETRIES = 2
+MAX_SUSPENSIONS_PER_UNIT = 5
+MAX_SUSPEND_S = 3600.0  # wall or DAQ seconds a suspension may last before it aborts
+SUSPEND_POLL_S = 10.0  # DAQ seconds between checks of a suspended condition
+WALL_BACKOFF_S = (0.05, 0.2, 1.0, 5.0, 30.0)  # when the DAQ itself is gone
+
+
+@dataclass
+class Outcome:
+    status: str  # done | faulted | interrupted | aborted
+    reason: str
+    exit_code: int
+    counts: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class Progress:
+    """What a display or the daemon shows; updated by the engine as it goes."""
+
+    state: str = State.IDLE.value
+    unit_id: str | None = None
+    unit_label: str = ""
+    units_done: int = 0
+    units_total: int = 0
+    rig_time_s: float = 0.0
+    remaining_rig_s: float = 0.0
+    eta_wall_s: float | None = None
+    last_force_n: float | None = None
+    last_lid_m: float | None = None
+    suspended: str | None = None
+
+
+class Engine:
+    """Runs ``plan`` against ``instruments``, writing to ``run`` and ``journal``."""
+
+    def __init__(self, plan: Any, instruments: Instruments, run: Any, journal: Any, *,
+                 rates: dict[str, float], max_drive_vpp: float, frequency_hz: float,
+                 force_limit_n: float | None,
+                 operator: Callable[[str], None] | None = None,
+                 mount: Callable[[Any], None] | None = None,
+                 listener: Callable[[str, str, dict[str, Any]], None] | None = None,
+                 wall_sleep: Callable[[float], None] = time.sleep,
+                 skip: Iterable[str] = (), attempts: dict[str, int] | None = None) -> None:
+        self.plan = plan
+        self.inst = instruments
+        self.run_file = run
+        self.journal = journal
+        self.listener = listener
+        self.wall_sleep = wall_sleep
+        self.progress = Progress(units_total=len(plan.units))
+        self.machine = StateMachine(self._on_transition)
+        self._abort: str | None = None
+        self._pause = threading.Event()
+        self._resume = threading.Event()
+        self._skip = set(skip)
+        self._attempts = dict(attempts or {})
+        self.counts = {"done": 0, "skipped": 0, "retries": 0, "suspensions": 0, "trips": 0}
+        self.limits = _limits(plan, force_limit_n)
+        self.drive = DriveResolver(instruments.generator, max_drive_vpp, frequency_hz,
+                                   self.event)
+        self.executor = Executor(instruments, rates, Interlocks(self.limits), self.drive,
+                                 events=self.event, should_stop=lambda: self._abort,
+                                 operator=operator, mount=mount, on_block=self._on_block)
+        self._preface: list[Any] = []
+        self._wall0 = time.monotonic()
+        self._rig0 = 0.0
+
+    # ---- control (thread safe: called from signal handlers or the daemon) ---------
+    def request_abort(self, reason: str) -> None:
+        self._abort = self._abort or reason
+        self._resume.set()
+
+    def request_pause(self) -> None:
+        self._pause.set()
+
+    def request_resume(self) -> None:
+        self._pause.clear()
+        self._resume.set()
+
+    def prepend_reprepare(self, unit: Any, idle_s: float) -> None:
+        """Run ``unit`` (a preparation) again before the first unit not done."""
+        self._preface.append(unit)
+        self._reprepare_idle_s = idle_s
+
+    @property
+    def state(self) -> State:
+        return self.machine.state
+
+    # ---- events --------------------------------------------------------------------
+    def event(self, kind: str, message: str, *, t_s: float | None = None,
+              unit_id: str | None = None, **data: Any) -> None:
+        t = self.executor.t_s if t_s is None and hasattr(self, "executor") else (t_s or 0.0)
+        uid = unit_id if unit_id is not None else self.progress.unit_id
+        try:
+            self.run_file.event(kind, message, t_s=t, unit_id=uid, **data)
+        except Exception as exc:  # the log must not stop the run; say so once per kind
+            log.error("could not record event %s: %s", kind, exc)
+        log.info("%s: %s", kind, message)
+        if self.listener is not None:
+            self.listener(kind, message, {"t_s": t, "unit_id": uid, **data})
+
+    def _on_transition(self, old: State, new: State, event: str) -> None:
+        self.progress.state = new.value
+        if hasattr(self, "executor"):
+            self.event("state", f"{old.value} -> {new.value} ({event})", old=old.value,
+                       new=new.value)
+
+    def _on_block(self, name: str, block: Any) -> None:
+        if block.force is not None and block.force.size:
+            self.progress.last_force_n = float(np.mean(block.force))
+        if block.lid is not None and block.lid.size:
+            self.progress.last_lid_m = float(np.mean(block.lid))
+        self.progress.rig_time_s = self.executor.t_s
+        self.run_file.maybe_flush()
+
+    # ---- the run -------------------------------------------------------------------
+    def run(self) -> Outcome:
+        units = [u for u in self.plan.units if u.id not in self._skip]
+        self.progress.units_done = len(self.plan.units) - len(units)
+        self.machine.fire("start")
+        outcome: Outcome
+        try:
+            self._configure()
+            for unit in self._preface:
+                self.event("reprepare", f"the rig sat idle {self._reprepare_idle_s:.0f} s: "
+                           f"preparing again with {unit.id}", idle_s=self._reprepare_idle_s)
+                self._run_unit(unit, count=False)
+            for unit in units:
+                self._boundary()
+                self._run_unit(unit)
+            self.machine.fire("finish")
+            outcome = Outcome("done", "every unit ran", EXIT_DONE)
+        except Interrupted as exc:
+            self.machine.fire("abort")
+            outcome = Outcome("interrupted", str(exc), EXIT_INTERRUPTED)
+        except RunFaulted as exc:
+            self.machine.fire("fault")
+            outcome = Outcome("faulted", f"{exc.kind}: {exc}", EXIT_FAULTED)
+        except KeyboardInterrupt:
+            self.machine.fire("abort")
+            outcome = Outcome("interrupted", "keyboard interrupt", EXIT_INTERRUPTED)
+        except BaseException as exc:
+            if self.machine.can("fault"):
+                self.machine.fire("fault")
+            outcome = Outcome("faulted", f"{type(exc).__name__}: {exc}", EXIT_FAULTED)
+            log.exception("the run failed")
+        finally:
+            problems = self.inst.safe_state()
+            self.drive.forget()
+            for p in problems:
+                self.event("safe_state", f"safe state not confirmed: {p}")
+        if self.machine.state is State.ABORTING:
+            self.machine.fire("faulted" if outcome.status == "faulted" else "stopped")
+        self.event("safe_state", "generator outputs off, stage stopped, acquisition stopped")
+        outcome.counts = dict(self.counts)
+        self.journal.append({"event": "run_end", "status": outcome.status,
+                             "reason": outcome.reason, "wall": time.time(),
+                             "t_s": self.executor.t_s})
+        return outcome
+
+    def _configure(self) -> None:
+        settings = self.inst.generator.configure()
+        self.event("configure", "generator configured, outputs off",
+                   frequency_hz=float(getattr(settings, "frequency", math.nan)))
+
+    def _boundary(self) -> None:
+        """Between units: honour an abort, or a pause until resumed."""
+        if self._abort:
+            raise Interrupted(self._abort)
+        if not self._pause.is_set():
+            return
+        self.machine.fire("pause")
+        self.executor.end_unit()
+        self.event("paused", "paused at a unit boundary")
+        while self._pause.is_set() and not self._abort:
+            self._resume.wait(0.5)
+            self._resume.clear()
+        if self._abort:
+            raise Interrupted(self._abort)
+        self.machine.fire("resume")
+        self.event("resumed", "resumed")
+
+    def _run_unit(self, unit: Any, *, count: bool = True) -> None:
+        suspensions = 0
+        while True:
+            attempt = self._attempts.get(unit.id, 0) + 1
+            self._attempts[unit.id] = attempt
+            self.progress.unit_id, self.progress.unit_label = unit.id, unit.label
+            self._update_eta(unit)
+            self.journal.append({"event": "unit_started", "unit": unit.id,
+                                 "attempt": attempt, "wall": time.time(),
+                                 "t_s": self.executor.t_s})
+            writer = self.run_file.unit(unit.id, {**unit.params, "label": unit.label,
+                                                  "attempt": attempt})
+            self.executor.begin_unit(writer)
+            self.event("unit_start", f"{unit.id} attempt {attempt}: {unit.label}",
+                       attempt=attempt, index=unit.index)
+            try:
+                for step in unit.steps:
+                    self._run_step(step)
+                self.executor.end_unit()
+            except Interrupted:
+                self._end_unit(unit, writer, "interrupted", attempt)
+                self._journal_end(unit, "interrupted", attempt, None)
+                raise
+            except (RigError, OSError) as exc:
+                kind = fault_kind(exc)
+                action = action_for(self.plan.on_fault, kind)
+                self.counts["trips"] += 1
+                self.event("fault", f"{kind}: {exc}; policy: {action}", kind=kind,
+                           action=action, attempt=attempt)
+                self._end_unit(unit, writer, f"failed: {kind}", attempt)
+                self._journal_end(unit, "failed", attempt, kind)
+                self._contain(kind)
+                if action == "suspend" and suspensions < MAX_SUSPENSIONS_PER_UNIT:
+                    suspensions += 1
+                    self._suspend(kind, exc)
+                    continue
+                retries = getattr(self.plan.on_fault, "max_retries", MAX_RETRIES)
+                if action == "retry" and attempt - 1 < retries:
+                    self.counts["retries"] += 1
+                    self.event("retry", f"retrying {unit.id}", attempt=attempt + 1)
+                    continue
+                if action in ("skip_unit", "retry", "suspend"):
+                    self.counts["skipped"] += 1
+                    self.event("skip", f"unit {unit.id} skipped after {kind}", kind=kind)
+                    if count:
+                        self._journal_end(unit, "skipped", attempt, kind)
+                        self.progress.units_done += 1
+                    return
+                raise RunFaulted(kind, str(exc)) from exc
+            self._end_unit(unit, writer, "done", attempt)
+            if count:
+                self._journal_end(unit, "done", attempt, None)
+                self.counts["done"] += 1
+                self.progress.units_done += 1
+            return
+
+    def _run_step(self, step: Any) -> None:
+        gen = run_step(step)
+        result: Any = None
+        try:
+            while True:
+                cmd = gen.send(result)
+                result = self.executor.execute(cmd)
+        except StopIteration:
+            return
+
+    def _end_unit(self, unit: Any, writer: Any, status: str, attempt: int) -> None:
+        try:
+            writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
+        except Exception as exc:
+            log.error("could not close the record of %s: %s", unit.id, exc)
+        self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status)
+
+    def _journal_end(self, unit: Any, status: str, attempt: int, kind: str | None) -> None:
+        self.journal.append({"event": f"unit_{status}", "unit": unit.id, "attempt": attempt,
+                             "fault": kind, "wall": time.time(), "t_s": self.executor.t_s})
+
+    def _contain(self, kind: str) -> None:
+        """Right after a fault: stage stopped; after a lost link, everything safe."""
+        ex = self.executor
+        try:
+            self.inst.stage.stop()
+        except Exception as exc:
+            self.event("contain", f"stopping the stage failed: {exc}")
+        try:
+            ex.end_unit()
+        except Exception:
+            ex._daq_roles = None
+            self.inst.daq.safe_state()
+        if kind in ("link_lost", "daq_fault", "instrument_fault", "stage_fault"):
+            for p in self.inst.safe_state():
+                self.event("contain", f"safe state not confirmed: {p}")
+            ex._daq_roles = None
+            self.drive.forget()
+
+    # ---- suspension ----------------------------------------------------------------
+    def _suspend(self, kind: str, exc: BaseException) -> None:
+        self.counts["suspensions"] += 1
+        self.machine.fire("suspend")
+        self.progress.suspended = kind
+        self.event("suspended", f"suspended on {kind}: {exc}", kind=kind)
+        settle = self.limits.settle_s
+        waited = 0.0
+        backoff = 0
+        clear_since: float | None = None
+        while True:
+            if self._abort:
+                raise Interrupted(self._abort)  # run() moves suspended -> aborting
+            try:
+                ok, spent = self._probe(kind)
+            except LinkDown as down:
+                ok, spent = False, 0.0
+                delay = WALL_BACKOFF_S[min(backoff, len(WALL_BACKOFF_S) - 1)]
+                backoff += 1
+                self.wall_sleep(delay)
+                spent = delay
+                log.info("still suspended: %s", down)
+            except InterlockTrip:
+                ok, spent = False, SUSPEND_POLL_S
+            waited += spent
+            if ok:
+                clear_since = waited if clear_since is None else clear_since
+                if waited - clear_since >= settle or kind == "link_lost":
+                    break
+            else:
+                clear_since = None
+            if waited > MAX_SUSPEND_S:
+                raise RunFaulted(kind, f"{kind} did not clear within {MAX_SUSPEND_S:g} s "
+                                       "of suspension")
+        self.progress.suspended = None
+        self.machine.fire("recover")
+        self.event("recovered", f"{kind} cleared after {waited:.1f} s; the unit starts again",
+                   kind=kind, waited_s=waited)
+
+    def _probe(self, kind: str) -> tuple[bool, float]:
+        """Is the condition of ``kind`` gone? And the seconds the check took."""
+        ex = self.executor
+        if kind == "link_lost":
+            self.inst.generator.configure()
+            self.inst.stage.position()
+            ex._start_daq({"lid": ex.rates.get("lid", 1.0)} if "lid" in ex.rates
+                          else {"force": ex.rates["force"]})
+            ex.end_unit()
+            return True, 0.0
+        if kind == "accel_out_of_band":
+            spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False)
+            rms = ex._measure_rms(1.0)
+            return ex.interlocks.accel_in_band(rms, full_drive=self.drive.full,
+                                               recovering=True), spent
+        spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False)
+        return True, spent
+
+    def _update_eta(self, unit: Any) -> None:
+        remaining = sum(u.estimated_s for u in self.plan.units[unit.index:]
+                        if u.id not in self._skip)
+        self.progress.remaining_rig_s = remaining
+        rig = self.executor.t_s - self._rig0
+        wall = time.monotonic() - self._wall0
+        self.progress.eta_wall_s = remaining * wall / rig if rig > 0 else None
+
+
+def _limits(plan: Any, force_limit_n: float | None) -> Limits:
+    il = getattr(plan, "interlocks", None)
+    if il is None:
+        return Limits(force_limit_n=force_limit_n)
+    lo, hi = il.accel_rms_min_m_s2, il.accel_rms_max_m_s2
+    band = None if lo is None and hi is None else (lo or 0.0, math.inf if hi is None else hi)
+    return Limits(force_limit_n=force_limit_n, accel_band=band, lid_jump_m=il.lid_jump_m,
+                  hysteresis=il.hysteresis, settle_s=il.settle_s)
+

@@ -1,0 +1,108 @@
+"""From a protocol's vibration ("100 %", "3 Vpp", "0.2 g") to the generator's amplitude.
+
+A level in g is reached through a calibration of accelerometer rms against drive
+amplitude, measured once per run on the rig itself and recorded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rig.errors import ConfigError
+
+CALIBRATION_FRACTIONS = (0.1, 0.25, 0.5, 0.75, 1.0)
+CALIBRATION_SNAPSHOT_S = 1.0
+
+
+class DriveResolver:
+    """Holds the drive now and turns vibration levels into generator commands."""
+
+    def __init__(self, generator: Any, max_drive_vpp: float, frequency_hz: float,
+                 events: Callable[..., None]) -> None:
+        self.generator = generator
+        self.max_vpp = float(max_drive_vpp)
+        self.default_frequency = float(frequency_hz)
+        self.events = events
+        self.vpp = 0.0
+        self.frequency_hz = self.default_frequency
+        self.calibration: tuple[np.ndarray, np.ndarray] | None = None  # (vpp, rms m/s^2)
+
+    @property
+    def full(self) -> bool:
+        """Driven at the rig's maximal level (where the accelerometer band applies)."""
+        return self.vpp >= self.max_vpp * (1 - 1e-6)
+
+    def describe(self) -> str:
+        if self.vpp <= 0:
+            return "off"
+        return (f"{self.vpp:.4g} Vpp ({self.vpp / self.max_vpp:.0%} of the maximum) at "
+                f"{self.frequency_hz:g} Hz")
+
+    def amplitude(self, vibration: Any, measure: Callable[[float], float]) -> float:
+        if vibration is None:
+            return 0.0
+        kind, value = vibration.kind, float(vibration.value)
+        if kind == "fraction":
+            return value * self.max_vpp
+        if kind == "volts":
+            return value
+        if kind == "rms":
+            return self._vpp_for_rms(value, measure)
+        raise ConfigError(f"unknown vibration kind {kind!r}")
+
+    def apply(self, vibration: Any, frequency_hz: float | None,
+              measure: Callable[[float], float]) -> Any:
+        vpp = self.amplitude(vibration, measure)
+        freq = self.default_frequency if frequency_hz is None else float(frequency_hz)
+        if vpp <= 0:
+            if self.vpp > 0:
+                self.generator.output(False)
+            self.vpp = 0.0
+            return None
+        settings = None
+        if abs(vpp - self.vpp) > 1e-9 or freq != self.frequency_hz or self.vpp <= 0:
+            settings = self.generator.set_drive(vpp, freq)
+            if self.vpp <= 0:
+                settings = self.generator.output(True)
+        self.vpp, self.frequency_hz = vpp, freq
+        return settings
+
+    def forget(self) -> None:
+        """After a safe state the outputs are off, whatever was set before."""
+        self.vpp = 0.0
+
+    def _vpp_for_rms(self, target: float, measure: Callable[[float], float]) -> float:
+        if self.calibration is None:
+            self.calibration = self._calibrate(measure)
+        vpps, rms = self.calibration
+        if not rms[0] <= target <= rms[-1]:
+            raise ConfigError(f"a vibration of {target / 9.80665:.3g} g rms is outside what "
+                              f"the rig reaches ({rms[0] / 9.80665:.3g} .. "
+                              f"{rms[-1] / 9.80665:.3g} g at {vpps[0]:.3g} .. "
+                              f"{vpps[-1]:.3g} Vpp)")
+        return float(np.interp(target, rms, vpps))
+
+    def _calibrate(self, measure: Callable[[float], float]) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerometer rms at a few drive levels, at the rig's drive frequency."""
+        vpps, rms = [], []
+        for fraction in CALIBRATION_FRACTIONS:
+            vpp = fraction * self.max_vpp
+            self.generator.set_drive(vpp, self.default_frequency)
+            if self.vpp <= 0:
+                self.generator.output(True)
+                self.vpp = vpp
+            self.vpp, self.frequency_hz = vpp, self.default_frequency
+            vpps.append(vpp)
+            rms.append(measure(CALIBRATION_SNAPSHOT_S))
+        v, r = np.asarray(vpps), np.asarray(rms)
+        if np.any(np.diff(r) <= 0):
+            raise ConfigError("the accelerometer rms does not grow with the drive "
+                              f"({', '.join(f'{x:.3g}' for x in r)} m/s^2 at "
+                              f"{', '.join(f'{x:.3g}' for x in v)} Vpp): a level in g cannot "
+                              "be reached; check the accelerometer and the piezos")
+        self.events("calibration", "accelerometer rms against drive measured",
+                    **{f"rms_at_{x:.4g}_vpp": float(y) for x, y in zip(v, r, strict=True)})
+        return v, r
