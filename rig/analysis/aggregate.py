@@ -96,3 +96,32 @@ def aggregate(repeats: Iterable[Repeat], *, velocity_rtol: float = 1e-6) -> list
                 )
             )
     return sorted(out, key=_sort_key)
+
+
+def pooled_stderr(points: Iterable[PointStats], *, model: str = "relative") -> np.ndarray:
+    """Standard errors of the points' means from the scatter pooled over all of them.
+
+    A mean of 5 repeats has an rms that is itself uncertain by ~35 %; weighing a fit with
+    such errors favours the points whose scatter happened to be small and makes the fit's
+    error too small (the fit tests show it). Pooling the scatter of one curve under a noise
+    model gives errors good to a few per cent: ``"relative"`` (rms proportional to the
+    mean: rms_i / |mean_i| is common) or ``"absolute"`` (rms common). Points with one repeat
+    contribute nothing to the pool but get an error from it.
+    """
+    pts = list(points)
+    n = np.array([p.count for p in pts], dtype=float)
+    mean = np.array([p.mean for p in pts], dtype=float)
+    rms = np.array([p.rms for p in pts], dtype=float)
+    use = (n > 1) & np.isfinite(rms)
+    if model == "relative":
+        use &= mean != 0
+        scale = np.abs(mean)
+    elif model == "absolute":
+        scale = np.ones_like(mean)
+    else:
+        raise ValueError(f"unknown noise model {model!r}: 'relative' or 'absolute'")
+    dof = float(np.sum(n[use] - 1))
+    if dof <= 0:
+        return np.full(len(pts), math.nan)
+    pooled = math.sqrt(float(np.sum((n[use] - 1) * (rms[use] / scale[use]) ** 2)) / dof)
+    return pooled * scale / np.sqrt(n)
