@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import re
 import secrets
 from pathlib import Path
 
@@ -76,7 +77,7 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
     problems += check_units(tuple(units), limits, doc.attended)
     resume = _resume(doc, units, problems)
     if problems:
-        raise ProtocolError(problems)
+        raise ProtocolError(sorted(problems, key=_line))
     return Plan(
         name=doc.name, path=path, text=text,
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
@@ -87,6 +88,15 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
         estimated_s=sum(u.estimated_s for u in units),
         estimated_bytes=sum(u.estimated_bytes for u in units),
         warnings=tuple(warnings))
+
+
+_LOCATION = re.compile(r"^.*?:(\d+)(?: |:)")
+
+
+def _line(problem: str) -> int:
+    """Line of a problem, for listing them in file order (0 when it has none)."""
+    m = _LOCATION.match(problem)
+    return int(m.group(1)) if m else 0
 
 
 def _resume(doc, units: list[Unit], problems: list[str]) -> ResumePolicy:

@@ -70,6 +70,8 @@ DEFAULT_RECORD: dict[str, dict[str, Record]] = {
     "frequency_response": {"force": RECORD_OFF, "lid": RECORD_OFF, "accel": _S},
     "wait": {"force": RECORD_OFF, "lid": _S, "accel": RECORD_OFF},
 }
+_STAND_IN: dict[str, Any] = {"vibration": Vibration("fraction", 0.0), "velocity": 1e-5,
+                             "intruder": WIRE}
 DEFAULT_DWELL_S = 2.0
 DEFAULT_TARE_S = 1.0
 
@@ -660,8 +662,11 @@ class Parser:
                            f"own '{var}')")
                 ok = False
         if not ok:
-            for kind, b, spath in templates:  # still report the steps' own problems
-                self.build(kind, b, spath, {})
+            # Still report the steps' own problems, with stand-ins for the sweep's values
+            # so that no step is said to miss what the sweep would give it.
+            stand_in = {var: _STAND_IN[var] for var in (over or {}) if var in _STAND_IN}
+            for kind, b, spath in templates:
+                self.build(kind, b, spath, stand_in)
             return None
         points = []
         for combo in itertools.product(*lists):
