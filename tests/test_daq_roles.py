@@ -13,7 +13,7 @@ from nidaqmx.constants import AcquisitionType
 from nidaqmx.grpc_session_options import GrpcSessionOptions
 
 from drivers.daq import DaqConfig, NiDaq
-from rig.errors import ConfigError, DaqError
+from rig.errors import ConfigError, DaqBufferOverflow, DaqError
 from simulators.clock import VirtualClock
 from simulators.daq import DaqGrpcServer, DefaultSource, Sine
 
@@ -188,3 +188,19 @@ def test_the_server_follows_daqmx_on_start_and_stop(server):
             assert len(t.read(number_of_samples_per_channel=5)) == 5
     finally:
         ch.close()
+
+
+def test_buffer_s_sizes_every_task_so_long_blocks_do_not_overflow(server):
+    data = {"grpc_address": server.address, "buffer_s": 30.0,
+            "lid": dict(LID, rate_hz=100.0),
+            "force": {"physical_channel": "cDAQ1Mod1/ai0", "rate_hz": 2000.0,
+                      "electrical_mv_per_v": [0.0, 2.0], "newtons": [0.0, 100.0]}}
+    daq = NiDaq(DaqConfig.from_dict(data))
+    with daq:
+        daq.start()
+        assert server.servicer.tasks["sonorig-cDAQ1Mod2"].input_buffer_size == 3000
+        assert daq.read_block(round(20 * daq.actual_rate)).lid.size == 2000  # 20 s
+    with NiDaq(DaqConfig.from_dict({**data, "buffer_s": None})) as auto:
+        auto.start()  # DAQmx's automatic 1 kS at 100 S/s: 10 s of lid at most
+        with pytest.raises(DaqBufferOverflow):
+            auto.read_block(round(20 * auto.actual_rate))

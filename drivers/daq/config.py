@@ -6,6 +6,8 @@ where the sensor's own convention is the key's name (mV/V, mV/g).
 
     grpc_address: "127.0.0.1:31763"   # or null for a local NI-DAQmx device
     timeout_s: 10.0
+    buffer_s: 120.0                   # optional: each task's buffer holds this long
+                                      # (default: DAQmx's automatic size, ~1-10 s)
     task_prefix: sonorig
     force:  {physical_channel: cDAQ1Mod1/ai0, rate_hz: 1612.9, mode: bridge,
              electrical_mv_per_v: [0.0, 2.0], newtons: [0.0, 100.0],
@@ -179,6 +181,7 @@ class DaqConfig:
     accel: AccelConfig | None = None
     timeout_s: float = 10.0
     task_prefix: str = "sonorig"
+    buffer_s: float | None = None  # None: DAQmx sizes the input buffers from the rate
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "<config>") -> DaqConfig:
@@ -195,8 +198,9 @@ class DaqConfig:
         chans = [s.physical_channel for s in sections.values()]
         if len(set(chans)) != len(chans):
             raise r.fail("physical_channel", chans, "two sensors on one physical channel")
+        buffer_s = r.number("buffer_s", None, positive=True) if r.has("buffer_s") else None
         return cls(address, **sections, timeout_s=r.number("timeout_s", 10.0, positive=True),
-                   task_prefix=r.text("task_prefix", "sonorig"))
+                   task_prefix=r.text("task_prefix", "sonorig"), buffer_s=buffer_s)
 
     def roles(self) -> dict[str, ForceConfig | LidConfig | AccelConfig]:
         """Configured sensors by role name, in a fixed order."""

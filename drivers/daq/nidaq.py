@@ -159,6 +159,8 @@ class NiDaq:
             g.task.timing.cfg_samp_clk_timing(g.requested,
                                               sample_mode=AcquisitionType.CONTINUOUS)
             g.rate = float(g.task.timing.samp_clk_rate)
+            if self.config.buffer_s is not None:  # room for long blocks of slow pulls
+                g.task.in_stream.input_buf_size = math.ceil(self.config.buffer_s * g.rate)
             g.reader = AnalogMultiChannelReader(g.task.in_stream)
             g.reader.verify_array_shape = False  # we size the arrays; skip an RPC per read
         g.read_total = 0

@@ -120,6 +120,8 @@ def _drive(ep: dict[str, Any], config: SimRigConfig, block_s: float, hours: floa
     phases: dict[str, float] = {}
     main = driver_sections(ep, config, rates=RATES, sensors=("force", "lid"))
     snap = driver_sections(ep, config, rates=RATES, sensors=("accel",))
+    # Each task's buffer holds two blocks (DAQmx's automatic 1 kS lid buffer is 10 s).
+    main["daq"]["buffer_s"] = max(20.0, 2.0 * block_s)
     gen = Generator33500(GeneratorConfig.from_dict(main["generator"]))
     stage = ZaberStage(StageConfig.from_dict(main["stage"]))
     daq = NiDaq(DaqConfig.from_dict(main["daq"]))
@@ -208,8 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m simulators.bench.pull",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", help="write the figures as JSON to this file")
-    parser.add_argument("--block-s", default="1,10",
-                        help="comma-separated block lengths in virtual seconds (default 1,10)")
+    parser.add_argument("--block-s", default="1,10,60",
+                        help="comma-separated block lengths in virtual seconds "
+                             "(default 1,10,60)")
     parser.add_argument("--hours", type=float, default=1.0, help="pull duration (default 1)")
     parser.add_argument("--velocity", type=float, default=1e-5, help="m/s (default 1e-5)")
     parser.add_argument("--server", default="thread,process",
