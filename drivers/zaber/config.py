@@ -26,6 +26,8 @@ class StageConfig:
     travel_max_m: float = 0.1
     max_velocity_m_s: float = 5e-3
     accel_m_s2: float | None = None  # None: keep the device's own setting
+    # speed of home and move_to (maxspeed); None: the device's own, restored after move_by
+    positioning_velocity_m_s: float | None = None
     reply_timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
@@ -91,5 +93,8 @@ def _check(c: StageConfig, source: str) -> None:
             raise fail(key, "must be positive")
     if c.accel_m_s2 is not None and not c.accel_m_s2 > 0:
         raise fail("accel_m_s2", "must be positive (or omitted to keep the device's)")
+    v = c.positioning_velocity_m_s
+    if v is not None and not 0 < v <= 0.1:
+        raise fail("positioning_velocity_m_s", "must be in (0, 0.1] m/s (or omitted)")
     if not c.travel_min_m < c.travel_max_m:
         raise fail("travel_max_m", f"must exceed travel_min_m = {c.travel_min_m!r}")

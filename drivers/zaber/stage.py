@@ -58,6 +58,7 @@ class TranslationStage(Protocol):
     def home(self) -> None: ...
     def move_velocity(self, v_m_s: float) -> float: ...
     def move_to(self, position_m: float) -> float: ...
+    def move_by(self, distance_m: float, v_m_s: float) -> float: ...
     def stop(self) -> None: ...
     def estop(self) -> None: ...
     def position(self) -> float: ...
@@ -82,6 +83,8 @@ class ZaberStage:
         self._port: Any = None
         self._next_id = 0
         self.alerts: list[str] = []  # '!' lines seen, oldest first
+        self._device_maxspeed: int | None = None  # read before move_by first changed it
+        self._maxspeed: int | None = None  # what this driver last set
 
     # ---- link -------------------------------------------------------------------
     def open(self) -> None:
@@ -122,12 +125,15 @@ class ZaberStage:
             f"({self.config.baud}) are right and no other program holds the port."
         )
 
-    def command(self, words: str, *, axis: int | None = None) -> Reply:
+    def command(self, words: str, *, axis: int | None = None,
+                idempotent: bool = True) -> Reply:
         """Send ``words`` to the configured device and axis; the vetted reply.
 
-        A lost link or a missing reply gets one reconnect and one resend (every
-        command this driver sends is idempotent); then ``LinkDown``. ``RJ`` raises
-        ``InstrumentRefused``. ``axis`` overrides the configured one (0: the device).
+        A lost link or a missing reply gets one reconnect and one resend; then
+        ``LinkDown``. A command that is not ``idempotent`` (a relative move) is never
+        resent: the reconnect is made and ``LinkDown`` says the command may have run.
+        ``RJ`` raises ``InstrumentRefused``. ``axis`` overrides the configured one (0: the
+        device).
         """
         axis = self.config.axis if axis is None else axis
         if self._port is None:
@@ -138,6 +144,10 @@ class ZaberStage:
             log.warning("Zaber link trouble on %s (%s): reconnecting", self.config.port, first)
             self.close()
             self._port = self._open_port()
+            if not idempotent:
+                raise LinkDown(self._link_advice(
+                    f"no reply to {words!r} ({first}); reconnected but not resent, since "
+                    "it may have run: read the position before moving again")) from first
             try:
                 reply = self._exchange(words, axis)
             except _LINK_ERRORS as second:
@@ -190,6 +200,7 @@ class ZaberStage:
     # ---- role -------------------------------------------------------------------
     def home(self) -> None:
         """Start homing (BUSY until done); the reference is set when it finishes."""
+        self._restore_maxspeed()
         self.command("home")
 
     def move_velocity(self, v_m_s: float) -> float:
@@ -223,8 +234,48 @@ class ZaberStage:
                 "home it before an absolute move"
             )
         steps = round(position_m / self.config.microstep_m)
+        self._restore_maxspeed()
         self.command(f"move abs {steps}")
         return steps * self.config.microstep_m
+
+    def move_by(self, distance_m: float, v_m_s: float) -> float:
+        """Move ``distance_m`` (signed) at speed ``|v_m_s|``, then stop: a pull of known
+        length. Sets the device's ``maxspeed`` to V's speed data and sends ``move rel``;
+        the next ``home``/``move_to`` sets it back. Returns the speed commanded [m/s]."""
+        speed = abs(v_m_s)
+        vmax = self.config.max_velocity_m_s
+        if not 0 < speed <= vmax:
+            raise ConfigError(f"stage velocity {v_m_s!r} m/s must be in (0, {vmax}] m/s")
+        data = self.speed_data(speed)
+        if data == 0:
+            raise ConfigError(f"stage velocity {v_m_s!r} m/s is below one speed unit "
+                              f"({self.speed_of(1):.3g} m/s)")
+        steps = round(distance_m / self.config.microstep_m)
+        if steps == 0:
+            raise ConfigError(f"stage distance {distance_m!r} m is below one microstep "
+                              f"({self.config.microstep_m:.3g} m)")
+        here = self.position()
+        lo, hi = self.limits()
+        target = here + steps * self.config.microstep_m
+        if not lo <= target <= hi:
+            raise ConfigError(f"a move of {distance_m!r} m from {here:.6g} m ends at "
+                              f"{target:.6g} m, outside the travel {lo:.6g}..{hi:.6g} m")
+        if self._device_maxspeed is None and self.config.positioning_velocity_m_s is None:
+            self._device_maxspeed = int(self.command("get maxspeed").data)
+        self._set_maxspeed(data)
+        self.command(f"move rel {steps}", idempotent=False)
+        return self.speed_of(data)
+
+    def _set_maxspeed(self, data: int) -> None:
+        self.command(f"set maxspeed {data}")
+        self._maxspeed = data
+
+    def _restore_maxspeed(self) -> None:
+        """Positioning moves run at the configured speed, or the device's own."""
+        v = self.config.positioning_velocity_m_s
+        default = self.speed_data(v) if v is not None else self._device_maxspeed
+        if default is not None and default != self._maxspeed:
+            self._set_maxspeed(default)
 
     def stop(self) -> None:
         """Decelerate to rest at the device's acceleration."""
