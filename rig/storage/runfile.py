@@ -49,7 +49,20 @@ COMPRESSION: dict[str, dict[str, Any]] = {
 }
 
 FLUSH_INTERVAL_S = 1.0
-STR = h5py.string_dtype("utf-8")
+STR = h5py.string_dtype("utf-8")  # only in datasets written once, before SWMR
+#: appendable text is fixed-length UTF-8 bytes: variable-length strings live in HDF5's
+#: global heap, which SWMR does not protect (a reopened crashed file had dangling heap
+#: references in the crash test); longer text is cut at a character boundary
+EVENT_WIDTHS = {"kind": 32, "message": 512, "wall_time": 32, "unit_id": 128, "data": 2048}
+
+
+def fixed_text(values: Any, width: int) -> np.ndarray:
+    """Strings as UTF-8 bytes of at most `width` bytes each (cut, never mis-encoded)."""
+    out = []
+    for v in np.atleast_1d(np.asarray(values, dtype=object)):
+        b = v if isinstance(v, bytes) else str(v).encode()
+        out.append(b[:width].decode("utf-8", "ignore").encode())
+    return np.array(out, dtype=f"S{width}")
 
 
 class StorageError(RigError):
@@ -147,6 +160,8 @@ class _Appendable:
         self.written = max(self.written, end)
 
     def append(self, values: Any) -> None:
+        if self.dtype.kind == "S":
+            values = fixed_text(values, self.dtype.itemsize)
         v = np.asarray(values, dtype=self.dtype).reshape(-1)
         i, n, c = 0, len(v), self.chunk
         while i < n:
@@ -247,7 +262,7 @@ class TableWriter:
         if len(lengths) != 1:
             raise StorageError(f"{self.path}: columns of different lengths {sorted(lengths)}")
         for k, a in arrays.items():
-            self._cols[k].append(a if a.dtype.kind not in "US" else a.astype(object))
+            self._cols[k].append(a)
 
     def close(self) -> None:
         for c in self._cols.values():
@@ -291,7 +306,8 @@ class UnitWriter:
     def table(self, name: str, fields: Mapping[str, str], *,
               dtypes: Mapping[str, Any] | None = None, **attrs: Any) -> TableWriter:
         """A table group `name`: one appendable dataset per field, `fields` = field ->
-        units ("" for none); dtypes default to f8 ("n"-like counts may be given as i8)."""
+        units ("" for none); dtypes default to f8 (counts may be i8, text fixed-length
+        "S<bytes>" UTF-8: SWMR does not protect variable-length data)."""
         dtypes = dtypes or {}
         with self._run._structure() as h5:
             g = h5[self.path].create_group(_safe_name(name))
@@ -455,8 +471,7 @@ class RunFile:
                "unit_id": unit_id or "", "data": json.dumps(data, default=str,
                                                             sort_keys=True)}
         for f, a in self._events.items():
-            v = row[f]
-            a.append(np.array([v], dtype=object if isinstance(v, str) else "f8"))
+            a.append([row[f]])
 
     def flush(self) -> None:
         """Write every buffered sample and make the file consistent on disk."""
@@ -577,5 +592,5 @@ def _write_header(h5: h5py.File, meta: RunMeta) -> None:
     ev.attrs["fields"] = json.dumps(list(_EVENT_FIELDS))
     for f in _EVENT_FIELDS:
         _create_dataset(ev, f, units="s" if f == "t_s" else "",
-                        dtype="f8" if f == "t_s" else STR, chunk=256,
+                        dtype="f8" if f == "t_s" else f"S{EVENT_WIDTHS[f]}", chunk=256,
                         compression=meta.compression)
