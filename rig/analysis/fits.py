@@ -328,60 +328,83 @@ class VanishingFit:
     method: str
 
 
+def _line_then_floor(
+    x: np.ndarray, y: np.ndarray, s: np.ndarray | None, k: int, floor: float | None
+) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """Score (AIC-like) of a line through the first k points and a constant after them."""
+    xs, ys = x[:k], y[:k]
+    ss = s[:k] if s is not None else None
+    p, c = _curve_fit(lambda u, a, b: a + b * u, xs, ys, ss,
+                      [float(ys.max()), float(np.polyfit(xs, ys, 1)[0])])
+    resid = [ys - (p[0] + p[1] * xs)]
+    n_par = 2
+    fl = math.nan
+    if k < x.size:
+        rest, rs = y[k:], (s[k:] if s is not None else None)
+        if floor is None:
+            w = np.ones_like(rest) if rs is None else 1.0 / rs**2
+            fl = float(np.sum(w * rest) / np.sum(w))
+            n_par += 1
+        else:
+            fl = float(floor)
+        resid.append(rest - fl)
+    r = np.concatenate(resid)
+    if s is not None:
+        score = float(np.sum((r / s) ** 2)) + 2.0 * n_par
+    else:
+        score = x.size * math.log(max(float(np.mean(r**2)), 1e-300)) + 2.0 * n_par
+    return score, p, c, fl
+
+
 def threshold_vanishing(
     level: np.ndarray,
     mu_low_v: np.ndarray,
     mu_err: np.ndarray | None = None,
     *,
     floor: float | None = None,
-    k_sigma: float = 2.0,
 ) -> VanishingFit:
     """Where the threshold mu(V_lowest) extrapolates to zero against the vibration level.
 
     Method: the threshold falls with the vibration (linearly in the spring-block model,
-    F_th = 1 - gamma) until it is gone, after which mu at the lowest velocity stays at the
-    small viscous value of the linear regime (the floor). The points significantly above
-    the floor (mu - floor > k_sigma combined errors) form the falling branch; a weighted
-    straight line through them is extrapolated to mu = 0, and the level there is returned
-    with its error from the line's covariance (delta method). ``floor`` defaults to the
-    smallest mu measured; pass 0 to use every point. ``level`` may be in any unit (drive
-    fraction, Vpp, rms acceleration); the result is in the same unit.
+    F_th = 1 - gamma) until it is gone; beyond, mu at the lowest velocity stays at the small
+    viscous value of the linear regime (the floor). A segmented fit -- a weighted straight
+    line through the k lowest levels, a constant (the floor) through the others -- is made
+    for every k >= 2 and the k with the smallest chi^2 + 2 (number of parameters) is kept
+    (a change-point fit; without errors n ln(RSS / n) replaces chi^2). The line is
+    extrapolated to mu = 0 and the level there returned, its error from the line's
+    covariance (delta method, conditional on the split). ``floor`` fixes the constant
+    (e.g. 0) instead of fitting it. ``level`` may be in any unit (drive fraction, Vpp, rms
+    acceleration); the result is in the same unit. ``found`` is False when the line does
+    not fall.
     """
     x, y, s = _prepare(level, mu_low_v, mu_err, None)
     orig = _kept(level, mu_low_v, mu_err, None)  # indices into the caller's arrays
-    if x.size < 2:
+    order = np.argsort(x, kind="stable")
+    x, y, orig = x[order], y[order], orig[order]
+    s = s[order] if s is not None else None
+    k_min = 2 if s is not None else 3
+    if np.unique(x).size < 2 or x.size < k_min:
         raise AnalysisError(f"{x.size} vibration levels are too few")
-    i_min = int(np.argmin(y))
-    fl = float(y[i_min]) if floor is None else float(floor)
-    fl_err = float(s[i_min]) if (floor is None and s is not None) else 0.0
-    err = np.hypot(s, fl_err) if s is not None else np.zeros_like(y)
-    if s is None:
-        # without errors: above the floor by more than 5 % of the span
-        above = y - fl > 0.05 * float(np.ptp(y))
-    else:
-        above = y - fl > k_sigma * err
-    idx = np.flatnonzero(above)
-    method = (
-        f"weighted line through the {idx.size} points above the floor {fl:.3g} "
-        f"(> {k_sigma:g} sigma), extrapolated to mu = 0"
-    )
+    best: tuple[float, int, np.ndarray, np.ndarray, float] | None = None
+    for k in range(k_min, x.size + 1):
+        if np.unique(x[:k]).size < 2:
+            continue
+        score, p, c, fl = _line_then_floor(x, y, s, k, floor)
+        if p[1] < 0 and (best is None or score < best[0]):
+            best = (score, k, p, c, fl)
     nan = math.nan
-    if np.unique(x[idx]).size < 2 or (s is None and idx.size < 3):
-        return VanishingFit(nan, nan, nan, nan, tuple(int(orig[i]) for i in idx), fl, False, False,
-                            method + ": too few points on the falling branch")
-    xs, ys = x[idx], y[idx]
-    ss = s[idx] if s is not None else None
-    p, c = _curve_fit(lambda u, a, b: a + b * u, xs, ys, ss,
-                      [float(ys.max()), float(np.polyfit(xs, ys, 1)[0])])
-    a, b = float(p[0]), float(p[1])
-    if not b < 0:
-        return VanishingFit(nan, nan, b, a, tuple(int(orig[i]) for i in idx), fl, False, False,
+    method = "segmented fit: line through the lowest levels, constant floor after"
+    if best is None:
+        return VanishingFit(nan, nan, nan, nan, (), nan, False, False,
                             method + ": the threshold does not fall with the vibration")
+    _, k, p, c, fl = best
+    a, b = float(p[0]), float(p[1])
     x0 = -a / b
     grad = np.array([-1.0 / b, a / b**2])
-    x0_err = float(math.sqrt(max(grad @ c @ grad, 0.0)))
+    x0_err = float(math.sqrt(max(float(grad @ c @ grad), 0.0)))
     return VanishingFit(
         level=x0, level_stderr=x0_err, slope=b, intercept=a,
-        used=tuple(int(orig[i]) for i in idx), floor=fl, found=True,
-        extrapolated=not (x.min() <= x0 <= x.max()), method=method,
+        used=tuple(int(i) for i in orig[:k]), floor=fl, found=True,
+        extrapolated=not (x.min() <= x0 <= x.max()),
+        method=f"{method}; {k} of {x.size} levels on the line, extrapolated to mu = 0",
     )
