@@ -113,6 +113,9 @@ CASES = [
      "resume: {reprepare_after_idle: 30 min, prepare: full}\n",
      5, "resume.prepare", "no prepare step is named 'full'"),
     ("steps missing", "", 3, "steps", "non-empty list"),
+    ("rms target outside the interlock band",
+     "  - prepare: {vibration: 0.5 g, duration: 1 h}\ninterlocks: {accel_rms: {max: 0.4 g}}\n",
+     4, "steps[0].prepare", "outside the interlock band"),
 ]
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from rig.config import RigConfig
 from rig.protocol.model import (
     Home,
+    Interlocks,
     Intruder,
     Operator,
     Pull,
@@ -96,7 +97,8 @@ def check_record(channel: str, r: Record, limits: Limits) -> str | None:
     return None
 
 
-def check_units(units: tuple[Unit, ...], limits: Limits, attended: bool) -> list[str]:
+def check_units(units: tuple[Unit, ...], limits: Limits, attended: bool,
+                interlocks: Interlocks | None = None) -> list[str]:
     """Checks across steps, in execution order; each problem is ``where: message``."""
     problems: list[str] = []
     seen: set[str] = set()
@@ -110,6 +112,9 @@ def check_units(units: tuple[Unit, ...], limits: Limits, attended: bool) -> list
     intruder: Intruder | None = None
     for unit in units:
         for step in unit.steps:
+            band = _outside_band(getattr(step, "vibration", None), interlocks)
+            if band:
+                add(f"{step.where}: {band}")
             if isinstance(step, Operator):
                 intruder = None  # a person may have changed the intruder
                 if not attended:
@@ -130,6 +135,18 @@ def check_units(units: tuple[Unit, ...], limits: Limits, attended: bool) -> list
                         f"{limits.travel_m * 1e3:g} mm (travel_max_m - travel_min_m)")
                 offset = offset if step.return_to_start else reach
     return problems
+
+
+def _outside_band(v: Vibration | None, interlocks: Interlocks | None) -> str | None:
+    """A target rms the accelerometer interlock would trip on at once."""
+    if v is None or v.kind != "rms" or v.is_off or interlocks is None:
+        return None
+    lo, hi = interlocks.accel_rms_min_m_s2, interlocks.accel_rms_max_m_s2
+    if (lo is not None and v.value < lo) or (hi is not None and v.value > hi):
+        g = 9.80665
+        return (f"the target vibration {v.value / g:g} g rms is outside the interlock band "
+                f"interlocks.accel_rms [{(lo or 0) / g:g}, {(hi or float('inf')) / g:g}] g")
+    return None
 
 
 def _name(i: Intruder) -> str:

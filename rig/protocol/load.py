@@ -74,7 +74,7 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
     for index, d in enumerate(drafts):
         seconds, size = steps_estimate(d.steps, limits)
         units.append(Unit(d.id, index, d.label, d.params, d.steps, seconds, size))
-    problems += check_units(tuple(units), limits, doc.attended)
+    problems += check_units(tuple(units), limits, doc.attended, doc.interlocks)
     resume = _resume(doc, units, problems)
     if problems:
         raise ProtocolError(sorted(problems, key=_line))
