@@ -148,7 +148,9 @@ def _point_label(sweep: Sweep, values, steps: tuple[Step, ...], r: int) -> str:
             parts.append(f"vib={_vib_text(value)}")
         else:
             parts.append(format_intruder(value))
-    return f"sweep {sweep.number} {kinds} {' '.join(parts)} repeat {r + 1}/{sweep.repeats}"
+    named = f" ({sweep.name})" if sweep.name else ""
+    return (f"sweep {sweep.number}{named} {kinds} {' '.join(parts)} "
+            f"repeat {r + 1}/{sweep.repeats}")
 
 
 def _point_slug(sweep: Sweep, values, r: int) -> str:
