@@ -143,20 +143,24 @@ def test_mu_eff_falling_like_one_over_d() -> None:
     assert fit.exponent_stderr < 0.2
 
 
-def test_threshold_vanishing_level_recovered() -> None:
+def test_threshold_vanishing_level_recovered_at_nominal_rate() -> None:
     levels = np.linspace(0.0, 1.0, 9)
-    for seed in range(20):
+    hits = 0
+    for seed in range(N_SIM):
         rng = np.random.default_rng(seed)
         level0, mu_th0 = rng.uniform(0.4, 0.8), rng.uniform(0.5, 2.0)
-        floor = 0.01  # the viscous mu at the lowest velocity once the threshold is gone
+        floor = rng.uniform(0.0, 0.05)  # viscous mu at the lowest velocity, present all along
         mu = np.maximum(mu_th0 * (1 - levels / level0), 0.0) + floor
         err = np.full(levels.size, 0.02)
         mu = mu + err * rng.normal(size=levels.size)
         fit = threshold_vanishing(levels, mu, err)
         assert fit.found and not fit.extrapolated
-        # the floor adds a bias of floor / |slope| at most: small against the error here
-        assert abs(fit.level - level0) < 3.5 * fit.level_stderr + floor / abs(fit.slope)
+        assert abs(fit.level - level0) < 4.5 * fit.level_stderr
         assert all(levels[i] < level0 + 0.126 for i in fit.used)
+        hits += abs(fit.level - level0) <= fit.level_stderr
+    rate = hits / N_SIM
+    print(f"vanishing-level coverage: {rate:.3f}")
+    assert LOW <= rate <= HIGH
 
 
 def test_threshold_that_does_not_fall_is_not_found() -> None:

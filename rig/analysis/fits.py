@@ -330,30 +330,34 @@ class VanishingFit:
 
 def _line_then_floor(
     x: np.ndarray, y: np.ndarray, s: np.ndarray | None, k: int, floor: float | None
-) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """Score (AIC-like) of a line through the first k points and a constant after them."""
+) -> tuple[float, np.ndarray, np.ndarray, float, float]:
+    """(score, line params, line cov, floor, floor error) of a line through the first k
+    points and a constant after them; the score is chi^2 + 2 (number of parameters)."""
     xs, ys = x[:k], y[:k]
     ss = s[:k] if s is not None else None
     p, c = _curve_fit(lambda u, a, b: a + b * u, xs, ys, ss,
                       [float(ys.max()), float(np.polyfit(xs, ys, 1)[0])])
     resid = [ys - (p[0] + p[1] * xs)]
     n_par = 2
-    fl = math.nan
+    fl = 0.0 if floor is None else float(floor)
+    fl_err = 0.0
     if k < x.size:
         rest, rs = y[k:], (s[k:] if s is not None else None)
         if floor is None:
             w = np.ones_like(rest) if rs is None else 1.0 / rs**2
             fl = float(np.sum(w * rest) / np.sum(w))
+            if rs is not None:
+                fl_err = float(1.0 / math.sqrt(np.sum(w)))
+            elif rest.size > 1:
+                fl_err = float(np.std(rest, ddof=1) / math.sqrt(rest.size))
             n_par += 1
-        else:
-            fl = float(floor)
         resid.append(rest - fl)
     r = np.concatenate(resid)
     if s is not None:
         score = float(np.sum((r / s) ** 2)) + 2.0 * n_par
     else:
         score = x.size * math.log(max(float(np.mean(r**2)), 1e-300)) + 2.0 * n_par
-    return score, p, c, fl
+    return score, p, c, fl, fl_err
 
 
 def threshold_vanishing(
@@ -367,13 +371,15 @@ def threshold_vanishing(
 
     Method: the threshold falls with the vibration (linearly in the spring-block model,
     F_th = 1 - gamma) until it is gone; beyond, mu at the lowest velocity stays at the small
-    viscous value of the linear regime (the floor). A segmented fit -- a weighted straight
-    line through the k lowest levels, a constant (the floor) through the others -- is made
-    for every k >= 2 and the k with the smallest chi^2 + 2 (number of parameters) is kept
-    (a change-point fit; without errors n ln(RSS / n) replaces chi^2). The line is
-    extrapolated to mu = 0 and the level there returned, its error from the line's
-    covariance (delta method, conditional on the split). ``floor`` fixes the constant
-    (e.g. 0) instead of fitting it. ``level`` may be in any unit (drive fraction, Vpp, rms
+    viscous value of the linear regime (the floor), which is also present below. A segmented
+    fit -- a weighted straight line through the k lowest levels, a constant (the floor)
+    through the others -- is made for every k >= 2 and the k with the smallest
+    chi^2 + 2 (number of parameters) is kept (a change-point fit; without errors
+    n ln(RSS / n) replaces chi^2). The threshold, mu minus the floor, is extrapolated
+    along the line to zero: the level is where the line meets the floor, its error from
+    the line's covariance and the floor's error (delta method, conditional on the split).
+    With no point on the floor the floor is 0. ``floor`` fixes the constant (e.g. 0)
+    instead of fitting it. ``level`` may be in any unit (drive fraction, Vpp, rms
     acceleration); the result is in the same unit. ``found`` is False when the line does
     not fall.
     """
@@ -385,26 +391,26 @@ def threshold_vanishing(
     k_min = 2 if s is not None else 3
     if np.unique(x).size < 2 or x.size < k_min:
         raise AnalysisError(f"{x.size} vibration levels are too few")
-    best: tuple[float, int, np.ndarray, np.ndarray, float] | None = None
+    best: tuple[float, int, np.ndarray, np.ndarray, float, float] | None = None
     for k in range(k_min, x.size + 1):
         if np.unique(x[:k]).size < 2:
             continue
-        score, p, c, fl = _line_then_floor(x, y, s, k, floor)
+        score, p, c, fl, fl_err = _line_then_floor(x, y, s, k, floor)
         if p[1] < 0 and (best is None or score < best[0]):
-            best = (score, k, p, c, fl)
+            best = (score, k, p, c, fl, fl_err)
     nan = math.nan
     method = "segmented fit: line through the lowest levels, constant floor after"
     if best is None:
         return VanishingFit(nan, nan, nan, nan, (), nan, False, False,
                             method + ": the threshold does not fall with the vibration")
-    _, k, p, c, fl = best
+    _, k, p, c, fl, fl_err = best
     a, b = float(p[0]), float(p[1])
-    x0 = -a / b
-    grad = np.array([-1.0 / b, a / b**2])
-    x0_err = float(math.sqrt(max(float(grad @ c @ grad), 0.0)))
+    x0 = (fl - a) / b
+    grad = np.array([-1.0 / b, -(fl - a) / b**2])
+    x0_err = float(math.sqrt(max(float(grad @ c @ grad) + (fl_err / b) ** 2, 0.0)))
     return VanishingFit(
         level=x0, level_stderr=x0_err, slope=b, intercept=a,
         used=tuple(int(i) for i in orig[:k]), floor=fl, found=True,
         extrapolated=not (x.min() <= x0 <= x.max()),
-        method=f"{method}; {k} of {x.size} levels on the line, extrapolated to mu = 0",
+        method=f"{method}; {k} of {x.size} levels on the line, extrapolated to the floor",
     )
