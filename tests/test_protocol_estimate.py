@@ -25,6 +25,12 @@ def test_auto_rate_is_one_sample_per_micrometre_within_hardware_limits():
     assert auto_rate(1e-7, 1000.0) == 1.0  # at least 1 S/s
     assert auto_rate(5e-3, 1000.0) == 1000.0  # at most the hardware rate
     assert auto_rate(5e-4, 100.0) == 100.0
+    assert auto_rate(None, 1000.0) == 1.0  # a step that does not move
+
+
+def test_auto_outside_a_pull_stores_one_sample_a_second():
+    plan = _plan("  - wait: {duration: 100 s, record: {force: auto, lid: off}}\n")
+    assert plan.units[0].estimated_bytes == 100 * 1 * 8
 
 
 @settings(derandomize=True, max_examples=60)

@@ -26,26 +26,26 @@ from rig.protocol.model import (
 BYTES_PER_VALUE = 8
 AUTO_SAMPLE_SPACING_M = 1e-6  # "auto" stores one sample per micrometre of travel
 AUTO_MIN_RATE_HZ = 1.0
-STATIC_AUTO = Record("stats", interval_s=1.0)  # "auto" where nothing moves
 STATS_VALUES = 4  # mean, rms, min, max per interval
 
 
-def auto_rate(velocity_m_s: float, hardware_rate_hz: float) -> float:
-    """The stored rate of an ``auto`` channel during a pull at ``velocity_m_s``: one
-    sample per 1 um of travel, at least 1 S/s, at most the hardware rate. So a 1 um/s
-    pull stores 1 S/s for its 5 hours, and a 5 mm/s pull the full hardware rate."""
-    wanted = abs(velocity_m_s) / AUTO_SAMPLE_SPACING_M
+def auto_rate(velocity_m_s: float | None, hardware_rate_hz: float) -> float:
+    """The stored rate of an ``auto`` channel: one sample per 1 um of travel at
+    ``velocity_m_s``, at least 1 S/s, at most the hardware rate. So a 1 um/s pull stores
+    1 S/s for its 5 hours, and a pull at 1 mm/s or faster the full hardware rate; a step
+    that does not move (None or 0) stores 1 S/s."""
+    wanted = abs(velocity_m_s or 0.0) / AUTO_SAMPLE_SPACING_M
     return min(hardware_rate_hz, max(AUTO_MIN_RATE_HZ, wanted))
 
 
 def resolve_auto(record: Record, velocity_m_s: float | None, hardware_rate_hz: float) -> Record:
-    """What ``auto`` means for one channel: during a pull, decimation to
-    :func:`auto_rate`; where nothing moves, 1 s statistics. Other policies unchanged."""
+    """What ``auto`` stands for (as rig.acquisition stores it): raw when
+    :func:`auto_rate` reaches the hardware rate, else decimation to it. Other policies are
+    returned unchanged."""
     if record.mode != "auto":
         return record
-    if velocity_m_s is None:
-        return STATIC_AUTO
-    return Record("decimate", rate_hz=auto_rate(velocity_m_s, hardware_rate_hz))
+    rate = auto_rate(velocity_m_s, hardware_rate_hz)
+    return Record("raw") if rate >= hardware_rate_hz else Record("decimate", rate_hz=rate)
 
 
 def record_bytes(record: Record, span_s: float, hardware_rate_hz: float,
