@@ -133,6 +133,28 @@ class RigPhysics:
         self._motion_key: list[Segment] | None = None
         self._moves: list[Move] = []
         self.extra_force_n = 0.0  # fault injection: an overload pushes on the probe
+        # The intruder and its depth, as the operator sets them between runs: (from
+        # time, bead diameter or None, depth); a pull uses the setting at its start.
+        self._mounts: list[tuple[float, float | None, float]] = [
+            (-math.inf, config.bead_diameter_m, config.depth_m)]
+
+    def mount(self, t: float, bead_diameter_m: float | None, depth_m: float) -> None:
+        """From time ``t`` on, pulls start with this intruder at this depth."""
+        with self._lock:
+            self._mounts = [m for m in self._mounts if m[0] < t]
+            self._mounts.append((t, bead_diameter_m, depth_m))
+
+    @property
+    def intruder(self) -> tuple[float | None, float]:
+        """(bead diameter or None, depth) of the pulls starting now."""
+        with self._lock:
+            return self._mounts[-1][1], self._mounts[-1][2]
+
+    def _mount_at(self, t: float) -> tuple[float | None, float]:
+        for start, bead, depth in reversed(self._mounts):
+            if start <= t:
+                return bead, depth
+        return self._mounts[0][1], self._mounts[0][2]
 
     # ---- state seen by the sensors ---------------------------------------------------
     def poll_drive(self) -> VibrationHistory:
@@ -180,9 +202,10 @@ class RigPhysics:
             t = min(t, m.start + m.travel / m.velocity - 1e-9)
         drive = history.drive_at(t)
         phi = round(float(history.phi(m.start)), 6)  # rounded: a stable cache key
+        bead, depth = self._mount_at(m.start)
         return Pull(m.start, m.velocity, voltage=float(drive.voltage),
-                    frequency=drive.frequency, bead_diameter=self.config.bead_diameter_m,
-                    depth=self.config.depth_m, phi=phi, travel=m.travel, realization=k)
+                    frequency=drive.frequency, bead_diameter=bead,
+                    depth=depth, phi=phi, travel=m.travel, realization=k)
 
     # ---- SampleSource ----------------------------------------------------------------
     def samples(self, physical_channel: str, kind: str, first_index: int, count: int,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from simulators.clock import VirtualClock
@@ -115,6 +116,49 @@ class SimulatedRig:
         for server in (self.stage_tcp, self.stage_pty):
             if server is not None:
                 server.restore_link()
+
+    def delay_generator_replies(self, seconds: float) -> None:
+        """Hold every later SCPI reply this long, on the wall clock (0: no delay)."""
+        self.fgen.delay_replies(seconds)
+
+    def garble_generator_reply(self) -> None:
+        """The generator's next reply is corrupted (non-ASCII)."""
+        self.fgen.garble_next_reply()
+
+    def delay_stage_replies(self, seconds: float) -> None:
+        """Hold every later stage reply this long, on the wall clock (0: no delay)."""
+        for server in (self.stage_tcp, self.stage_pty):
+            if server is not None:
+                server.delay_replies(seconds)
+
+    def garble_stage_replies(self, count: int = 1) -> None:
+        """The stage's next ``count`` reply lines carry a wrong checksum (on the link the
+        driver uses: TCP and pty count separately)."""
+        for server in (self.stage_tcp, self.stage_pty):
+            if server is not None:
+                server.garble_next_reply(count)
+
+    def disable_stage_driver(self) -> None:
+        """The motor driver cuts out (FD): moving is refused with DRIVERDISABLED."""
+        self.axis.disable_driver()
+
+    def enable_stage_driver(self) -> None:
+        self.axis.enable_driver()
+
+    # ---- what an operator does between runs ----------------------------------------
+    def mount_intruder(self, bead_diameter_m: float | None) -> None:
+        """Mount the wire alone (None) or a bead of this diameter [m] on it; pulls that
+        start from now on drag it."""
+        if bead_diameter_m is not None and not (math.isfinite(bead_diameter_m)
+                                                and bead_diameter_m > 0):
+            raise ValueError(f"bead diameter {bead_diameter_m!r} m must be positive")
+        self.physics.mount(self.clock.now(), bead_diameter_m, self.physics.intruder[1])
+
+    def set_depth(self, depth_m: float) -> None:
+        """Set the intruder's depth below the free surface [m] for pulls from now on."""
+        if not (math.isfinite(depth_m) and depth_m > 0):
+            raise ValueError(f"intruder depth {depth_m!r} m must be positive")
+        self.physics.mount(self.clock.now(), self.physics.intruder[0], depth_m)
 
     def stall_stage(self, flag: str = "FS") -> None:
         self.axis.stall(flag)
