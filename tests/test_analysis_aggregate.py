@@ -41,7 +41,7 @@ def test_mean_rms_stderr_count_per_point() -> None:
     assert single.as_estimate().value == 3.0
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(
     values=st.lists(st.floats(-1e3, 1e3), min_size=2, max_size=8),
     shift=st.floats(-1e3, 1e3),

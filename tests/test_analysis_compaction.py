@@ -29,7 +29,7 @@ def test_packing_fraction_of_the_paper_bed() -> None:
         packing_fraction(0.01, mass_kg=mass, offset_m=0.01, **CELL)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(h=st.floats(0.01, 0.2), k=st.floats(0.5, 2.0), offset=st.floats(-0.01, 0.005))
 def test_packing_fraction_inverse_to_bed_height(h: float, k: float, offset: float) -> None:
     a = packing_fraction(h + offset, mass_kg=1.0, offset_m=offset, **CELL)

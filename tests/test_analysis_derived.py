@@ -58,7 +58,7 @@ def test_wire_stress_and_mu() -> None:
     assert wire_mu(0.021, PAPER).stderr == 0.0
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(
     force=st.floats(1e-4, 10.0),
     err=st.floats(0.0, 1.0),

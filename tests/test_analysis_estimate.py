@@ -78,7 +78,7 @@ def test_correlated_noise_has_fewer_effective_samples() -> None:
     assert est.corr == pytest.approx(tau * 1e-3, rel=0.35)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     seed=st.integers(0, 2**32 - 1),
     shift=st.floats(-1e4, 1e4, allow_nan=False),

@@ -83,7 +83,7 @@ def test_log_regime_and_beta_est_recover_beta_at_nominal_rate() -> None:
         assert LOW <= rate <= HIGH
 
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True)
 @given(seed=st.integers(0, 2**32 - 1), v0=st.floats(1e-7, 1e-1))
 def test_log_fit_does_not_depend_on_the_choice_of_v0(seed: int, v0: float) -> None:
     rng = np.random.default_rng(seed)

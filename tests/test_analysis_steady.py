@@ -3,6 +3,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.signal import lfilter
 
 from rig.analysis.estimate import AnalysisError, Estimate
@@ -159,3 +161,22 @@ def test_steady_mean_units_of_correlation_scale() -> None:
     assert by_time.stderr == by_travel.stderr
     assert by_time.corr / 0.01 == pytest.approx(by_travel.corr / 1e-6)
     assert by_time.n_eff < f.size / 5
+
+
+@settings(max_examples=25, deadline=None, derandomize=True)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    offset=st.floats(-10.0, 10.0),
+    gain=st.floats(1e-2, 1e2),
+)
+def test_window_invariant_to_force_offset_gain_and_direction(
+    seed: int, offset: float, gain: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    x, f, _ = synthetic_pull(rng, f_ss=0.02, overshoot=0.01, scale=3e-3, n=3000)
+    ref = steady_window(x, f, overshoot_scale_m=3e-3)
+    moved = steady_window(x, offset + gain * f, overshoot_scale_m=3e-3)
+    upward = steady_window(2 * x[0] - x, f, overshoot_scale_m=3e-3)  # same pull, travelling up
+    for other in (moved, upward):
+        assert (other.start_index, other.end_index, other.steady) == (
+            ref.start_index, ref.end_index, ref.steady)
