@@ -65,15 +65,16 @@ def combine_difference(a: Estimate, b: Estimate) -> Estimate:
 def apply_tare(mean: Estimate, tare: Estimate) -> Estimate:
     """The tared mean force: mean - tare, the tare's error added in quadrature.
 
-    Use it when the mean was taken on untared samples, or when the samples were tared with
-    `subtract_tare` (the tare is then a common offset the blocking error cannot see).
+    For a mean taken on untared samples. When the samples were tared first with
+    `subtract_tare`, use `tare_offset_error` instead (the tare is then a common offset the
+    blocking error of the samples cannot see).
     """
     return combine_difference(mean, tare)
 
 
 def subtract_tare(force_n: np.ndarray, tare: Estimate | float) -> np.ndarray:
-    """Samples minus the tare value. The tare's error is not in the result: carry it with
-    `apply_tare(steady_mean(...), Estimate(0, tare.stderr, ...))` or `tare_offset_error`."""
+    """Samples minus the tare value. The tare's error is not in the samples: add it to
+    their mean with `tare_offset_error`."""
     value = tare.value if isinstance(tare, Estimate) else float(tare)
     return np.asarray(force_n, dtype=float) - value
 
