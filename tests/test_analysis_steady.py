@@ -180,3 +180,15 @@ def test_window_invariant_to_force_offset_gain_and_direction(
     for other in (moved, upward):
         assert (other.start_index, other.end_index, other.steady) == (
             ref.start_index, ref.end_index, ref.steady)
+
+
+def test_samples_after_the_stage_stopped_are_left_out() -> None:
+    rng = np.random.default_rng(8)
+    x, f, _ = synthetic_pull(rng, f_ss=0.02, overshoot=0.01, scale=3e-3)
+    rest = 800
+    x_all = np.concatenate([x, np.full(rest, x[-1])])
+    f_all = np.concatenate([f, 0.02 * np.exp(-np.arange(rest) / 100.0)])  # spring relaxes
+    w = steady_window(x_all, f_all, overshoot_scale_m=3e-3)
+    assert w.end_index == x.size
+    assert w.numbers["samples_at_rest_dropped"] == rest
+    assert w.steady

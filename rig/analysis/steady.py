@@ -1,8 +1,10 @@
 """The steady-state window of one pull and its mean drag force.
 
 Rule (`steady_window`), in travel s = distance moved since the first sample, with
-L = ``overshoot_scale_m`` (the relaxation length of the start-up overshoot: wire a few
-mm, bead about one grain diameter):
+L = ``overshoot_scale_m`` (the e-folding length of the start-up overshoot: wire a few
+mm, bead about one grain diameter; knowing only the travel after which the force looks
+steady, pass a third of it). Samples after the stage has stopped (the position no longer
+changes at the end of the record) are left out: the force relaxes there.
 1. Peak: the force is averaged in bins of L/4 over the first ``peak_search_m`` of travel
    (3 L by default, at most half the record); the peak is the bin with the largest mean
    (bins average the noise and the stick-slip teeth).
@@ -18,8 +20,8 @@ mm, bead about one grain diameter):
    a linear trend of the block means against travel (t-test of the slope) nor a first
    block differing from the others (t-test), each at level ``alpha`` (1 %) -- and the
    MSER minimum must not sit at the last allowed start (a trend running to the end). The
-   block means' own scatter is the noise scale, so correlated noise and stick-slip slower
-   than a sample are accounted for. If the record is too short for the rule, the window
+   block means' own scatter is the noise scale, so correlated noise and stick-slip teeth
+   shorter than a block are accounted for. If the record is too short for the rule, the window
    is everything past ``min_skip`` L after the peak and ``steady`` is False.
 """
 
@@ -140,6 +142,13 @@ def steady_window(
     if np.any(np.diff(s) < -0.01 * scale):
         raise AnalysisError("the stage position goes back and forth: not one pull")
     s = np.maximum.accumulate(s)
+    # the stage stopped at the end: keep only up to the first sample at the final position
+    n_end = int(np.searchsorted(s, s[-1] - 1e-3 * scale)) + 1
+    at_rest = x.size - n_end
+    if n_end < x.size:
+        x, f, s = x[:n_end], f[:n_end], s[:n_end]
+    if x.size < 4 * n_blocks:
+        raise AnalysisError(f"{x.size} samples while the stage moved: too few for a window")
     total = float(s[-1])
     min_len = 3.0 * scale if min_length_m is None else float(min_length_m)
     width = scale / 4.0
@@ -161,6 +170,7 @@ def steady_window(
         "margin": margin,
         "alpha": alpha,
         "n_blocks": float(n_blocks),
+        "samples_at_rest_dropped": float(at_rest),
     }
 
     # 2. MSER truncation
