@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rig.analysis.aggregate import Repeat, aggregate, pooled_stderr
+from rig.analysis.estimate import AnalysisError
 
 
 def test_mean_rms_stderr_count_per_point() -> None:
@@ -66,5 +67,5 @@ def test_pooled_stderr_relative_and_absolute() -> None:
     assert rel / np.abs(means) == pytest.approx(np.full(7, 0.1 / math.sqrt(5)), rel=0.25)
     ab = pooled_stderr(pts, model="absolute")
     assert np.allclose(ab, ab[0])
-    with pytest.raises(ValueError):
+    with pytest.raises(AnalysisError):
         pooled_stderr(pts, model="guess")

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.analysis.estimate import Estimate
+from rig.analysis.estimate import AnalysisError, Estimate
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,7 @@ def pooled_stderr(points: Iterable[PointStats], *, model: str = "relative") -> n
     elif model == "absolute":
         scale = np.ones_like(mean)
     else:
-        raise ValueError(f"unknown noise model {model!r}: 'relative' or 'absolute'")
+        raise AnalysisError(f"unknown noise model {model!r}: 'relative' or 'absolute'")
     dof = float(np.sum(n[use] - 1))
     if dof <= 0:
         return np.full(len(pts), math.nan)
