@@ -34,15 +34,26 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
+    from rig import runcmd
+    from rig.protocol import validate_cmd
+
+    validate_cmd.add_parser(sub)
+    runcmd.add_parsers(sub)
     sim = sub.add_parser("sim", help="the simulated rig")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
                        help="serve the simulated instruments on loopback (see --help)")
     args, rest = parser.parse_known_args(argv)
+    if args.command != "sim" and rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     if args.command == "demo":
-        if rest:
-            parser.error(f"unrecognized arguments: {' '.join(rest)}")
         return _demo(args.out)
+    if args.command == "validate":
+        return validate_cmd.run(args)
+    if args.command == "run":
+        return runcmd.cmd_run(args)
+    if args.command == "resume":
+        return runcmd.cmd_resume(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.
     from simulators.simrig.serve import main as serve
 

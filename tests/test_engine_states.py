@@ -21,7 +21,7 @@ def test_a_run_goes_idle_running_done():
 
 def test_an_illegal_event_names_what_is_allowed():
     m = StateMachine()
-    with pytest.raises(IllegalTransition, match="'finish' is not allowed in state 'idle'.*start"):
+    with pytest.raises(IllegalTransition, match=r"'finish' is not allowed in state 'idle'.*start"):
         m.fire("finish")
     assert m.state is State.IDLE
 
