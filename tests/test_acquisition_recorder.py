@@ -103,10 +103,11 @@ def test_intervals_do_not_depend_on_block_splits(sig, m) -> None:
 
 
 @settings(max_examples=25, deadline=None)
-@given(signals, st.sampled_from([1.0, 10.0, 33.3, 100.0]), st.floats(0.0, 1e4))
-def test_decimate_in_run_file_equals_whole_signal(sig, out_hz, t0) -> None:
+@given(signals, st.sampled_from([1.0, 10.0, 33.3, 100.0]), st.integers(0, 10**7))
+def test_decimate_in_run_file_equals_whole_signal(sig, out_hz, k0) -> None:
     n, sizes, seed = sig
     rate = 1612.9
+    t0 = k0 / rate  # blocks of the pacing channel start on its sample clock
     x = np.random.default_rng(seed).normal(size=n)
     got = record({"force": Record("decimate", rate_hz=out_hz)}, {"force": rate},
                  blocks(rate, t0, cuts(sizes, n), force=x))
@@ -114,7 +115,8 @@ def test_decimate_in_run_file_equals_whole_signal(sig, out_hz, t0) -> None:
     k = -(-n // m)
     mean, attrs = got["s_force"]
     assert attrs["rate_hz"] == pytest.approx(rate / m, rel=1e-15)
-    assert attrs["t0_s"] == t0 and attrs["decimation"] == m and attrs["units"] == "N"
+    assert attrs["t0_s"] == pytest.approx(t0, abs=1e-9)
+    assert attrs["decimation"] == m and attrs["units"] == "N"
     assert attrs["last_interval_n"] == (n % m or m)
     assert len(mean) == k
     pad = np.full(k * m, np.nan)
@@ -158,6 +160,25 @@ def test_raw_keeps_the_hardware_time_base_and_refuses_gaps() -> None:
     feed = list(blocks(rate, 0.0, [(0, 10), (20, 30)], force=x))
     with pytest.raises(AcquisitionError, match="contiguous"):
         record({"force": Record("raw")}, {"force": rate}, feed)
+
+
+def test_a_slower_channel_keeps_its_own_clock_mid_stream() -> None:
+    """Blocks cut as drivers.daq does: lid samples are those taken by each block's end,
+    floor(t * 100 S/s); a step starting mid-acquisition stores lid from its own clock."""
+    fr, lr = 1612.9, 100.0
+    nf = 161 * 40
+    ends = np.arange(1000, 1000 + nf + 1, 161)  # force sample counts at block edges
+    force = np.arange(ends[-1], dtype="f8")
+    n_lid = np.floor(ends / fr * lr + 1e-6).astype(int)
+    lid = np.arange(n_lid[-1], dtype="f8")
+    feed = [Block(start_s=a / fr, duration_s=(b - a) / fr, rates={"force": fr, "lid": lr},
+                  force=force[a:b], lid=lid[la:lb])
+            for a, b, la, lb in zip(ends[:-1], ends[1:], n_lid[:-1], n_lid[1:], strict=True)]
+    got = record({"force": Record("raw"), "lid": Record("raw")}, {"force": fr, "lid": lr},
+                 feed)
+    np.testing.assert_array_equal(got["s_lid"][0], lid[n_lid[0]:])
+    assert got["s_lid"][1]["t0_s"] == pytest.approx(n_lid[0] / lr, abs=1e-12)
+    assert got["s_force"][1]["t0_s"] == pytest.approx(1000 / fr, abs=1e-12)
 
 
 def test_snapshots_store_segments_with_start_time_and_rms() -> None:

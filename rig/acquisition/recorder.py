@@ -7,6 +7,7 @@ unfinished interval are carried to the next block.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -61,7 +62,8 @@ class Intervals:
             e = np.empty(0)
             return Reduced(self._k, e, e, e, e, np.empty(0, dtype="i8"))
         r = x[: rows * cols].reshape(rows, cols)
-        out = Reduced(self._k, r.mean(axis=1), np.sqrt((r * r).mean(axis=1)), r.min(axis=1),
+        out = Reduced(self._k, r.sum(axis=1) / cols,
+                      np.sqrt(np.einsum("ij,ij->i", r, r) / cols), r.min(axis=1),
                       r.max(axis=1), np.full(rows, cols, dtype="i8"))
         self._k += rows
         return out
@@ -89,19 +91,27 @@ class _Sink:
         self.base = f"{rec.prefix}{name}"
         self.units = CHANNEL_UNITS.get(name, "")
         self.t0: float | None = None
+        self.k0 = 0
         self.n_in = 0  # hardware samples consumed
 
-    def start(self, t0: float) -> None:
-        self.t0 = t0
+    def index_at(self, start_s: float) -> int:
+        """Index, on the DAQ's clock, of this channel's first sample in a block starting
+        at start_s: the samples taken before it (the drivers' convention; the pacing
+        channel's start is an exact multiple of its period)."""
+        return math.floor(start_s * self.rate + 1e-6)
+
+    def start(self, start_s: float) -> None:
+        self.k0 = self.index_at(start_s)
+        self.t0 = self.k0 / self.rate  # time of the first stored sample
 
     def check_contiguous(self, start_s: float) -> None:
-        assert self.t0 is not None
-        expected = self.t0 + self.n_in / self.rate
-        if abs(start_s - expected) > 0.5 / self.rate:
+        # one sample of slack: another DAQ may round where ours floors
+        k, expected = self.index_at(start_s), self.k0 + self.n_in
+        if abs(k - expected) > 1:
             raise AcquisitionError(
-                f"{self.base}: block starts at {start_s:.6f} s, {expected:.6f} s expected; "
-                "a continuous policy needs contiguous blocks (start a new Recorder after "
-                "a pause)")
+                f"{self.base}: block starts at {start_s:.6f} s (sample {k}), sample "
+                f"{expected} expected; a continuous policy needs contiguous blocks (start a "
+                "new Recorder after a pause)")
 
     def feed(self, start_s: float, x: np.ndarray) -> None:
         raise NotImplementedError
@@ -111,8 +121,9 @@ class _Sink:
 
 
 class _Raw(_Sink):
-    def start(self, t0: float) -> None:
-        super().start(t0)
+    def start(self, start_s: float) -> None:
+        super().start(start_s)
+        t0 = self.t0
         self.ch = self.rec.unit.channel(self.base, self.units, rate_hz=self.rate, t0_s=t0,
                                         kind="raw", hardware_rate_hz=self.rate)
 
@@ -129,8 +140,9 @@ class _Decimate(_Sink):
         self.m, self.requested = m, requested_hz
         self.iv = Intervals(m)
 
-    def start(self, t0: float) -> None:
-        super().start(t0)
+    def start(self, start_s: float) -> None:
+        super().start(start_s)
+        t0 = self.t0
         u, r = self.rec.unit, self.rate / self.m
         common = dict(rate_hz=r, t0_s=t0, decimation=self.m, hardware_rate_hz=self.rate,
                       requested_rate_hz=self.requested, interval_s=self.m / self.rate,
@@ -169,8 +181,9 @@ class _Stats(_Sink):
         self.m, self.interval = m, interval_s
         self.iv = Intervals(m)
 
-    def start(self, t0: float) -> None:
-        super().start(t0)
+    def start(self, start_s: float) -> None:
+        super().start(start_s)
+        t0 = self.t0
         fields = {"t": "s", "mean": self.units, "rms": self.units, "min": self.units,
                   "max": self.units, "n": ""}
         self.tab: TableWriter = self.rec.unit.table(
@@ -213,8 +226,9 @@ class _Snapshot(_Sink):
         self.seg_ss = 0.0
         self.stored = 0
 
-    def start(self, t0: float) -> None:
-        super().start(t0)
+    def start(self, start_s: float) -> None:
+        super().start(start_s)
+        t0 = self.t0
         u = self.rec.unit
         self.ch = u.channel(self.base, self.units, rate_hz=self.rate, t0_s=t0,
                             kind="snapshot", segments=f"{self.base}_snapshots",
@@ -233,7 +247,7 @@ class _Snapshot(_Sink):
 
     def feed(self, start_s: float, x: np.ndarray) -> None:
         assert self.t0 is not None
-        g0 = round((start_s - self.t0) * self.rate)
+        g0 = self.index_at(start_s) - self.k0
         n = len(x)
         if self.seg is not None and g0 >= (self.seg + 1) * self.n_every:
             self._end_segment()
@@ -250,7 +264,7 @@ class _Snapshot(_Sink):
             s = int(segs[part[0]])
             if s != self.seg:
                 self._end_segment()
-                self.seg, self.seg_t = s, start_s + idx[0] / self.rate
+                self.seg, self.seg_t = s, (self.k0 + int(gs[idx[0]])) / self.rate
                 self.seg_first, self.seg_n, self.seg_ss = self.stored, 0, 0.0
             v = np.asarray(x[idx], dtype="f8")
             self.ch.append(v)

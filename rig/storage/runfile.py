@@ -162,8 +162,14 @@ class _Appendable:
     def append(self, values: Any) -> None:
         if self.dtype.kind == "S":
             values = fixed_text(values, self.dtype.itemsize)
-        v = np.asarray(values, dtype=self.dtype).reshape(-1)
+        v = np.asarray(values, dtype=self.dtype)
+        if v.ndim != 1:
+            v = v.reshape(-1)
         i, n, c = 0, len(v), self.chunk
+        if self._n + n < c:  # the common case: the block fits in the chunk buffer
+            self._buf[self._n : self._n + n] = v
+            self._n += n
+            return
         while i < n:
             if self._n == 0 and n - i >= c:  # whole chunks straight from the caller
                 k = (n - i) // c * c
@@ -254,15 +260,17 @@ class TableWriter:
 
     def append(self, **columns: np.ndarray | float | str) -> None:
         """Append rows: every field, each a scalar (one row) or an array (as many rows)."""
-        if set(columns) != set(self._cols):
+        if columns.keys() != self._cols.keys():
             raise StorageError(f"{self.path}: fields {sorted(columns)} given, "
                                f"{sorted(self._cols)} expected")
-        arrays = {k: np.atleast_1d(np.asarray(v)) for k, v in columns.items()}
-        lengths = {len(a) for a in arrays.values()}
-        if len(lengths) != 1:
-            raise StorageError(f"{self.path}: columns of different lengths {sorted(lengths)}")
-        for k, a in arrays.items():
-            self._cols[k].append(a)
+        n = None
+        for v in columns.values():
+            m = np.size(v)
+            if n is not None and m != n:
+                raise StorageError(f"{self.path}: columns of different lengths")
+            n = m
+        for k, v in columns.items():
+            self._cols[k].append(np.atleast_1d(v))
 
     def close(self) -> None:
         for c in self._cols.values():

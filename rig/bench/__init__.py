@@ -1,0 +1,1 @@
+"""Benchmarks of the rig layer: ``python -m rig.bench {acquisition} [options]``."""

@@ -1,0 +1,25 @@
+"""Dispatch ``python -m rig.bench {acquisition} [options]``."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: Benchmark name -> module holding its ``main(argv) -> int``, imported only when asked.
+BENCHMARKS = {
+    "acquisition": "rig.bench.acquisition",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = sys.argv[1:] if argv is None else list(argv)
+    if not args or args[0] in ("-h", "--help") or args[0] not in BENCHMARKS:
+        names = ", ".join(BENCHMARKS)
+        print(f"usage: python -m rig.bench {{{names}}} [options]", file=sys.stderr)
+        return 0 if args and args[0] in ("-h", "--help") else 2
+    module = importlib.import_module(BENCHMARKS[args[0]])
+    return int(module.main(args[1:]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
