@@ -94,7 +94,7 @@ def load_rig_config(path: str | Path, *, endpoints: str | Path | None = None) ->
 def _section(data: Mapping[str, Any], src: Source, key: str, build):
     if key not in data or data[key] is None:
         return None
-    return build(data[key], src.where((key,)))
+    return build(data[key], src, (key,))  # the drivers name each key's own line
 
 
 def _cell(raw: Any, src: Source) -> CellConfig:

@@ -78,7 +78,20 @@ def test_missing_endpoints_file_says_to_start_the_simulator(tmp_path):
     (("range_n: 10.0}", "range_n: 1.0}"),
      r"rig\.yaml:\d+ daq\.force\.range_n: the force channel's range 1 N is below"),
     (("  port: ${stage}", "  port: ${stage}\n  max_velocity_m_s: -1"),
-     r"rig\.yaml:5 stage"),
+     r"rig\.yaml:7 stage\.max_velocity_m_s: stage key 'max_velocity_m_s' = -1\.0: must be "
+     "positive"),
+    (("  port: ${stage}", "  port: ${stage}\n  baud: fast"),
+     r"rig\.yaml:7 stage\.baud: stage key 'baud' has a bad value 'fast'"),
+    (("  port: ${stage}", "  port: ${stage}\n  speed: 3"),
+     r"rig\.yaml:7 stage\.speed: unknown stage key 'speed'"),
+    (("rate_hz: 1000.0, mode", "rate_hz: -5, mode"),
+     r"rig\.yaml:9 daq\.force\.rate_hz: must be positive \(got -5\)"),
+    (("newtons: [0.0, 10.0]", "newtons: [0.0]"),
+     r"rig\.yaml:10 daq\.force\.newtons: must have exactly 2 numbers"),
+    (("  grpc_address: ${daq}", "  grpc_address: ${daq}\n  timeout_s: 0"),
+     r"rig\.yaml:9 daq\.timeout_s: must be positive \(got 0\)"),
+    (("  resource: ${fgen}", "  resource: ${fgen}\n  channels: [3]\n  timeout: 1"),
+     r"rig\.yaml:5 generator\.channels: channels are 1 and/or 2"),
     (("rig: bench-test", "rig: 7"), r"rig\.yaml:1 rig: the rig needs a name"),
 ])
 def test_bad_values_name_file_line_and_key(tmp_path, edit, message):
@@ -88,12 +101,26 @@ def test_bad_values_name_file_line_and_key(tmp_path, edit, message):
         load_rig_config(_write(tmp_path, MINIMAL.replace(old, new)))
 
 
-def test_driver_errors_carry_the_section_location(tmp_path):
+def test_driver_errors_name_the_line_of_the_offending_key(tmp_path):
     text = MINIMAL.replace("  resource: ${fgen}", "  resource: ${fgen}\n  frequency: fast")
     with pytest.raises(ConfigError) as err:
         load_rig_config(_write(tmp_path, text))
-    assert re.search(r"rig\.yaml:3 generator", str(err.value))
-    assert "frequency" in str(err.value) and "fast" in str(err.value)
+    assert re.search(r"rig\.yaml:5 generator\.frequency: expected a finite number "
+                     r"\(got 'fast'\)", str(err.value))
+
+
+def test_a_key_on_its_own_line_deep_in_the_daq_section_is_named_by_that_line(tmp_path):
+    block = ("  lid:\n    physical_channel: cDAQ1Mod2/ai0\n    rate_hz: 100.0\n"
+             "    volts: [0.5, 2.0]\n    metres: [0.01, 0.02]\n    range_v: -3\n")
+    text = MINIMAL.replace("cell:\n", block + "cell:\n")
+    lines = text.splitlines()
+    expected = next(i for i, line in enumerate(lines, 1) if "range_v" in line)
+    with pytest.raises(ConfigError, match=rf"rig\.yaml:{expected} daq\.lid\.range_v: must be "
+                       r"positive \(got -3\)"):
+        load_rig_config(_write(tmp_path, text))
+    missing = text.replace("    metres: [0.01, 0.02]\n", "")
+    with pytest.raises(ConfigError, match=r"rig\.yaml:11 daq\.lid\.metres: is missing"):
+        load_rig_config(_write(tmp_path, missing))
 
 
 def test_sim_rig_config_matches_the_simulator_and_reaches_it(tmp_path):

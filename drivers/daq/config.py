@@ -28,22 +28,49 @@ from typing import Any
 
 from drivers.daq.calibration import LidCurve
 from rig.errors import ConfigError
+from rig.yamlsource import KeyPath, Source, format_path
 
 
 class _Reader:
-    """Typed look-ups in one mapping that name source and key in every error."""
+    """Typed look-ups in one mapping that name source and key in every error.
 
-    def __init__(self, data: Any, source: str, path: str) -> None:
+    ``source`` is a name (messages: ``name: force.rate_hz = -5: why``) or a
+    `rig.yamlsource.Source` with ``path`` the mapping's key path in that document
+    (messages: ``lab.yaml:14 daq.force.rate_hz: why (got -5)``, the key's own line).
+    """
+
+    def __init__(self, data: Any, source: str | Source, path: KeyPath) -> None:
+        self.data, self.source, self.path = data, source, tuple(path)
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{source}: {path or 'the DAQ section'} must be a mapping, "
-                              f"got {data!r}")
-        self.data, self.source, self.path = data, source, path
+            what = format_path(self.path) or "the DAQ section"
+            if isinstance(source, Source):
+                raise source.error(self.path, f"must be a mapping, got {data!r}")
+            raise ConfigError(f"{source}: {what} must be a mapping, got {data!r}")
 
     def _key(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
+        return format_path((*self._shown(), key))
+
+    def _shown(self) -> KeyPath:
+        # By name only, keys are shown within the DAQ section (as before Source).
+        return self.path if isinstance(self.source, Source) else self.path[-1:]
+
+    def where(self, key: str | None = None) -> str:
+        """``file:line key`` (with a Source) or ``name: key`` for a message."""
+        keys = self.path if key is None else (*self.path, key)
+        if isinstance(self.source, Source):
+            return self.source.where(keys)
+        shown = format_path(keys[len(self.path) - len(self._shown()):])
+        return f"{self.source}: {shown}" if shown else f"{self.source}"
 
     def fail(self, key: str, value: Any, why: str) -> ConfigError:
+        if isinstance(self.source, Source):
+            return self.source.error((*self.path, key), f"{why} (got {value!r})")
         return ConfigError(f"{self.source}: {self._key(key)} = {value!r}: {why}")
+
+    def missing(self, key: str) -> ConfigError:
+        if isinstance(self.source, Source):
+            return self.source.error((*self.path, key), "is missing")
+        return ConfigError(f"{self.source}: {self._key(key)} is missing")
 
     def has(self, key: str) -> bool:
         return self.data.get(key) is not None
@@ -51,7 +78,7 @@ class _Reader:
     def raw(self, key: str, default: Any = ...) -> Any:
         if key not in self.data or self.data[key] is None:
             if default is ...:
-                raise ConfigError(f"{self.source}: {self._key(key)} is missing")
+                raise self.missing(key)
             return default
         return self.data[key]
 
@@ -106,8 +133,9 @@ class ForceConfig:
     range_n: float = 1000.0
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<config>", path: str = "force") -> ForceConfig:
-        r = _Reader(data, source, path)
+    def from_dict(cls, data: Any, source: str | Source = "<config>",
+                  path: str | KeyPath = "force") -> ForceConfig:
+        r = _Reader(data, source, (path,) if isinstance(path, str) else path)
         mode = r.text("mode", "bridge")
         if mode not in ("bridge", "voltage"):
             raise r.fail("mode", mode, "must be 'bridge' or 'voltage'")
@@ -140,14 +168,15 @@ class LidConfig:
     range_v: float = 10.0
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<config>", path: str = "lid") -> LidConfig:
-        r = _Reader(data, source, path)
+    def from_dict(cls, data: Any, source: str | Source = "<config>",
+                  path: str | KeyPath = "lid") -> LidConfig:
+        r = _Reader(data, source, (path,) if isinstance(path, str) else path)
         volts, metres = r.numbers("volts"), r.numbers("metres")
         try:
             curve = LidCurve.from_points(volts, metres)
         except ConfigError as exc:
-            raise ConfigError(f"{source}: {path}.volts/metres = {list(volts)}/{list(metres)}: "
-                              f"{exc}") from None
+            raise r.fail("volts", f"{list(volts)}/{list(metres)}",
+                         f"volts/metres: {exc}") from None
         return cls(_channel(r), r.number("rate_hz", positive=True), curve,
                    r.number("range_v", 10.0, positive=True))
 
@@ -163,8 +192,9 @@ class AccelConfig:
     range_g: float = 50.0
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<config>", path: str = "accel") -> AccelConfig:
-        r = _Reader(data, source, path)
+    def from_dict(cls, data: Any, source: str | Source = "<config>",
+                  path: str | KeyPath = "accel") -> AccelConfig:
+        r = _Reader(data, source, (path,) if isinstance(path, str) else path)
         current = r.number("iepe_current_a", 0.002)
         if current not in (0.0, 0.002):
             raise r.fail("iepe_current_a", current, "the NI 9234 gives 0.002 A or 0 (off)")
@@ -184,17 +214,20 @@ class DaqConfig:
     buffer_s: float | None = None  # None: DAQmx sizes the input buffers from the rate
 
     @classmethod
-    def from_dict(cls, data: Any, source: str = "<config>") -> DaqConfig:
-        r = _Reader(data, source, "")
+    def from_dict(cls, data: Any, source: str | Source = "<config>",
+                  path: KeyPath = ()) -> DaqConfig:
+        """Validate the DAQ section; ``source`` a name, or the `Source` of the document
+        with ``path`` the section's key path in it (errors then name each key's line)."""
+        r = _Reader(data, source, path)
         address = r.raw("grpc_address", None)
         if address is not None and (not isinstance(address, str) or ":" not in address):
             raise r.fail("grpc_address", address, "must be 'host:port' or null")
         sections = {}
         for key, kind in (("force", ForceConfig), ("lid", LidConfig), ("accel", AccelConfig)):
             if r.has(key):
-                sections[key] = kind.from_dict(r.data[key], source, key)
+                sections[key] = kind.from_dict(r.data[key], source, (*r.path, key))
         if not sections:
-            raise ConfigError(f"{source}: the DAQ needs at least one of force, lid, accel")
+            raise ConfigError(f"{r.where()}: the DAQ needs at least one of force, lid, accel")
         chans = [s.physical_channel for s in sections.values()]
         if len(set(chans)) != len(chans):
             raise r.fail("physical_channel", chans, "two sensors on one physical channel")

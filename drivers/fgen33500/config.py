@@ -8,6 +8,19 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from rig.errors import ConfigError
+from rig.yamlsource import KeyPath, Source
+
+
+def _problem(source: str | Source, path: KeyPath, key: str | None, value: Any,
+             why: str) -> ConfigError:
+    """``name: generator key = value: why``, or with a `Source` the key's own line:
+    ``lab.yaml:7 generator.frequency: why (got value)``."""
+    if isinstance(source, Source):
+        return source.error(path if key is None else (*path, key),
+                            why if value is ... else f"{why} (got {value!r})")
+    if key is None:
+        return ConfigError(f"{source}: {why}")
+    return ConfigError(f"{source}: generator {key} = {value!r}: {why}")
 
 ANTIPHASE_METHODS = ("phase", "polarity")
 
@@ -39,30 +52,35 @@ class GeneratorConfig:
         self.validate("<config>")
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<config>") -> GeneratorConfig:
-        """Build from a YAML mapping; ConfigError names ``source``, the key and the value."""
+    def from_dict(cls, data: Mapping[str, Any], source: str | Source = "<config>",
+                  path: KeyPath = ()) -> GeneratorConfig:
+        """Build from a YAML mapping; ConfigError names ``source``, the key and the value.
+        With the document's `Source` and the section's key ``path`` in it, each error
+        names the offending key's own line."""
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{source}: the generator section must be a mapping, not {data!r}")
+            raise _problem(source, path, None, ...,
+                           f"the generator section must be a mapping, not {data!r}")
         known = {f.name for f in fields(cls)}
         for key in data:
             if key not in known:
-                raise ConfigError(f"{source}: unknown generator key {key!r}; "
-                                  f"known keys: {', '.join(sorted(known))}")
+                msg = f"unknown generator key {key!r}; known keys: {', '.join(sorted(known))}"
+                raise (source.error((*path, key), msg) if isinstance(source, Source)
+                       else ConfigError(f"{source}: {msg}"))
         if "resource" not in data:
-            raise ConfigError(f"{source}: generator key 'resource' is missing "
-                              "(e.g. 'TCPIP::192.168.1.20::5025::SOCKET')")
+            raise _problem(source, path, None, ..., "generator key 'resource' is missing "
+                           "(e.g. 'TCPIP::192.168.1.20::5025::SOCKET')")
         values: dict[str, Any] = {}
         for key, value in data.items():
-            values[key] = _convert(key, value, source)
+            values[key] = _convert(key, value, source, path)
         config = object.__new__(cls)
         for f in fields(cls):
             object.__setattr__(config, f.name, values.get(f.name, f.default))
-        config.validate(source)
+        config.validate(source, path)
         return config
 
-    def validate(self, source: str) -> None:
+    def validate(self, source: str | Source, path: KeyPath = ()) -> None:
         def bad(key: str, why: str) -> ConfigError:
-            return ConfigError(f"{source}: generator {key} = {getattr(self, key)!r}: {why}")
+            return _problem(source, path, key, getattr(self, key), why)
 
         if not isinstance(self.resource, str) or "::" not in self.resource:
             raise bad("resource", "expected a VISA resource like "
@@ -97,9 +115,9 @@ def _vmax(load: float) -> float:
     return 10.0 if math.isinf(load) else 10.0 * load / (load + 50.0)
 
 
-def _convert(key: str, value: Any, source: str) -> Any:
+def _convert(key: str, value: Any, source: str | Source, path: KeyPath = ()) -> Any:
     def bad(why: str) -> ConfigError:
-        return ConfigError(f"{source}: generator {key} = {value!r}: {why}")
+        return _problem(source, path, key, value, why)
 
     if key in ("resource", "antiphase"):
         if not isinstance(value, str):

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rig.errors import ConfigError
+from rig.yamlsource import KeyPath, Source
 
 _DIRECT = "<StageConfig>"
 
@@ -31,34 +32,41 @@ class StageConfig:
     reply_timeout_s: float = 0.5
 
     def __post_init__(self) -> None:
-        _check(self, _DIRECT)
+        _check(self, lambda key, message: ConfigError(f"{_DIRECT}: {message}"))
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], source: str = "<config>") -> StageConfig:
-        """Build from a mapping (e.g. parsed YAML); errors name ``source``, key and value."""
+    def from_dict(cls, data: Mapping[str, Any], source: str | Source = "<config>",
+                  path: KeyPath = ()) -> StageConfig:
+        """Build from a mapping (e.g. parsed YAML); errors name ``source``, key and value.
+        With the document's `Source` and the section's key ``path`` in it, each error
+        names the offending key's own line (``lab.yaml:9 stage.baud: ...``)."""
+        def at(key: str | None, message: str) -> ConfigError:
+            if isinstance(source, Source):
+                return source.error(path if key is None else (*path, key), message)
+            return ConfigError(f"{source}: {message}")
+
         if not isinstance(data, Mapping):
-            raise ConfigError(f"{source}: the stage section must be a mapping, got {data!r}")
+            raise at(None, f"the stage section must be a mapping, got {data!r}")
         fields = {f.name: f for f in dataclasses.fields(cls)}
         for key, value in data.items():
             if key not in fields:
-                raise ConfigError(
-                    f"{source}: unknown stage key {key!r} (value {value!r}); "
-                    f"known keys: {', '.join(fields)}"
-                )
+                raise at(key, f"unknown stage key {key!r} (value {value!r}); "
+                              f"known keys: {', '.join(fields)}")
         if "port" not in data:
-            raise ConfigError(f"{source}: stage key 'port' is missing (a pyserial URL)")
+            raise at(None, "stage key 'port' is missing (a pyserial URL)")
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
-            kwargs[key] = _coerce(source, key, value, fields[key].type)
-        try:
-            return cls(**kwargs)
-        except ConfigError as e:
-            raise ConfigError(str(e).replace(_DIRECT, source, 1)) from None
+            kwargs[key] = _coerce(at, key, value, fields[key].type)
+        config = object.__new__(cls)
+        for f in dataclasses.fields(cls):
+            object.__setattr__(config, f.name, kwargs.get(f.name, f.default))
+        _check(config, at)
+        return config
 
 
-def _coerce(source: str, key: str, value: Any, type_name: Any) -> Any:
+def _coerce(at: Any, key: str, value: Any, type_name: Any) -> Any:
     kind = str(type_name)
-    bad = ConfigError(f"{source}: stage key {key!r} has a bad value {value!r} (expected {kind})")
+    bad = at(key, f"stage key {key!r} has a bad value {value!r} (expected {kind})")
     if kind == "str":
         if not isinstance(value, str) or not value:
             raise bad
@@ -76,9 +84,10 @@ def _coerce(source: str, key: str, value: Any, type_name: Any) -> Any:
     return float(value)
 
 
-def _check(c: StageConfig, source: str) -> None:
+def _check(c: StageConfig, at: Any) -> None:
+    """Raise ``at(key, message)`` for the first bad value."""
     def fail(key: str, why: str) -> ConfigError:
-        return ConfigError(f"{source}: stage key {key!r} = {getattr(c, key)!r}: {why}")
+        return at(key, f"stage key {key!r} = {getattr(c, key)!r}: {why}")
 
     if not isinstance(c.port, str) or not c.port:
         raise fail("port", "must be a pyserial URL or device path")
