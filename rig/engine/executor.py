@@ -87,7 +87,9 @@ class Executor:
                  should_stop: Callable[[], str | None] = lambda: None,
                  operator: Callable[[str], None] | None = None,
                  mount: Callable[[Any], None] | None = None,
-                 on_block: Callable[[str, Block], None] | None = None) -> None:
+                 on_block: Callable[[str, Block], None] | None = None,
+                 return_velocity_m_s: float = 5e-3) -> None:
+        self.return_velocity = return_velocity_m_s
         self.inst = instruments
         self.rates = dict(rates)  # configured hardware S/s per role
         self.interlocks = interlocks
@@ -209,7 +211,7 @@ class Executor:
 
     def _loop(self, name: str, duration_s: float, record: Mapping[str, Any], *,
               force: bool, velocity: float | None = None, plateau: Any = None,
-              stage_moving: bool = False) -> float:
+              stage_moving: bool = False, checks: bool = True) -> float:
         """Read blocks for ``duration_s`` of DAQ time, recording and checking; the time
         spent (less when a plateau stops it early)."""
         rates = self._acquire_rates(record, force=force)
@@ -220,13 +222,17 @@ class Executor:
         snap_every = (accel_policy.interval_s if accel_policy is not None
                       and accel_policy.mode == "snapshot" else None)
         snap_len = getattr(accel_policy, "length_s", None) or ACCEL_CHECK_LENGTH_S
-        check_accel = (not force and "accel" in self.rates and "accel" not in rates
+        check_accel = (checks and not force and "accel" in self.rates and "accel" not in rates
                        and snap_every is None
                        and self.interlocks.limits.accel_band is not None)
-        recorder = Recorder(self.unit, record, {k: v for k, v in actual.items()
-                                                if not k.startswith("_")}
-                            | ({"accel": self.rates["accel"]} if "accel" in self.rates else {}),
-                            velocity_m_s=velocity, prefix=name)
+        hw = {k: v for k, v in actual.items() if not k.startswith("_")}
+        main_policies = {k: v for k, v in (record or {}).items()
+                         if not (k == "accel" and snap_every is not None)}
+        recorder = Recorder(self.unit, main_policies, hw, velocity_m_s=velocity,
+                            prefix=f"{name}_")
+        snap_recorder = (Recorder(self.unit, {"accel": accel_policy},
+                                  {"accel": self.rates["accel"]}, prefix=f"{name}_")
+                         if snap_every is not None else None)
         self.interlocks.reset_lid()
         t_start = self.t_s
         t_end = t_start + duration_s
@@ -242,13 +248,17 @@ class Executor:
                 if self.t_s >= next_snap - 0.5 / pace_rate:
                     snap = self._snapshot(snap_len)
                     assert snap.accel is not None
+                    if abs(snap.start_s - next_snap) < 1.0 / pace_rate:
+                        # On its schedule to within one pacing sample: stamp it there, so
+                        # the recorder sees snapshots exactly `every` apart.
+                        snap = dataclasses.replace(snap, start_s=next_snap)
                     rms = snap.accel.rms
                     if check_accel:
                         self.table("interlock_accel", {"t": "s", "rms": "m/s^2"}).append(
                             t=self.t_s, rms=rms)
                         self._next_accel_check = self.t_s + ACCEL_CHECK_EVERY_S
-                    else:
-                        recorder.feed(snap)
+                    elif snap_recorder is not None:
+                        snap_recorder.feed(snap)
                     self.interlocks.check_accel(rms, full_drive=self.drive.full)
                     next_snap += snap_every  # type: ignore[operator]
                 span = min(max_block, t_end - self.t_s, max(next_snap - self.t_s, 0.0)
@@ -270,6 +280,8 @@ class Executor:
                         break
         finally:
             recorder.close()
+            if snap_recorder is not None:
+                snap_recorder.close()
         return self.t_s - t_start
 
     def _plateaued(self, plateau: Any, ref: list[tuple[float, float]], lid: float) -> bool:
@@ -315,10 +327,15 @@ class Executor:
         self._wait_stage("home", timeout_s=600.0)
 
     def _do_moveto(self, cmd: c.MoveTo) -> float:
+        # A relative move: it needs no reference, and the engine never homes on its own
+        # (homing drags the wire the length of the travel through the packing).
         stage = self.inst.stage
-        target = stage.move_to(cmd.position_m)
-        self._wait_stage("return", timeout_s=600.0)
-        return float(target)
+        distance = cmd.position_m - float(stage.position())
+        if abs(distance) < 1e-6:
+            return cmd.position_m
+        stage.move_by(distance, self.return_velocity)
+        self._wait_stage("return", timeout_s=60.0 + abs(distance) / self.return_velocity)
+        return float(stage.position())
 
     def _wait_stage(self, name: str, timeout_s: float) -> None:
         """Let DAQ time pass while the stage moves; the stage's own faults raise."""

@@ -67,7 +67,7 @@ class Engine:
 
     def __init__(self, plan: Any, instruments: Instruments, run: Any, journal: Any, *,
                  rates: dict[str, float], max_drive_vpp: float, frequency_hz: float,
-                 force_limit_n: float | None,
+                 force_limit_n: float | None, return_velocity_m_s: float = 5e-3,
                  operator: Callable[[str], None] | None = None,
                  mount: Callable[[Any], None] | None = None,
                  listener: Callable[[str, str, dict[str, Any]], None] | None = None,
@@ -92,7 +92,8 @@ class Engine:
                                    self.event)
         self.executor = Executor(instruments, rates, Interlocks(self.limits), self.drive,
                                  events=self.event, should_stop=lambda: self._abort,
-                                 operator=operator, mount=mount, on_block=self._on_block)
+                                 operator=operator, mount=mount, on_block=self._on_block,
+                                 return_velocity_m_s=return_velocity_m_s)
         self._preface: list[Any] = []
         self._wall0 = time.monotonic()
         self._rig0 = 0.0
@@ -119,7 +120,7 @@ class Engine:
         return self.machine.state
 
     # ---- events --------------------------------------------------------------------
-    def event(self, kind: str, message: str, *, t_s: float | None = None,
+    def event(self, kind: str, message: str, /, *, t_s: float | None = None,
               unit_id: str | None = None, **data: Any) -> None:
         t = self.executor.t_s if t_s is None and hasattr(self, "executor") else (t_s or 0.0)
         uid = unit_id if unit_id is not None else self.progress.unit_id
@@ -239,7 +240,7 @@ class Engine:
                 kind = fault_kind(exc)
                 action = action_for(self.plan.on_fault, kind)
                 self.counts["trips"] += 1
-                self.event("fault", f"{kind}: {exc}; policy: {action}", kind=kind,
+                self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
                            action=action, attempt=attempt)
                 self._end_unit(unit, writer, f"failed: {kind}", attempt)
                 self._journal_end(unit, "failed", attempt, kind)
@@ -255,7 +256,7 @@ class Engine:
                     continue
                 if action in ("skip_unit", "retry", "suspend"):
                     self.counts["skipped"] += 1
-                    self.event("skip", f"unit {unit.id} skipped after {kind}", kind=kind)
+                    self.event("skip", f"unit {unit.id} skipped after {kind}", fault=kind)
                     if count:
                         self._journal_end(unit, "skipped", attempt, kind)
                         self.progress.units_done += 1
@@ -312,7 +313,7 @@ class Engine:
         self.counts["suspensions"] += 1
         self.machine.fire("suspend")
         self.progress.suspended = kind
-        self.event("suspended", f"suspended on {kind}: {exc}", kind=kind)
+        self.event("suspended", f"suspended on {kind}: {exc}", fault=kind)
         settle = self.limits.settle_s
         waited = 0.0
         backoff = 0
@@ -344,7 +345,7 @@ class Engine:
         self.progress.suspended = None
         self.machine.fire("recover")
         self.event("recovered", f"{kind} cleared after {waited:.1f} s; the unit starts again",
-                   kind=kind, waited_s=waited)
+                   fault=kind, waited_s=waited)
 
     def _probe(self, kind: str) -> tuple[bool, float]:
         """Is the condition of ``kind`` gone? And the seconds the check took."""
@@ -357,11 +358,11 @@ class Engine:
             ex.end_unit()
             return True, 0.0
         if kind == "accel_out_of_band":
-            spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False)
+            spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False, checks=False)
             rms = ex._measure_rms(1.0)
             return ex.interlocks.accel_in_band(rms, full_drive=self.drive.full,
                                                recovering=True), spent
-        spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False)
+        spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False, checks=False)
         return True, spent
 
     def _update_eta(self, unit: Any) -> None:

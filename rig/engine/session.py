@@ -149,7 +149,8 @@ def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
         engine = Engine(plan, inst, run, journal, rates=rig_rates(rig),
                         max_drive_vpp=rig.generator.max_drive_vpp,
                         frequency_hz=rig.generator.frequency,
-                        force_limit_n=rig.cell.force_limit, operator=operator,
+                        force_limit_n=rig.cell.force_limit,
+                        return_velocity_m_s=rig.stage.max_velocity_m_s, operator=operator,
                         mount=mount, listener=listener, skip=skip, attempts=attempts)
         if resume:
             _reprepare(engine, plan, idle_s)
