@@ -38,6 +38,20 @@ class VirtualClock:
             self._lock.notify_all()
             return self._now
 
+    def skip(self, seconds: float) -> float:
+        """Jump ``seconds`` ahead in either mode; returns the new time. Virtual: as
+        `advance`. Real time: the clock runs on from ``seconds`` later, as if that much
+        wall time had passed unobserved (a reader that fell behind, in tests)."""
+        if seconds < 0:
+            raise ValueError(f"the clock cannot go back ({seconds!r} s)")
+        with self._lock:
+            if self.realtime:
+                self._wall0 -= float(seconds)
+            else:
+                self._now += float(seconds)
+            self._lock.notify_all()
+        return self.now()
+
     def advance_to(self, t: float) -> float:
         """Move virtual time forward to ``t`` if it is later than now."""
         with self._lock:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import grpc
 import nidaqmx
 import nidaqmx.errors
@@ -232,7 +234,8 @@ def test_a_task_left_unread_overflows_while_another_paces(channel):
 
 
 def test_realtime_read_times_out_with_what_the_wall_clock_produced(channel):
-    # Real-time mode waits on the wall clock; a 20 ms timeout keeps this short.
+    # Real-time mode: 5 s pass (skipped, not waited), then a read of 100 s with a zero
+    # timeout returns at once with what the sample clock took meanwhile.
     rt = VirtualClock(realtime=True)
     with DaqGrpcServer(rt) as srv:
         ch = grpc.insecure_channel(srv.address)
@@ -240,9 +243,13 @@ def test_realtime_read_times_out_with_what_the_wall_clock_produced(channel):
             t.ai_channels.add_ai_voltage_chan("cDAQ1Mod2/ai0")
             t.timing.cfg_samp_clk_timing(1000.0, sample_mode=AcquisitionType.CONTINUOUS)
             t.start()
-            err = read_error(t, n=100_000, timeout=0.02)
+            rt.skip(5.0)
+            wall = time.monotonic()
+            err = read_error(t, n=100_000, timeout=0.0)
+            assert time.monotonic() - wall < 1.0  # no wait on the wall clock
             assert err.error_code == -200284
-            assert 0 < err.samps_per_chan_read < 100_000
+            # 5 s at 1 kS/s, plus the few milliseconds the test itself took.
+            assert 5000 <= err.samps_per_chan_read < 6000
         ch.close()
 
 
@@ -254,7 +261,7 @@ def test_realtime_reader_that_falls_behind_overflows(channel):
             t.ai_channels.add_ai_voltage_chan("cDAQ1Mod2/ai0")
             t.timing.cfg_samp_clk_timing(1000.0, sample_mode=AcquisitionType.CONTINUOUS)
             t.start()
-            rt._wall0 -= 11.0  # pretend 11 s passed unread: more than the 10 kS buffer
+            rt.skip(11.0)  # 11 s pass unread: more than the 10 kS buffer
             assert read_error(t).error_code == -200279
         ch.close()
 
@@ -278,3 +285,31 @@ def test_finite_task_reads_beyond_its_end_time_out_with_what_was_left(channel):
         assert len(t.read(15)) == 15
         err = read_error(t, n=10)
         assert (err.error_code, err.samps_per_chan_read) == (-200284, 5)
+
+
+def test_realtime_samples_already_taken_are_read_without_waiting(channel):
+    rt = VirtualClock(realtime=True)
+    with DaqGrpcServer(rt) as srv:
+        ch = grpc.insecure_channel(srv.address)
+        with task(ch) as t:
+            t.ai_channels.add_ai_voltage_chan("cDAQ1Mod2/ai0")
+            t.timing.cfg_samp_clk_timing(1000.0, sample_mode=AcquisitionType.CONTINUOUS)
+            t.start()
+            rt.skip(2.0)
+            wall = time.monotonic()
+            assert len(t.read(1500, timeout=0.0)) == 1500
+            assert time.monotonic() - wall < 1.0
+        ch.close()
+
+
+@pytest.mark.parametrize("realtime", [False, True])
+def test_clock_skip_jumps_ahead_in_both_modes_and_never_back(realtime):
+    c = VirtualClock(realtime=realtime, start=3.0)
+    before = c.now()
+    after = c.skip(7.5)
+    assert 7.5 <= after - before < 8.0
+    assert c.now() >= after
+    with pytest.raises(ValueError):
+        c.skip(-1.0)
+    if not realtime:
+        assert after == 10.5 and c.advance(0.5) == 11.0
