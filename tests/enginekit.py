@@ -1,0 +1,74 @@
+"""Shared by the engine tests: run a protocol text on a fresh simulated rig."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rig.engine.session import RunPaths, new_run_paths, run_plan
+from rig.protocol import load_protocol
+from rig.runcmd import SimHooks, _sim_rig, simulated_rig
+
+FAST = """
+protocol: fast
+rig: {rig}
+seed: 7
+steps:
+  - prepare: {{vibration: 100 %, duration: 30 s, record: {{lid: {{stats: 1 s}}}}}}
+  - tare: {{duration: 1 s}}
+  - sweep:
+      over: {{vibration: [0 %, 100 %], velocity: [1 mm/s, 3.3 mm/s]}}
+      order: sequential
+      each:
+        - pull: {{intruder: wire, distance: 2 mm, return: true, record: {{force: auto}}}}
+on_fault: {{{policy}}}
+"""
+
+SIM_RIG = Path(__file__).resolve().parent.parent / "protocols" / "rigs" / "sim.yaml"
+
+
+def protocol(tmp_path: Path, text: str | None = None, *, policy: str = "default: abort",
+             name: str = "p.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(text if text is not None else FAST.format(rig=SIM_RIG, policy=policy),
+                 encoding="utf-8")
+    return p
+
+
+@dataclass
+class Result:
+    outcome: Any
+    paths: RunPaths
+    events: list[tuple[str, str, dict[str, Any]]] = field(default_factory=list)
+    engine: Any = None
+
+    def kinds(self) -> list[str]:
+        return [k for k, _, _ in self.events]
+
+
+def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 1,
+        resume_paths: RunPaths | None = None, out: Path | None = None) -> Result:
+    """Run (or resume) the protocol at ``path`` on a new simulated rig.
+
+    ``on_event(sim, engine, kind, message, data)`` is called for every engine event: the
+    test's hand on the simulated rig (fault injection) and on the engine (pause, abort).
+    """
+    plan = load_protocol(path, rig=_sim_rig())
+    paths = resume_paths or new_run_paths(out or path.parent / "runs", plan.name)
+    events: list[tuple[str, str, dict[str, Any]]] = []
+    box: dict[str, Any] = {}
+    with simulated_rig(seed) as (sim, rig):
+        hooks = SimHooks(sim)
+
+        def listener(kind: str, message: str, data: dict[str, Any]) -> None:
+            events.append((kind, message, data))
+            if on_event is not None:
+                on_event(sim, box.get("engine"), kind, message, data)
+
+        outcome = run_plan(plan, rig, paths, resume=resume_paths is not None,
+                           operator=hooks.operator, mount=hooks.mount, listener=listener,
+                           engine_hook=lambda e: box.__setitem__("engine", e),
+                           extra={"sim": True, "sim_seed": seed})
+    return Result(outcome, paths, events, box.get("engine"))
