@@ -286,7 +286,9 @@ class NiDaq:
         # The probe's own reading (before the tare) at its range means saturation.
         s = self.config.force
         assert s is not None
-        peak = float(np.max(np.abs(force + self.tare_n))) if force.size else 0.0
+        # max |f + tare| from the extremes: no temporary arrays on every block
+        peak = (max(float(force.max()) + self.tare_n, -(float(force.min()) + self.tare_n))
+                if force.size else 0.0)
         if peak >= s.range_n:
             raise ForceOverload(
                 f"the force probe on {s.physical_channel} reads {peak:.4g} N, at its range "

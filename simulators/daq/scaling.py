@@ -79,11 +79,11 @@ def force_two_point(units_raw: int, electrical_units_raw: int, e1: float, e2: fl
     f = _ratio_factor(electrical_units_raw, "electrical units")
     slope = (p2 - p1) / (e2 - e1)
 
+    gain, offset = f * slope, p1 - e1 * slope  # one multiply-add after the clip
+
     def scale(r: np.ndarray, out: np.ndarray) -> None:
         np.clip(r, -range_mv_per_v, range_mv_per_v, out=out)
-        out *= f
-        out -= e1
-        out *= slope
-        out += p1
+        out *= gain
+        out += offset
 
     return scale

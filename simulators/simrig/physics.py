@@ -132,6 +132,7 @@ class RigPhysics:
         self._history = VibrationHistory(p, [], self.initial)
         self._motion_key: list[Segment] | None = None
         self._moves: list[Move] = []
+        self._phi: dict[tuple[int, float], float] = {}  # (id(history), pull start) -> phi
         self.extra_force_n = 0.0  # fault injection: an overload pushes on the probe
         # The intruder and its depth, as the operator sets them between runs: (from
         # time, bead diameter or None, depth); a pull uses the setting at its start.
@@ -176,6 +177,7 @@ class RigPhysics:
                                                       state.frequency)
                 elif was is not None or v > 0:
                     self._segments.append(seg)
+                self._phi.clear()  # packing fractions of the old history
                 self._history = VibrationHistory(self.model.params, self._segments,
                                                  self.initial)
             return self._history
@@ -201,7 +203,13 @@ class RigPhysics:
         if m.travel is not None:  # once stopped, the held force keeps the drive it had
             t = min(t, m.start + m.travel / m.velocity - 1e-9)
         drive = history.drive_at(t)
-        phi = round(float(history.phi(m.start)), 6)  # rounded: a stable cache key
+        key = (id(history), m.start)
+        phi = self._phi.get(key)
+        if phi is None:  # once per pull and drive history, not on every block
+            phi = round(float(history.phi(m.start)), 6)  # rounded: a stable cache key
+            if len(self._phi) > 1000:
+                self._phi.clear()
+            self._phi[key] = phi
         bead, depth = self._mount_at(m.start)
         return Pull(m.start, m.velocity, voltage=float(drive.voltage),
                     frequency=drive.frequency, bead_diameter=bead,
