@@ -437,6 +437,10 @@ class RunFile:
             self._gen += 1
             self._swmr = False
         yield self._h5
+        # On disk before the caller goes on: the journal may next say "unit done", and
+        # a kill then must find the unit's status in the file (readable once its writer
+        # flag is cleared, as `open_run` and `reopen` do).
+        self._h5.flush()
 
     def _check_open(self) -> None:
         if self.closed:

@@ -1,0 +1,77 @@
+"""kill -9 at random moments of a simulated run, then `rig resume`: the same units as an
+uninterrupted run, and everything flushed before the kill still readable."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import pytest
+from enginekit import FAST, SIM_RIG
+
+from rig.protocol import load_protocol
+from rig.runcmd import _sim_rig
+from rig.storage import Journal, open_run
+
+LONGER = FAST.replace("order: sequential", "order: shuffled\n      repeats: 3")
+
+
+def _rig(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "rig.cli", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            **kw)
+
+
+def _wait_for(pattern: str, folder: Path, proc: subprocess.Popen, timeout: float = 60.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:  # bounded poll of a real child process
+        found = sorted(folder.glob(pattern))
+        if found:
+            return found[0]
+        if proc.poll() is not None:
+            return None
+        time.sleep(0.02)
+    raise AssertionError(f"no {pattern} in {folder} after {timeout} s")
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
+    proto = tmp_path / "p.yaml"
+    proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort"))
+    expected = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
+    out = tmp_path / "runs"
+    proc = _rig("run", str(proto), "--sim", "--out", str(out))
+    run_file = _wait_for("*.h5", out, proc)
+    assert run_file is not None, proc.communicate()[0]
+    time.sleep(random.Random(seed).uniform(0.0, 2.5))  # a moment of the run, seeded
+    if proc.poll() is None:
+        os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    journal = Journal(run_file.with_name(run_file.stem + ".journal.jsonl"))
+    done_before = journal.done()
+    # Every unit the journal calls done is complete in the file, as written then.
+    with open_run(run_file) as f:
+        for uid in done_before:
+            attempts = f[f"/entry/units/{uid}"]
+            assert any(attempts[a].attrs.get("status") == "done" for a in attempts)
+            for a in attempts.values():
+                if a.attrs.get("status") == "done" and "pull_force" in a:
+                    assert len(a["pull_force"]) > 0
+    if done_before == expected:
+        return  # the kill came after the last unit: nothing to resume
+    resumed = _rig("resume", str(run_file))
+    text = resumed.communicate(timeout=120)[0]
+    assert resumed.returncode == 0, text
+    assert journal.done() == expected
+    with h5py.File(run_file, "r") as f:
+        assert set(f["/entry/units"]) == expected
+        for uid in expected:
+            statuses = [g.attrs.get("status") for g in f[f"/entry/units/{uid}"].values()]
+            assert statuses.count("done") == 1, (uid, statuses)
+        assert f["/entry"].attrs["status"] == "done"
