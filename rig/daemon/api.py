@@ -1,0 +1,327 @@
+"""The daemon's HTTP + JSON API and its dashboard, on stdlib `http.server`.
+
+Reads (status, jobs, logs, stream, dashboard) are open to loopback clients; every
+request that changes anything needs ``Authorization: Bearer <token>`` (401 without one,
+403 with a wrong one), and so does every request from a non-loopback client. Bodies are
+JSON objects, answers are JSON; errors are ``{"error": message, ...}`` with a 4xx.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import logging
+import re
+import socket
+import threading
+import time
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs, urlsplit
+
+from rig import __version__
+from rig.daemon import openapi
+from rig.daemon import token as tokens
+from rig.daemon.stream import Broadcaster
+from rig.daemon.worker import Refused, UnknownJob, Worker
+from rig.errors import RigError
+
+log = logging.getLogger("rig.daemon")
+
+DASHBOARD = Path(__file__).resolve().parent / "dashboard"
+STATIC_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+                ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml"}
+MAX_BODY = 1 << 20
+HEARTBEAT_S = 15.0
+
+
+class ApiError(Exception):
+    def __init__(self, status: int, message: str, **extra: Any) -> None:
+        super().__init__(message)
+        self.status, self.message, self.extra = status, message, extra
+
+
+def is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host.split("%")[0]).is_loopback
+    except ValueError:
+        return host in ("localhost", "")
+
+
+class DaemonServer(ThreadingHTTPServer):
+    daemon_threads = True
+    block_on_close = False
+
+    def __init__(self, address: tuple[str, int], worker: Worker, bus: Broadcaster,
+                 token: str, info: dict[str, Any]) -> None:
+        if ":" in address[0]:
+            self.address_family = socket.AF_INET6
+        super().__init__(address, Handler)
+        self.worker, self.bus, self.token, self.info = worker, bus, token, info
+        self.stopping = threading.Event()
+
+
+class Handler(BaseHTTPRequestHandler):
+    server: DaemonServer
+    protocol_version = "HTTP/1.1"
+
+    def log_message(self, format: str, *args: Any) -> None:
+        log.debug("%s %s", self.address_string(), format % args)
+
+    # ---- dispatch ------------------------------------------------------------------
+    def do_GET(self) -> None:
+        self._dispatch("GET")
+
+    def do_POST(self) -> None:
+        self._dispatch("POST")
+
+    def do_DELETE(self) -> None:
+        self._dispatch("DELETE")
+
+    def _dispatch(self, method: str) -> None:
+        url = urlsplit(self.path)
+        self.query = {k: v[-1] for k, v in parse_qs(url.query).items()}
+        try:
+            for m, pattern, name, control in ROUTES:
+                match = pattern.fullmatch(url.path)
+                if match is None:
+                    continue
+                if m != method:
+                    continue
+                if control or not is_loopback(self.client_address[0] if
+                                              self.client_address else ""):
+                    self._authorize()
+                getattr(self, name)(*match.groups())
+                return
+            if any(p.fullmatch(url.path) for _, p, _, _ in ROUTES):
+                raise ApiError(405, f"{method} is not allowed on {url.path}")
+            raise ApiError(404, f"no such endpoint: {url.path} (see /openapi.json)")
+        except ApiError as exc:
+            self._json(exc.status, {"error": exc.message, **exc.extra})
+        except (BrokenPipeError, ConnectionResetError):
+            pass
+        except Exception as exc:
+            log.exception("internal error on %s %s", method, self.path)
+            self._json(500, {"error": f"internal error: {type(exc).__name__}: {exc}"})
+
+    def _authorize(self) -> None:
+        header = self.headers.get("Authorization", "")
+        if not header:
+            raise ApiError(401, "this request needs the daemon's token: send 'Authorization: "
+                                "Bearer <token>' (the token is in the daemon's state dir)")
+        scheme, _, value = header.partition(" ")
+        if scheme.lower() != "bearer" or not tokens.matches(value.strip(), self.server.token):
+            raise ApiError(403, "wrong token")
+
+    # ---- plumbing ------------------------------------------------------------------
+    def _body(self) -> dict[str, Any]:
+        try:
+            length = int(self.headers.get("Content-Length") or 0)
+        except ValueError:
+            raise ApiError(400, "bad Content-Length") from None
+        if length > MAX_BODY:
+            raise ApiError(413, f"body larger than {MAX_BODY} bytes")
+        raw = self.rfile.read(length) if length else b""
+        if not raw.strip():
+            return {}
+        try:
+            data = json.loads(raw)
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ApiError(400, f"malformed JSON body: {exc}") from None
+        if not isinstance(data, dict):
+            raise ApiError(400, f"the body must be a JSON object, not {type(data).__name__}")
+        return data
+
+    def _json(self, status: int, data: Any) -> None:
+        body = json.dumps(data, default=str).encode()
+        self.send_response(status)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Cache-Control", "no-store")
+        if status == 401:
+            self.send_header("WWW-Authenticate", 'Bearer realm="sonorig"')
+        self.end_headers()
+        self.wfile.write(body)
+
+    def _job_id(self, raw: str) -> int:
+        return int(raw)
+
+    def _control(self, fn: Any, *args: Any) -> Any:
+        try:
+            return fn(*args)
+        except UnknownJob as exc:
+            raise ApiError(404, str(exc)) from None
+        except Refused as exc:
+            raise ApiError(409, str(exc)) from None
+
+    # ---- reads ---------------------------------------------------------------------
+    def get_status(self) -> None:
+        out = self.server.worker.status()
+        out["daemon"] = {**self.server.info, "version": __version__,
+                         "uptime_s": time.time() - self.server.info["started"],
+                         "dashboards": self.server.bus.subscribers}
+        self._json(200, out)
+
+    def get_jobs(self) -> None:
+        db = self.server.worker.db
+        active = db.jobs(("running", "queued", "waiting", "interrupted"))
+        limit = _int(self.query.get("limit", "50"), "limit")
+        history = [j for j in db.jobs(None, limit=limit) if j["status"] not in
+                   ("running", "queued", "waiting", "interrupted")]
+        self._json(200, {"active": active, "history": history})
+
+    def get_job(self, raw: str) -> None:
+        job = self.server.worker.db.job(self._job_id(raw))
+        if job is None:
+            raise ApiError(404, f"no job {raw}")
+        self._json(200, job)
+
+    def get_logs(self) -> None:
+        after = _int(self.query.get("after", "0"), "after")
+        limit = min(_int(self.query.get("limit", "200"), "limit"), 5000)
+        self._json(200, {"entries": self.server.worker.db.logs(after, limit)})
+
+    def get_openapi(self) -> None:
+        self._json(200, openapi.spec())
+
+    def get_index(self) -> None:
+        self._static("index.html")
+
+    def get_static(self, name: str) -> None:
+        self._static(name)
+
+    def _static(self, name: str) -> None:
+        path = (DASHBOARD / name).resolve()
+        if path.parent != DASHBOARD or not path.is_file():
+            raise ApiError(404, f"no such file: {name}")
+        body = path.read_bytes()
+        self.send_response(200)
+        self.send_header("Content-Type", STATIC_TYPES.get(path.suffix,
+                                                          "application/octet-stream"))
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def get_stream(self) -> None:
+        """Server-sent events until the client goes away or the daemon stops."""
+        bus = self.server.bus
+        sub = bus.subscribe()
+        self.send_response(200)
+        self.send_header("Content-Type", "text/event-stream")
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("Connection", "close")
+        self.end_headers()
+        self.close_connection = True
+        import queue
+
+        try:
+            self.wfile.write(b"retry: 2000\n\n")
+            self.wfile.write(_frame_status(self.server.worker.status()))
+            self.wfile.flush()
+            while not self.server.stopping.is_set():
+                try:
+                    frame = sub.queue.get(timeout=HEARTBEAT_S)
+                except queue.Empty:
+                    frame = b": keep-alive\n\n"
+                self.wfile.write(frame)
+                self.wfile.flush()
+        except OSError:
+            pass  # the browser went away
+        finally:
+            bus.unsubscribe(sub)
+
+    # ---- control -------------------------------------------------------------------
+    def post_submit(self) -> None:
+        body = self._body()
+        proto = body.get("protocol")
+        if not isinstance(proto, str) or not proto:
+            raise ApiError(400, "'protocol' (path of a protocol YAML on the daemon's host) "
+                                "is required")
+        path = Path(proto).expanduser()
+        if not path.is_absolute():
+            raise ApiError(400, f"'protocol' must be an absolute path, not {proto!r}")
+        options: dict[str, Any] = {}
+        if body.get("seed") is not None:
+            options["seed"] = _int(body["seed"], "seed")
+        unknown = set(body) - {"protocol", "seed"}
+        if unknown:
+            raise ApiError(400, f"unknown field(s): {', '.join(sorted(unknown))}")
+        if not path.is_file():
+            raise ApiError(422, f"{path}: no such protocol file on the daemon's host")
+        from rig.protocol import ProtocolError
+
+        try:
+            job = self.server.worker.submit(path, options)
+        except ProtocolError as exc:
+            raise ApiError(422, f"invalid protocol {path}", problems=list(exc.problems)
+                           ) from None
+        except RigError as exc:
+            raise ApiError(422, f"invalid protocol {path}: {exc}", problems=[str(exc)]
+                           ) from None
+        self._json(201, job)
+
+    def post_cancel(self, raw: str) -> None:
+        self._json(200, self._control(self.server.worker.cancel, self._job_id(raw)))
+
+    def post_resume_job(self, raw: str) -> None:
+        self._json(200, self._control(self.server.worker.resume_job, self._job_id(raw)))
+
+    def post_pause(self) -> None:
+        self._body()
+        self._json(200, {"message": self._control(self.server.worker.pause)})
+
+    def post_resume(self) -> None:
+        self._body()
+        self._json(200, {"message": self._control(self.server.worker.resume)})
+
+    def post_abort(self) -> None:
+        reason = self._body().get("reason") or "aborted by the operator"
+        self._json(200, {"message": self._control(self.server.worker.abort, str(reason))})
+
+    def post_confirm(self) -> None:
+        prompt = self._body().get("prompt")
+        pid = None if prompt is None else _int(prompt, "prompt")
+        self._json(200, {"message": self._control(self.server.worker.confirm, pid)})
+
+    def post_clear(self) -> None:
+        self._body()
+        self._json(200, {"message": self._control(self.server.worker.clear)})
+
+
+def _int(value: Any, name: str) -> int:
+    try:
+        if isinstance(value, bool):
+            raise ValueError
+        return int(value)
+    except (TypeError, ValueError):
+        raise ApiError(400, f"'{name}' must be an integer, not {value!r}") from None
+
+
+def _frame_status(status: dict[str, Any]) -> bytes:
+    from rig.daemon.stream import encode
+
+    return encode("status", status)
+
+
+# (method, path pattern, handler method, needs the token)
+ROUTES: list[tuple[str, re.Pattern[str], str, bool]] = [
+    (m, re.compile(p), n, c) for m, p, n, c in [
+        ("GET", r"/", "get_index", False),
+        ("GET", r"/static/([A-Za-z0-9_.-]+)", "get_static", False),
+        ("GET", r"/openapi\.json", "get_openapi", False),
+        ("GET", r"/api/status", "get_status", False),
+        ("GET", r"/api/jobs", "get_jobs", False),
+        ("GET", r"/api/jobs/(\d+)", "get_job", False),
+        ("GET", r"/api/logs", "get_logs", False),
+        ("GET", r"/api/stream", "get_stream", False),
+        ("POST", r"/api/jobs", "post_submit", True),
+        ("POST", r"/api/jobs/(\d+)/cancel", "post_cancel", True),
+        ("POST", r"/api/jobs/(\d+)/resume", "post_resume_job", True),
+        ("POST", r"/api/pause", "post_pause", True),
+        ("POST", r"/api/resume", "post_resume", True),
+        ("POST", r"/api/abort", "post_abort", True),
+        ("POST", r"/api/confirm", "post_confirm", True),
+        ("POST", r"/api/clear", "post_clear", True),
+    ]
+]

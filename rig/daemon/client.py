@@ -1,0 +1,85 @@
+"""Finding the daemon and talking to it: its state dir holds ``daemon.json`` (address)
+and ``token``."""
+
+from __future__ import annotations
+
+import http.client
+import json
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlsplit
+
+from rig.daemon import token as tokens
+from rig.daemon.service import INFO_FILE, default_state_dir
+from rig.errors import RigError
+
+
+class NoDaemon(RigError):
+    """No daemon runs on that state dir, or it does not answer."""
+
+
+class ApiRefused(RigError):
+    """The daemon answered with a 4xx/5xx: ``status``, ``data`` (its JSON)."""
+
+    def __init__(self, status: int, data: dict[str, Any]) -> None:
+        super().__init__(str(data.get("error", f"HTTP {status}")))
+        self.status, self.data = status, data
+
+
+class Client:
+    def __init__(self, url: str, token: str | None, state_dir: Path | None = None,
+                 timeout: float = 10.0) -> None:
+        self.url, self.token, self.state_dir, self.timeout = url, token, state_dir, timeout
+        parts = urlsplit(url)
+        self.host, self.port = parts.hostname or "127.0.0.1", parts.port or 80
+
+    @classmethod
+    def find(cls, state_dir: Path | None = None) -> Client:
+        sd = (state_dir or default_state_dir()).expanduser()
+        info_path = sd / INFO_FILE
+        try:
+            info = json.loads(info_path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise NoDaemon(f"no daemon is running on {sd} (no {INFO_FILE}); start one with "
+                           "`rig daemon --sim` or `rig daemon --rig RIG.yaml`") from None
+        except ValueError as exc:
+            raise NoDaemon(f"{info_path} is unreadable ({exc}): is a daemon starting?") from None
+        return cls(info["url"], tokens.read(sd), sd)
+
+    def request(self, method: str, path: str, body: dict[str, Any] | None = None, *,
+                auth: bool = False) -> dict[str, Any]:
+        conn = http.client.HTTPConnection(self.host, self.port, timeout=self.timeout)
+        headers = {"Accept": "application/json"}
+        data = None
+        if body is not None:
+            data = json.dumps(body).encode()
+            headers["Content-Type"] = "application/json"
+        if auth:
+            if self.token is None:
+                raise NoDaemon(f"no token readable in {self.state_dir}: control requests "
+                               "must run as the daemon's user")
+            headers["Authorization"] = f"Bearer {self.token}"
+        try:
+            conn.request(method, path, body=data, headers=headers)
+            resp = conn.getresponse()
+            raw = resp.read()
+        except (ConnectionRefusedError, FileNotFoundError) as exc:
+            raise NoDaemon(f"no daemon answers at {self.url} (state dir {self.state_dir}): "
+                           f"{exc.strerror or exc}; is it running?") from None
+        except OSError as exc:
+            raise NoDaemon(f"the daemon at {self.url} did not answer: {exc}") from None
+        finally:
+            conn.close()
+        try:
+            out = json.loads(raw) if raw else {}
+        except ValueError:
+            out = {"error": raw.decode(errors="replace")}
+        if resp.status >= 400:
+            raise ApiRefused(resp.status, out)
+        return out
+
+    def get(self, path: str) -> dict[str, Any]:
+        return self.request("GET", path)
+
+    def post(self, path: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
+        return self.request("POST", path, body or {}, auth=True)

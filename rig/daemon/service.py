@@ -1,0 +1,171 @@
+"""The daemon process: ``python -m rig.daemon [--rig RIG.yaml | --sim] [--state-dir DIR]``.
+
+Runs in the foreground and logs to stdout (for systemd's journal). SIGTERM or SIGINT
+stops the running job at once in the rig's safe state; the next start resumes it (or
+leaves it waiting) as its protocol's resume policy says.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import fcntl
+import json
+import logging
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from rig.daemon import DEFAULT_PORT
+from rig.errors import RigError
+
+log = logging.getLogger("rig.daemon")
+
+INFO_FILE = "daemon.json"
+LOCK_FILE = "daemon.lock"
+DB_FILE = "daemon.sqlite"
+
+
+def default_state_dir() -> Path:
+    env = os.environ.get("SONORIG_STATE_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_STATE_HOME") or str(Path.home() / ".local" / "state")
+    return Path(base) / "sonorig"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--rig", type=Path, help="rig config YAML of the real rig")
+    src.add_argument("--sim", action="store_true",
+                     help="run the simulated rig in this process for the daemon's lifetime")
+    p.add_argument("--state-dir", type=Path, default=None,
+                   help="queue, history, token (default $SONORIG_STATE_DIR or "
+                        "~/.local/state/sonorig)")
+    p.add_argument("--runs-dir", type=Path, default=None,
+                   help="where run files go (default STATE_DIR/runs)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1; anything else is "
+                        "reachable from the network: the daemon warns)")
+    p.add_argument("--port", type=int, default=DEFAULT_PORT,
+                   help=f"TCP port (default {DEFAULT_PORT}; 0 picks a free one)")
+    p.add_argument("--on-failure", choices=("stop", "continue"), default="stop",
+                   help="a faulted job stops the queue (default) or the next job starts")
+    p.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
+    p.add_argument("--log-level", default="INFO")
+
+
+class _Lock:
+    """One daemon per state dir (an flock held for the process's life)."""
+
+    def __init__(self, path: Path) -> None:
+        self.fh = open(path, "a+")
+        try:
+            fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.fh.seek(0)
+            other = self.fh.read().strip() or "?"
+            self.fh.close()
+            raise RigError(f"a daemon already runs on {path.parent} (pid {other})") from None
+        self.fh.seek(0)
+        self.fh.truncate()
+        self.fh.write(str(os.getpid()))
+        self.fh.flush()
+
+
+def _write_info(path: Path, info: dict[str, Any]) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def serve(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stdout,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if not args.sim and args.rig is None:
+        print("rig daemon: give --rig RIG.yaml (the real rig) or --sim", file=sys.stderr)
+        return 2
+    state_dir = (args.state_dir or default_state_dir()).expanduser().resolve()
+    state_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
+    try:
+        lock = _Lock(state_dir / LOCK_FILE)
+    except RigError as exc:
+        print(f"rig daemon: {exc}", file=sys.stderr)
+        return 2
+    try:
+        return _serve(args, state_dir)
+    except RigError as exc:
+        print(f"rig daemon: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        lock.fh.close()
+
+
+def _serve(args: argparse.Namespace, state_dir: Path) -> int:
+    from rig.daemon import token as tokens
+    from rig.daemon.api import DaemonServer, is_loopback
+    from rig.daemon.rigs import RigHandle
+    from rig.daemon.state import StateDB
+    from rig.daemon.stream import Broadcaster
+    from rig.daemon.worker import Worker
+
+    token = tokens.load_or_create(state_dir)
+    db = StateDB(state_dir / DB_FILE)
+    runs_dir = (args.runs_dir or state_dir / "runs").resolve()
+    stop = threading.Event()
+    why: list[str] = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        why.append(signal.Signals(signum).name)
+        stop.set()
+
+    for s in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(s, on_signal)
+    bus = Broadcaster()
+    with RigHandle(sim=args.sim, rig_path=args.rig, sim_seed=args.sim_seed) as rig:
+        worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure)
+        worker.recover()  # safe state and the decisions about interrupted runs: first
+        if not is_loopback(args.host):
+            log.warning("listening on %s: the API and dashboard are reachable from the "
+                        "network (reads need the token from non-loopback clients)", args.host)
+        info = {"host": args.host, "pid": os.getpid(), "started": time.time(),
+                "state_dir": str(state_dir), "runs_dir": str(runs_dir),
+                "rig": rig.description, "sim": bool(args.sim)}
+        server = DaemonServer((args.host, args.port), worker, bus, token, info)
+        host, port = server.server_address[:2]
+        url_host = f"[{host}]" if ":" in str(host) else host
+        info.update(port=port, url=f"http://{url_host}:{port}")
+        _write_info(state_dir / INFO_FILE, info)
+        worker.start()
+        threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
+                         name="rig-http", daemon=True).start()
+        log.info("daemon on %s (%s), state in %s", info["url"], rig.description, state_dir)
+        print(f"listening on {info['url']}", flush=True)
+        try:
+            while not stop.wait(1.0):
+                if not worker.alive:
+                    log.error("the worker thread ended; stopping")
+                    break
+        finally:
+            reason = f"daemon stopping ({why[0] if why else 'worker ended'})"
+            log.info("%s: the running job stops in the safe state", reason)
+            worker.stop(reason)
+            server.stopping.set()
+            server.shutdown()
+            server.server_close()
+            with contextlib.suppress(FileNotFoundError):
+                (state_dir / INFO_FILE).unlink()
+            db.log("stop", reason)
+            db.close()
+    log.info("stopped")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m rig.daemon", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return serve(p.parse_args(argv))
