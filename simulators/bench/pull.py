@@ -5,23 +5,31 @@
 
 Workload, per block size: start a `SimulatedRig` (virtual clock), configure the
 generator, start the DAQ (force 1 kS/s requested, coerced by the NI 9237 to 1612.9 S/s;
-lid 100 S/s), tare, vibrate at the maximal drive, home, pull at V for the whole time
-reading blocks of ``block-s`` virtual seconds; every virtual minute a second DAQ task
-takes a 1 s accelerometer snapshot at 25.6 kS/s; then the safe state. Goal: < 1 s of
-wall time for the hour. Where the time goes: the physics (the DAQ's sample source, per
-sensor, timed inside the server), and the rest, which is the drivers, `nidaqmx`, gRPC
-and the simulated servers' scaling. The rig serves from threads of this process, so
-client and server share one GIL.
+lid 100 S/s; every task's buffer sized to two blocks with `buffer_s`), tare, vibrate at
+the maximal drive, home, pull at V for the whole time reading blocks of ``block-s``
+virtual seconds; every virtual minute a second `NiDaq` takes a 1 s accelerometer
+snapshot at 25.6 kS/s, stopping and restarting its one task (DAQmx Stop/Start, the
+task is built once); then the safe state. Goal: < 1 s of wall time for the hour. Where
+the time goes: the physics (the DAQ's sample source, per sensor, timed inside the
+server), and the rest, which is the drivers, `nidaqmx`, gRPC and the simulated servers'
+scaling. The rig serves from threads of this process, so client and server share one
+GIL.
 
-Measured (x86_64, Python 3.11, 1 h at 1e-5 m/s; "run" = setup + pull + stop):
-  10 s blocks: run 2.4 s, rig in a thread (2.9 s with the rig in a child process)
-   1 s blocks: run 10.8 s (11.4 s)
-so the 1 s goal is missed by about 2.5x at the largest block the lid's 1000-sample
-DAQmx buffer allows (10 s at 100 S/s). Where it goes, 10 s blocks: the physics 0.57 s
-(force 0.38 s for 5.8 M samples, lid 0.07 s, accelerometer 0.11 s for 1.5 M); 720
-force/lid reads at ~1.2 ms of gRPC and client overhead each (0.9 s); 60 accelerometer
-snapshots at ~16 ms each (1.0 s), mostly `nidaqmx.Task` construction (a new gRPC stub
-per task). Closing the stage's pyserial socket costs 0.3 s more (a sleep inside it).
+Measured (x86_64, 2 cores shared with other jobs, Python 3.11, 1 h at 1e-5 m/s, best
+of 3 interleaved runs; "run" = setup + pull + stop, each run in a fresh process):
+  before task reuse (0bbdd8a), 10 s blocks: run 2.7 s (snapshots 0.8-1.3 s)
+  10 s blocks: run 2.1 s: force+lid reads 1.2-1.4 s, snapshots 0.27-0.36 s
+  60 s blocks: run 1.6 s: force+lid reads 0.7-0.8 s, snapshots 0.27-0.40 s
+   1 s blocks: run 8.6 s
+so the 1 s goal is still missed, by about 1.6x at 60 s blocks. The physics is 1.0-1.1 s
+of every configuration (force 0.8-1.0 s for 5.8 M samples, mostly the packing model's
+per-block noise streams; lid 0.03-0.08 s; accelerometer 0.11 s for 1.5 M), the first
+steady drag and numba's cache load are ~0.5 s of the setup, and each DAQ read is one
+gRPC round trip of 0.3-0.8 ms on loopback (720 at 10 s blocks, 120 at 60 s). A snapshot
+costs ~5 ms: StartTask, one read, StopTask and 2 ms of accelerometer physics (it was
+~16 ms, mostly building a new `nidaqmx.Task`). The numbers vary by up to 2x with the
+machine's load. Closing the stage's pyserial socket costs 0.3 s more (a sleep inside
+pyserial), outside "run".
 
 This module imports the drivers: benchmarks, like tests, sit above both layers.
 """
