@@ -141,3 +141,19 @@ def test_a_relative_move_is_never_resent_after_a_lost_reply(sim) -> None:
         stage.move_by(1e-3, 1e-5)
     assert len(sent) == 1 and axis.is_busy()
     stage.close()
+
+
+def test_a_faster_constant_velocity_move_after_a_distance_pull_is_not_refused(sim) -> None:
+    clock, axis, _, stage = sim
+    device_maxspeed = axis.maxspeed
+    stage.move_by(1e-4, 1e-6)
+    settle(clock, stage)
+    assert axis.maxspeed == stage.speed_data(1e-6)
+    assert stage.move_velocity(1e-4) == pytest.approx(1e-4, rel=1e-3)
+    assert axis.maxspeed == device_maxspeed
+    stage.stop()
+    settle(clock, stage)
+    stage.move_by(1e-4, 1e-4)
+    settle(clock, stage)
+    assert stage.move_velocity(-1e-6) < 0  # slower than maxspeed: left as it is
+    assert axis.maxspeed == stage.speed_data(1e-4)

@@ -217,6 +217,8 @@ class ZaberStage:
                 )
             self.stop()
             return 0.0
+        if self._maxspeed is not None and abs(data) > self._maxspeed:
+            self._restore_maxspeed()  # a distance pull left maxspeed below this speed
         self.command(f"move vel {data}")
         return self.speed_of(data)
 
