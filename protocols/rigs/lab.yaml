@@ -19,6 +19,7 @@ stage:                          # Zaber stage on its serial line
   max_velocity_m_s: 5.0e-3
 
 daq:                            # NI cDAQ, local NI-DAQmx driver (grpc_address null)
+  buffer_s: 120                 # each task buffers 2 min of samples: long blocks in slow pulls
   grpc_address: null
   force:                        # load cell under M2, NI 9237 full bridge
     physical_channel: cDAQ1Mod1/ai0

@@ -11,6 +11,7 @@ generator: {resource: '${fgen}', max_drive_vpp: 5.0, voltage_limit_low: -2.5, vo
 stage: {port: '${stage}', microstep_m: 4.7625e-08}
 daq:
   grpc_address: ${daq}
+  buffer_s: 120             # each task buffers 2 min: 60 s blocks in slow pulls
   force:
     physical_channel: ${daq_channels.force}
     rate_hz: 1000.0

@@ -165,8 +165,11 @@ class Executor:
             raise Interrupted(reason)
 
     def _max_block_s(self, rates: Mapping[str, float]) -> float:
-        return min([MAX_BLOCK_S] + [0.5 * daqmx_buffer(r) / r for k, r in rates.items()
-                                    if not k.startswith("_")])
+        """Half of the smallest task buffer: room for the loop to fall behind once."""
+        buffer_s = getattr(getattr(self.inst.daq, "config", None), "buffer_s", None)
+        halves = [0.5 * (buffer_s if buffer_s else daqmx_buffer(r) / r)
+                  for k, r in rates.items() if not k.startswith("_")]
+        return min([MAX_BLOCK_S, *halves])
 
     def _acquire_rates(self, record: Mapping[str, Any], *, force: bool) -> dict[str, float]:
         """Hardware rates for the continuous roles a step needs (accel snapshots aside)."""

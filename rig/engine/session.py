@@ -8,6 +8,7 @@ points the rig config at the simulated rig and passes its operator hooks.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import platform
 import socket
@@ -70,7 +71,10 @@ def open_instruments(rig: Any) -> Iterator[Instruments]:
                               "needs the generator, the stage and the DAQ")
     gen = Generator33500(rig.generator)
     stage = ZaberStage(rig.stage)
-    daq, snap = NiDaq(rig.daq), NiDaq(rig.daq)
+    # The snapshot DAQ's tasks get their own names: DAQmx task names are unique, and the
+    # main acquisition may hold an accelerometer task of its own at the same time.
+    daq = NiDaq(rig.daq)
+    snap = NiDaq(dataclasses.replace(rig.daq, task_prefix=f"{rig.daq.task_prefix}-snap"))
     inst = Instruments(gen, stage, daq, snap if rig.daq.accel is not None else None)
     try:
         stage.open()
