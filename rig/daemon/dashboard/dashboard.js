@@ -1,0 +1,128 @@
+// The live dashboard: read-only, fed by /api/stream (server-sent events). Every buffer
+// is bounded, so a page left open for a week keeps a constant size.
+"use strict";
+const MAX_SAMPLES = 600, MAX_POINTS = 500, MAX_EVENTS = 200;
+const samples = { t: [], force: [], lid: [], accel: [] };
+const points = [];
+let nSamples = 0, dirty = false;
+
+const $ = (id) => document.getElementById(id);
+
+function push(arr, v, max) { arr.push(v); if (arr.length > max) { arr.splice(0, arr.length - max); } }
+
+function duration(s) {
+  if (s === null || s === undefined) { return "-"; }
+  if (s < 120) { return s.toFixed(0) + " s"; }
+  if (s < 7200) { return (s / 60).toFixed(0) + " min"; }
+  return (s / 3600).toFixed(1) + " h";
+}
+
+function onStatus(s) {
+  $("state").textContent = s.state; $("state").className = "badge " + s.state;
+  $("queue-state").textContent = "queue " + s.queue_state + " (" + s.queued + " queued" +
+    (s.waiting ? ", " + s.waiting + " waiting" : "") + ")";
+  $("queue-state").className = "badge " + s.queue_state;
+  const j = s.job;
+  $("job").textContent = j ? ("#" + j.id + " " + j.name + " (" + j.status + ") " + (j.run_file || "")) : "none";
+  const p = s.progress;
+  if (p) { onProgress(p); }
+  const pr = s.prompt;
+  $("prompt").hidden = !pr;
+  if (pr) { $("prompt").textContent = "OPERATOR (prompt " + pr.id + "): " + pr.message + " — confirm with `rig confirm`"; }
+  refreshQueue();
+}
+
+function onProgress(p) {
+  const total = p.units_total || 0, done = p.units_done || 0;
+  $("bar-fill").style.width = (total ? 100 * done / total : 0) + "%";
+  $("progress-text").textContent = done + " / " + total + " units";
+  $("unit").textContent = (p.unit_id || "-") + "  " + (p.unit_label || "");
+  $("eta").textContent = duration(p.eta_wall_s);
+  if (p.rig_time_s !== undefined) { $("rigtime").textContent = duration(p.rig_time_s); }
+  $("suspended").textContent = p.suspended ? "SUSPENDED: " + p.suspended : "";
+}
+
+function onSample(d) {
+  nSamples += 1;
+  push(samples.t, d.t_s, MAX_SAMPLES);
+  push(samples.force, d.force_n ?? NaN, MAX_SAMPLES);
+  push(samples.lid, d.lid_m === null || d.lid_m === undefined ? NaN : d.lid_m * 1e3, MAX_SAMPLES);
+  push(samples.accel, d.accel_rms_m_s2 ?? NaN, MAX_SAMPLES);
+  onProgress({ units_done: d.units_done, units_total: d.units_total, unit_label: d.unit_label,
+               eta_wall_s: d.eta_wall_s, rig_time_s: d.t_s, unit_id: null });
+  $("state").textContent = d.state; $("state").className = "badge " + d.state;
+  const last = [];
+  if (d.force_n !== null && d.force_n !== undefined) { last.push("force " + d.force_n.toPrecision(4) + " N"); }
+  if (d.lid_m !== null && d.lid_m !== undefined) { last.push("lid " + (d.lid_m * 1e3).toFixed(4) + " mm"); }
+  if (d.accel_rms_m_s2 !== null && d.accel_rms_m_s2 !== undefined) { last.push("accel rms " + d.accel_rms_m_s2.toPrecision(3) + " m/s²"); }
+  $("last").textContent = last.join(", ");
+  dirty = true;
+}
+
+function onPoint(d) {
+  push(points, { x: d.velocity_m_s, y: d.mu_eff ?? d.force_n, group: d.vibration }, MAX_POINTS);
+  dirty = true;
+}
+
+function onEvent(e) {
+  if (e.kind === "unit_start") { $("unit").textContent = e.message; }
+  const li = document.createElement("li");
+  li.className = e.kind;
+  li.textContent = new Date(e.wall * 1000).toLocaleTimeString() + " " + e.kind + ": " + e.message;
+  const ol = $("events");
+  ol.insertBefore(li, ol.firstChild);
+  while (ol.children.length > MAX_EVENTS) { ol.removeChild(ol.lastChild); }
+}
+
+function draw() {
+  if (dirty) {
+    dirty = false;
+    Plot.line($("c-force"), samples.t, samples.force, "rig time (s)");
+    Plot.line($("c-lid"), samples.t, samples.lid, "rig time (s)");
+    Plot.line($("c-accel"), samples.t, samples.accel, "rig time (s)");
+    Plot.scatter($("c-mu"), points, "V (m/s)");
+    const t = samples.t.length ? samples.t[samples.t.length - 1] : null;
+    $("trace-info").textContent = "samples received: " + nSamples + (t === null ? "" : ", last at rig time " + t.toFixed(1) + " s");
+    $("trace-info").dataset.samples = String(nSamples);
+  }
+  requestAnimationFrame(draw);
+}
+
+let queueTimer = null;
+function refreshQueue() {
+  if (queueTimer) { return; }
+  queueTimer = setTimeout(async () => {
+    queueTimer = null;
+    try {
+      const q = await (await fetch("/api/jobs?limit=10")).json();
+      const body = $("queue").querySelector("tbody");
+      body.textContent = "";
+      for (const j of [...q.active, ...q.history]) {
+        const tr = document.createElement("tr");
+        for (const v of ["#" + j.id, j.status, j.name, j.reason || ""]) {
+          const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
+        }
+        body.appendChild(tr);
+      }
+    } catch (err) { /* the stream's status says when the daemon is gone */ }
+  }, 300);
+}
+
+function connect() {
+  const es = new EventSource("/api/stream");
+  es.onopen = () => { $("conn").textContent = "stream: live"; };
+  es.onerror = () => { $("conn").textContent = "stream: reconnecting"; };
+  const handle = (fn) => (m) => { try { fn(JSON.parse(m.data)); } catch (err) { console.error(err); } };
+  es.addEventListener("status", handle(onStatus));
+  es.addEventListener("sample", handle(onSample));
+  es.addEventListener("point", handle(onPoint));
+  es.addEventListener("event", handle(onEvent));
+}
+
+fetch("/api/status").then((r) => r.json()).then((s) => {
+  $("rig").textContent = s.daemon ? s.daemon.rig : "";
+  onStatus(s);
+}).catch(() => {});
+connect();
+setInterval(refreshQueue, 5000);
+requestAnimationFrame(draw);

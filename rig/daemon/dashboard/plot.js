@@ -1,0 +1,84 @@
+// Minimal canvas plots: a line trace with autoscaled axes, and a scatter with a log x.
+"use strict";
+const Plot = (() => {
+  const PAD = { l: 58, r: 10, t: 8, b: 22 };
+
+  function ticks(lo, hi, n) {
+    if (!(hi > lo)) { return [lo]; }
+    const step0 = (hi - lo) / n;
+    const mag = Math.pow(10, Math.floor(Math.log10(step0)));
+    const step = [1, 2, 5, 10].map((m) => m * mag).find((s) => s >= step0) || step0;
+    const out = [];
+    for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-12 * step; v += step) { out.push(v); }
+    return out;
+  }
+
+  function fmt(v) {
+    const a = Math.abs(v);
+    if (a === 0) { return "0"; }
+    if (a >= 1e4 || a < 1e-3) { return v.toExponential(1); }
+    return String(Number(v.toPrecision(4)));
+  }
+
+  function range(vals) {
+    let lo = Infinity, hi = -Infinity;
+    for (const v of vals) { if (Number.isFinite(v)) { if (v < lo) lo = v; if (v > hi) hi = v; } }
+    if (!Number.isFinite(lo)) { return null; }
+    if (hi === lo) { const d = Math.abs(lo) * 0.05 || 1e-9; lo -= d; hi += d; }
+    const m = (hi - lo) * 0.05;
+    return [lo - m, hi + m];
+  }
+
+  function frame(ctx, w, h, xr, yr, xlabel, xlog) {
+    ctx.clearRect(0, 0, w, h);
+    ctx.strokeStyle = "#ccc"; ctx.fillStyle = "#555"; ctx.font = "11px sans-serif";
+    ctx.strokeRect(PAD.l, PAD.t, w - PAD.l - PAD.r, h - PAD.t - PAD.b);
+    const X = (v) => PAD.l + ((xlog ? Math.log10(v) : v) - xr[0]) / (xr[1] - xr[0]) * (w - PAD.l - PAD.r);
+    const Y = (v) => h - PAD.b - (v - yr[0]) / (yr[1] - yr[0]) * (h - PAD.t - PAD.b);
+    ctx.textAlign = "right";
+    for (const t of ticks(yr[0], yr[1], 4)) { ctx.fillText(fmt(t), PAD.l - 4, Y(t) + 4); }
+    ctx.textAlign = "center";
+    for (const t of ticks(xr[0], xr[1], 6)) {
+      const v = xlog ? Math.pow(10, t) : t;
+      ctx.fillText(fmt(v), X(v), h - 6);
+    }
+    ctx.textAlign = "left"; ctx.fillText(xlabel, w - PAD.r - 70, h - PAD.b - 4);
+    return { X, Y };
+  }
+
+  function line(canvas, xs, ys, xlabel) {
+    const ctx = canvas.getContext("2d"), w = canvas.width, h = canvas.height;
+    const xr = range(xs), yr = range(ys);
+    if (!xr || !yr) { ctx.clearRect(0, 0, w, h); return; }
+    const { X, Y } = frame(ctx, w, h, xr, yr, xlabel, false);
+    ctx.strokeStyle = "#1f6fb4"; ctx.lineWidth = 1.5; ctx.beginPath();
+    let pen = false;
+    for (let i = 0; i < xs.length; i++) {
+      if (!Number.isFinite(ys[i])) { pen = false; continue; }
+      if (pen) { ctx.lineTo(X(xs[i]), Y(ys[i])); } else { ctx.moveTo(X(xs[i]), Y(ys[i])); pen = true; }
+    }
+    ctx.stroke();
+  }
+
+  function scatter(canvas, pts, xlabel) {
+    // pts: [{x, y, group}] with x > 0 on a log axis
+    const ctx = canvas.getContext("2d"), w = canvas.width, h = canvas.height;
+    const good = pts.filter((p) => p.x > 0 && Number.isFinite(p.y));
+    const xr = range(good.map((p) => Math.log10(p.x))), yr = range(good.map((p) => p.y));
+    if (!xr || !yr) { ctx.clearRect(0, 0, w, h); ctx.fillStyle = "#999"; ctx.fillText("no finished pull yet", 200, 90); return; }
+    const { X, Y } = frame(ctx, w, h, xr, yr, xlabel, true);
+    const colours = ["#1f6fb4", "#d9541e", "#2a9d3a", "#8e44ad", "#b8860b"];
+    const groups = [...new Set(good.map((p) => p.group))];
+    for (const p of good) {
+      ctx.fillStyle = colours[groups.indexOf(p.group) % colours.length];
+      ctx.beginPath(); ctx.arc(X(p.x), Y(p.y), 4, 0, 2 * Math.PI); ctx.fill();
+    }
+    ctx.textAlign = "left";
+    groups.forEach((g, i) => {
+      ctx.fillStyle = colours[i % colours.length];
+      ctx.fillText("vib " + g, PAD.l + 6, PAD.t + 12 + 12 * i);
+    });
+  }
+
+  return { line, scatter };
+})();

@@ -1,0 +1,277 @@
+"""The daemon's HTTP API on the simulated rig: submit, follow, pause/resume/abort,
+cancel, confirm; the token; loopback only; 4xx for bad requests; OpenAPI."""
+
+from __future__ import annotations
+
+import http.client
+import json
+import socket
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rig.daemon.testing import DaemonProcess
+
+QUICK = """\
+protocol: quick
+seed: 3
+steps:
+  - home: {}
+  - sweep:
+      over: {velocity: [1 mm/s, 2 mm/s]}
+      each:
+        - pull: {intruder: wire, distance: 2 mm, return: true, settle: 1 s, vibration: 50 %,
+                 record: {force: auto, lid: auto}}
+"""
+
+# About 0.4 s of wall time per unit on the simulated rig: long enough to pause between.
+LONG = """\
+protocol: long
+seed: 5
+steps:
+  - home: {}
+  - sweep:
+      over: {velocity: [20 um/s, 25 um/s, 30 um/s, 35 um/s, 40 um/s, 45 um/s]}
+      each:
+        - pull: {intruder: wire, distance: 1.5 mm, return: true, settle: 1 s,
+                 vibration: 50 %, record: {force: raw, lid: auto}}
+"""
+
+ATTENDED = """\
+protocol: attended
+attended: true
+steps:
+  - home: {}
+  - operator: {message: "glue the 2 mm bead"}
+  - pull: {intruder: wire, velocity: 1 mm/s, distance: 2 mm, return: true, vibration: 0 %}
+"""
+
+
+@pytest.fixture(scope="module")
+def daemon(tmp_path_factory):
+    root = tmp_path_factory.mktemp("daemon")
+    for name, text in (("quick", QUICK), ("long", LONG), ("attended", ATTENDED)):
+        (root / f"{name}.yaml").write_text(text)
+    d = DaemonProcess(root / "state")
+    d.start()
+    d.protocols = root  # type: ignore[attr-defined]
+    yield d
+    assert d.stop() == 0, d.log_text()
+    assert "stopped" in d.log_text()
+
+
+def call(d: DaemonProcess, method: str, path: str, body: bytes | str | None = None, *,
+         token: str | None = None, headers: dict[str, str] | None = None):
+    info = d.info
+    conn = http.client.HTTPConnection("127.0.0.1", info["port"], timeout=10)
+    h = dict(headers or {})
+    if token is not None:
+        h["Authorization"] = f"Bearer {token}"
+    if isinstance(body, str):
+        body = body.encode()
+    conn.request(method, path, body=body, headers=h)
+    r = conn.getresponse()
+    raw = r.read()
+    conn.close()
+    ctype = r.getheader("Content-Type", "")
+    return r.status, (json.loads(raw) if "json" in ctype else raw.decode())
+
+
+def token(d: DaemonProcess) -> str:
+    return (d.state_dir / "token").read_text().strip()
+
+
+def submit(d: DaemonProcess, name: str) -> dict:
+    status, job = call(d, "POST", "/api/jobs",
+                       json.dumps({"protocol": str(d.protocols / f"{name}.yaml")}),
+                       token=token(d))
+    assert status == 201, job
+    return job
+
+
+def test_token_file_is_private(daemon):
+    mode = stat.S_IMODE((daemon.state_dir / "token").stat().st_mode)
+    assert mode == 0o600
+    assert len(token(daemon)) >= 32
+
+
+def test_listens_on_loopback_only(daemon):
+    assert daemon.info["host"] == "127.0.0.1"
+    # the kernel's view of the daemon's listening socket: bound to 127.0.0.1, not 0.0.0.0
+    port = daemon.info["port"]
+    hexport = f"{port:04X}"
+    lines = [ln.split() for ln in Path("/proc/net/tcp").read_text().splitlines()[1:]]
+    listening = [ln[1] for ln in lines if ln[3] == "0A" and ln[1].endswith(":" + hexport)]
+    assert listening == ["0100007F:" + hexport], listening
+    v6 = Path("/proc/net/tcp6")
+    if v6.exists():
+        assert not any(ln.split()[1].endswith(":" + hexport) and ln.split()[3] == "0A"
+                       for ln in v6.read_text().splitlines()[1:])
+    # and nothing answers on this host's other addresses
+    others = {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
+    for addr in others - {"127.0.0.1"}:
+        if addr.startswith("127."):
+            continue
+        with socket.socket() as s, pytest.raises(OSError):
+            s.settimeout(1)
+            s.connect((addr, port))
+
+
+@pytest.mark.parametrize("path", ["/api/pause", "/api/resume", "/api/abort", "/api/confirm",
+                                  "/api/clear", "/api/jobs", "/api/jobs/1/cancel",
+                                  "/api/jobs/1/resume"])
+def test_control_needs_the_token(daemon, path):
+    status, body = call(daemon, "POST", path, "{}")
+    assert status == 401 and "token" in body["error"]
+    status, body = call(daemon, "POST", path, "{}", token="not-the-token")
+    assert status == 403
+    status, body = call(daemon, "POST", path, "{}",
+                        headers={"Authorization": f"Basic {token(daemon)}"})
+    assert status == 403
+
+
+def test_reads_are_open_on_loopback(daemon):
+    for path in ("/api/status", "/api/jobs", "/api/logs", "/openapi.json"):
+        status, body = call(daemon, "GET", path)
+        assert status == 200, (path, body)
+    status, html = call(daemon, "GET", "/")
+    assert status == 200 and "<canvas" in html
+
+
+def test_openapi_names_every_route(daemon):
+    from rig.daemon.api import ROUTES
+
+    status, spec = call(daemon, "GET", "/openapi.json")
+    assert status == 200 and spec["openapi"].startswith("3.")
+    for method, pattern, _, control in ROUTES:
+        if not pattern.pattern.startswith("/api/"):
+            continue
+        path = pattern.pattern.replace(r"(\d+)", "{job}").replace("\\", "")
+        op = spec["paths"][path][method.lower()]
+        assert bool(op.get("security")) == control, path
+
+
+def test_bad_requests_get_4xx_with_a_message(daemon):
+    t = token(daemon)
+    cases = [
+        ("POST", "/api/jobs", "{not json", 400, "malformed JSON"),
+        ("POST", "/api/jobs", "[1, 2]", 400, "JSON object"),
+        ("POST", "/api/jobs", "{}", 400, "'protocol'"),
+        ("POST", "/api/jobs", json.dumps({"protocol": "rel/p.yaml"}), 400, "absolute"),
+        ("POST", "/api/jobs", json.dumps({"protocol": "/nonexistent/p.yaml"}), 422,
+         "no such protocol"),
+        ("POST", "/api/jobs", json.dumps({"protocol": str(daemon.protocols / "quick.yaml"),
+                                          "sede": 1}), 400, "sede"),
+        ("POST", "/api/jobs", json.dumps({"protocol": str(daemon.protocols / "quick.yaml"),
+                                          "seed": "x"}), 400, "'seed'"),
+        ("GET", "/api/jobs/999999", None, 404, "no job 999999"),
+        ("POST", "/api/jobs/999999/cancel", "{}", 404, "no job 999999"),
+        ("GET", "/api/nothing", None, 404, "no such endpoint"),
+        ("DELETE", "/api/status", None, 405, "not allowed"),
+        ("POST", "/api/confirm", "{}", 409, "no operator step"),
+        ("POST", "/api/clear", "{}", 409, "no fault"),
+        ("GET", "/api/logs?after=x", None, 400, "'after'"),
+    ]
+    for method, path, body, code, words in cases:
+        status, answer = call(daemon, method, path, body, token=t)
+        assert status == code, (path, body, answer)
+        assert words in answer["error"], (path, answer)
+
+
+def test_invalid_protocol_rejected_with_validate_problems(daemon, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("protocol: bad\nsteps:\n  - pull: {velocity: 3 parsecs, intruder: wire}\n"
+                   "  - tare: {duration: -1 s}\n")
+    before = call(daemon, "GET", "/api/jobs")[1]
+    status, body = call(daemon, "POST", "/api/jobs", json.dumps({"protocol": str(bad)}),
+                        token=token(daemon))
+    assert status == 422
+    out = subprocess.run([sys.executable, "-m", "rig.cli", "validate", str(bad)],
+                         capture_output=True, text=True)
+    assert out.returncode != 0
+    for problem in body["problems"]:
+        assert problem.startswith(f"{bad}:")
+        assert problem in out.stdout + out.stderr
+    assert len(body["problems"]) >= 2
+    assert call(daemon, "GET", "/api/jobs")[1] == before  # nothing entered the queue
+
+
+def test_submit_and_follow_to_completion(daemon):
+    job = submit(daemon, "quick")
+    assert job["status"] in ("queued", "running") and job["units_total"] == 3
+    done = daemon.wait_job(job["id"], ("done", "faulted", "aborted"), timeout=60)
+    assert done["status"] == "done", done
+    assert done["counts"]["done"] == 3
+    run = Path(done["run_file"])
+    assert run.exists() and run.with_name(run.stem + ".journal.jsonl").exists()
+    jobs = call(daemon, "GET", "/api/jobs")[1]
+    assert any(j["id"] == job["id"] for j in jobs["history"])
+    logs = call(daemon, "GET", "/api/logs?limit=1000")[1]["entries"]
+    mine = [e for e in logs if e["job"] == job["id"]]
+    assert mine[0]["kind"] == "submit" and mine[-1]["kind"] == "end"
+
+
+def test_pause_resume_then_abort(daemon):
+    t = token(daemon)
+    job = submit(daemon, "long")
+    daemon.wait(lambda s: s["job"] and s["job"]["id"] == job["id"] and s["progress"]
+                and s["progress"]["units_done"] >= 1, what="the first unit")
+    status, body = call(daemon, "POST", "/api/pause", "", token=t)
+    assert status == 200 and "pauses" in body["message"]
+    s = daemon.wait(lambda s: s["state"] == "paused" and s, what="paused")
+    assert s["queue_state"] == "held"
+    done_at_pause = s["progress"]["units_done"]
+    assert done_at_pause < 7
+    # paused at a unit boundary: the unit count does not move while paused
+    for _ in range(5):
+        assert daemon.status()["progress"]["units_done"] == done_at_pause
+    status, body = call(daemon, "POST", "/api/resume", "", token=t)
+    assert status == 200 and "resumes" in body["message"]
+    daemon.wait(lambda s: s["state"] == "running" and s["progress"]["units_done"]
+                > done_at_pause, what="running again")
+    status, body = call(daemon, "POST", "/api/abort", json.dumps({"reason": "test abort"}),
+                        token=t)
+    assert status == 200
+    end = daemon.wait_job(job["id"], ("aborted", "done"), timeout=30)
+    assert end["status"] == "aborted", end
+    assert "test abort" in end["reason"]
+    s = daemon.status()
+    assert s["state"] == "idle" and s["queue_state"] == "held"
+    # held: a new job waits in the queue until resume
+    nxt = submit(daemon, "quick")
+    assert daemon.job(nxt["id"])["status"] == "queued"
+    assert daemon.status()["queued"] == 1
+    status, _ = call(daemon, "POST", "/api/abort", "{}", token=t)
+    assert status == 409  # nothing runs
+    assert call(daemon, "POST", "/api/resume", "{}", token=t)[0] == 200
+    assert daemon.wait_job(nxt["id"], ("done",))["status"] == "done"
+
+
+def test_cancel_a_queued_job(daemon):
+    t = token(daemon)
+    assert call(daemon, "POST", "/api/pause", "{}", token=t)[0] == 200
+    job = submit(daemon, "quick")
+    status, body = call(daemon, "POST", f"/api/jobs/{job['id']}/cancel", "{}", token=t)
+    assert status == 200 and body["status"] == "cancelled"
+    status, body = call(daemon, "POST", f"/api/jobs/{job['id']}/cancel", "{}", token=t)
+    assert status == 409 and "cancelled" in body["error"]
+    assert call(daemon, "POST", "/api/resume", "{}", token=t)[0] == 200
+    assert daemon.job(job["id"])["status"] == "cancelled"
+
+
+def test_confirm_answers_the_operator_step(daemon):
+    t = token(daemon)
+    job = submit(daemon, "attended")
+    s = daemon.wait(lambda s: s["prompt"] and s, what="the operator prompt")
+    assert "glue the 2 mm bead" in s["prompt"]["message"]
+    assert s["job"]["id"] == job["id"]
+    status, body = call(daemon, "POST", "/api/confirm",
+                        json.dumps({"prompt": s["prompt"]["id"] + 1}), token=t)
+    assert status == 409  # not the prompt that waits
+    status, body = call(daemon, "POST", "/api/confirm",
+                        json.dumps({"prompt": s["prompt"]["id"]}), token=t)
+    assert status == 200 and "glue" in body["message"]
+    assert daemon.wait_job(job["id"], ("done", "faulted"))["status"] == "done"
