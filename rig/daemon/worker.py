@@ -109,7 +109,7 @@ class Worker:
     def recover(self) -> list[str]:
         """Called before `start`: safe state, then decide for every interrupted job."""
         said = self.rig.safe_state()
-        self.db.log("safe_state", f"daemon start: {said}")
+        self.db.log("daemon_start", f"rig safe state at start: {said}")
         notes = [said]
         for job in self.db.jobs(("running", "interrupted")):
             note = self._recover_job(job)
