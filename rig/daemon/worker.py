@@ -420,6 +420,16 @@ class Worker:
                 self._pull_forces.append(float(block.force.mean()))
 
         ex.on_block = on_block
+        snapshot = getattr(ex, "_snapshot", None)
+        if callable(snapshot):  # accelerometer snapshots do not pass through on_block
+            def tapped_snapshot(*args: Any, **kw: Any) -> Any:
+                block = snapshot(*args, **kw)
+                acc = getattr(block, "accel", None)
+                if acc is not None and getattr(acc.values, "size", 0):
+                    self._accel_rms = float(acc.rms)
+                return block
+
+            ex._snapshot = tapped_snapshot
 
     def _operator(self, message: str) -> None:
         """Blocks the engine's thread until `confirm` (or abort, or the daemon stops)."""

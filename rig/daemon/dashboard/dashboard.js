@@ -4,7 +4,7 @@
 const MAX_SAMPLES = 600, MAX_POINTS = 500, MAX_EVENTS = 200;
 const samples = { t: [], force: [], lid: [], accel: [] };
 const points = [];
-let nSamples = 0, dirty = false;
+let nSamples = 0, dirty = false, currentUnit = null;
 
 const $ = (id) => document.getElementById(id);
 
@@ -36,7 +36,8 @@ function onProgress(p) {
   const total = p.units_total || 0, done = p.units_done || 0;
   $("bar-fill").style.width = (total ? 100 * done / total : 0) + "%";
   $("progress-text").textContent = done + " / " + total + " units";
-  $("unit").textContent = (p.unit_id || "-") + "  " + (p.unit_label || "");
+  if (p.unit_id) { currentUnit = p.unit_id; }
+  $("unit").textContent = (currentUnit || "-") + "  " + (p.unit_label || "");
   $("eta").textContent = duration(p.eta_wall_s);
   if (p.rig_time_s !== undefined) { $("rigtime").textContent = duration(p.rig_time_s); }
   $("suspended").textContent = p.suspended ? "SUSPENDED: " + p.suspended : "";
@@ -65,7 +66,7 @@ function onPoint(d) {
 }
 
 function onEvent(e) {
-  if (e.kind === "unit_start") { $("unit").textContent = e.message; }
+  if (e.kind === "unit_start" && e.data) { currentUnit = e.data.unit_id; }
   const li = document.createElement("li");
   li.className = e.kind;
   li.textContent = new Date(e.wall * 1000).toLocaleTimeString() + " " + e.kind + ": " + e.message;

@@ -13,11 +13,13 @@ const Plot = (() => {
     return out;
   }
 
-  function fmt(v) {
+  function fmt(v, step) {
+    // as many decimals as the tick step needs, so close ticks never print alike
     const a = Math.abs(v);
     if (a === 0) { return "0"; }
-    if (a >= 1e4 || a < 1e-3) { return v.toExponential(1); }
-    return String(Number(v.toPrecision(4)));
+    if (a >= 1e5 || a < 1e-4) { return v.toExponential(step ? 2 : 1); }
+    const dec = step ? Math.max(0, Math.min(8, -Math.floor(Math.log10(step)))) : 3;
+    return v.toFixed(dec);
   }
 
   function range(vals) {
@@ -36,11 +38,15 @@ const Plot = (() => {
     const X = (v) => PAD.l + ((xlog ? Math.log10(v) : v) - xr[0]) / (xr[1] - xr[0]) * (w - PAD.l - PAD.r);
     const Y = (v) => h - PAD.b - (v - yr[0]) / (yr[1] - yr[0]) * (h - PAD.t - PAD.b);
     ctx.textAlign = "right";
-    for (const t of ticks(yr[0], yr[1], 4)) { ctx.fillText(fmt(t), PAD.l - 4, Y(t) + 4); }
+    const yt = ticks(yr[0], yr[1], 4);
+    const ystep = yt.length > 1 ? yt[1] - yt[0] : 0;
+    for (const t of yt) { ctx.fillText(fmt(t, ystep), PAD.l - 4, Y(t) + 4); }
     ctx.textAlign = "center";
-    for (const t of ticks(xr[0], xr[1], 6)) {
+    const xt = ticks(xr[0], xr[1], 6);
+    const xstep = xt.length > 1 ? xt[1] - xt[0] : 0;
+    for (const t of xt) {
       const v = xlog ? Math.pow(10, t) : t;
-      ctx.fillText(fmt(v), X(v), h - 6);
+      ctx.fillText(xlog ? fmt(v) : fmt(v, xstep), X(v), h - 6);
     }
     ctx.textAlign = "left"; ctx.fillText(xlabel, w - PAD.r - 70, h - PAD.b - 4);
     return { X, Y };

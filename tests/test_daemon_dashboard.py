@@ -1,0 +1,80 @@
+"""The dashboard in a real headless Chromium (Debian's, driven by Playwright): the page
+loads, the live trace updates and the progress of a running simulated protocol shows.
+A screenshot is saved (SONORIG_SCREENSHOT_DIR, else the test's tmp dir)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rig.daemon.testing import DaemonProcess
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+        "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic"]
+
+pytestmark = [
+    pytest.mark.skipif(not Path(CHROMIUM).exists(),
+                       reason="Debian's chromium is not installed (.ci/run installs it)"),
+]
+
+SLOW_SWEEP = """\
+protocol: dash
+seed: 2
+steps:
+  - sweep:
+      over: {velocity: [20 um/s, 40 um/s, 80 um/s, 160 um/s], vibration: [0 %, 100 %]}
+      each:
+        - pull: {intruder: wire, distance: 2 mm, settle: 1 s,
+                 record: {force: raw, lid: auto, accel: 1 s every 10 s}}
+"""
+
+
+def test_dashboard_shows_live_trace_and_progress(tmp_path):
+    sync_api = pytest.importorskip("playwright.sync_api",
+                                   reason="playwright is in the [test] extra")
+    proto = tmp_path / "dash.yaml"
+    proto.write_text(SLOW_SWEEP)
+    shots = Path(os.environ.get("SONORIG_SCREENSHOT_DIR", tmp_path))
+    shots.mkdir(parents=True, exist_ok=True)
+    with DaemonProcess(tmp_path / "state") as d, sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1180, "height": 1000})
+            errors: list[str] = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(d.info["url"] + "/")
+            page.wait_for_function("document.getElementById('conn').textContent"
+                                   ".includes('live')", timeout=15000)
+            assert page.text_content("#state") == "idle"
+            job = d.client.post("/api/jobs", {"protocol": str(proto)})
+            # the trace grows while the run goes on
+            page.wait_for_function("Number(document.getElementById('trace-info')"
+                                   ".dataset.samples || 0) >= 3", timeout=30000)
+            first = int(page.get_attribute("#trace-info", "data-samples"))
+            page.wait_for_function(f"Number(document.getElementById('trace-info')"
+                                   f".dataset.samples) > {first + 3}", timeout=30000)
+            # progress: units done out of the plan's 8, the unit's label, a state
+            page.wait_for_function("/^[1-7] \\/ 8 units$/.test(document.getElementById("
+                                   "'progress-text').textContent)", timeout=30000)
+            assert page.text_content("#state") in ("running", "paused", "suspended")
+            assert "pull" in page.text_content("#unit")
+            width = page.evaluate("parseFloat(document.getElementById('bar-fill').style.width)")
+            assert 0 < width < 100
+            assert "force" in page.text_content("#last")
+            events = page.text_content("#events")
+            assert "unit_start" in events and "unit_end" in events
+            page.wait_for_timeout(300)  # one more animation frame of the plots
+            shot = shots / "dashboard.png"
+            page.screenshot(path=str(shot), full_page=True)
+            assert shot.stat().st_size > 10_000
+            assert not errors, errors
+            d.wait_job(job["id"], ("done", "faulted"), timeout=60)
+            page.wait_for_function("document.getElementById('state').textContent"
+                                   " === 'idle'", timeout=15000)
+            assert page.text_content("#progress-text") == "8 / 8 units"
+        finally:
+            browser.close()
