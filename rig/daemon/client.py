@@ -18,6 +18,10 @@ class NoDaemon(RigError):
     """No daemon runs on that state dir, or it does not answer."""
 
 
+class NoToken(RigError):
+    """The token file is missing or not readable by this user."""
+
+
 class ApiRefused(RigError):
     """The daemon answered with a 4xx/5xx: ``status``, ``data`` (its JSON)."""
 
@@ -56,8 +60,8 @@ class Client:
             headers["Content-Type"] = "application/json"
         if auth:
             if self.token is None:
-                raise NoDaemon(f"no token readable in {self.state_dir}: control requests "
-                               "must run as the daemon's user")
+                raise NoToken(f"no token readable in {self.state_dir}: control requests "
+                              "must run as the daemon's user")
             headers["Authorization"] = f"Bearer {self.token}"
         try:
             conn.request(method, path, body=data, headers=headers)

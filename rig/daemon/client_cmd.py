@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from rig.daemon.client import ApiRefused, Client, NoDaemon
+from rig.daemon.client import ApiRefused, Client, NoDaemon, NoToken
 
 EXIT_REFUSED, EXIT_INVALID, EXIT_NO_DAEMON = 1, 2, 3
 COMMANDS = ("daemon", "submit", "status", "queue", "pause", "abort", "cancel", "confirm",
@@ -68,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
     except NoDaemon as exc:
         print(f"rig {args.command}: {exc}", file=sys.stderr)
         return EXIT_NO_DAEMON
+    except NoToken as exc:
+        print(f"rig {args.command}: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
     except ApiRefused as exc:
         print(f"rig {args.command}: {exc}", file=sys.stderr)
         for p in exc.data.get("problems", []):
