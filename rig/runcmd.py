@@ -36,6 +36,8 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--seed", type=int, default=None,
                      help="order seed (default: the protocol's, else one drawn and recorded)")
     run.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
+    run.add_argument("--sim-config", type=Path, default=None,
+                     help="simulated rig YAML (physics and sensors; see `rig sim serve`)")
     res = sub.add_parser("resume", help="continue an interrupted run with its first unit "
                                         "not done")
     res.add_argument("run", type=Path, help="the run file (.h5) or its journal")
@@ -56,12 +58,15 @@ class SimHooks:
 
 
 @contextlib.contextmanager
-def simulated_rig(seed: int) -> Iterator[tuple[Any, Any]]:
-    """A running `SimulatedRig` and the sim rig config pointed at it."""
+def simulated_rig(seed: int, config: Path | None = None) -> Iterator[tuple[Any, Any]]:
+    """A running `SimulatedRig` (built-in values, or the YAML ``config``) and the sim rig
+    config pointed at it."""
     from rig.config import load_rig_config
     from simulators.simrig import SimulatedRig
+    from simulators.simrig.serve import load_config
 
-    with SimulatedRig(seed=seed) as sim, tempfile.TemporaryDirectory() as tmp:
+    sim_config = load_config(str(config) if config is not None else None)
+    with SimulatedRig(sim_config, seed=seed) as sim, tempfile.TemporaryDirectory() as tmp:
         ports = Path(tmp) / "endpoints.json"
         ports.write_text(json.dumps(sim.endpoints()), encoding="utf-8")
         yield sim, load_rig_config(SIM_RIG, endpoints=ports)
@@ -131,7 +136,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rig.engine.session import new_run_paths
 
     paths = new_run_paths(args.out, plan.name)
-    return _execute(plan, paths, sim=args.sim, sim_seed=args.sim_seed, resume=False)
+    return _execute(plan, paths, sim=args.sim, sim_seed=args.sim_seed, resume=False,
+                    sim_config=args.sim_config)
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
@@ -151,8 +157,9 @@ def cmd_resume(args: argparse.Namespace) -> int:
     except RigError as exc:
         print(f"rig resume: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    cfg = started.get("sim_config")
     return _execute(plan, paths, sim=sim, sim_seed=int(started.get("sim_seed", 0)),
-                    resume=True)
+                    resume=True, sim_config=Path(cfg) if cfg else None)
 
 
 def _sim_rig() -> Any:
@@ -162,7 +169,8 @@ def _sim_rig() -> Any:
     return load_rig_for_validation(SIM_RIG)[0]
 
 
-def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool) -> int:
+def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
+             sim_config: Path | None = None) -> int:
     from rig.config import load_rig_config
     from rig.engine.session import run_plan
 
@@ -175,7 +183,7 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool) -
 
     print(f"run file: {paths.run_file}", flush=True)
     try:
-        with _signals(box), (simulated_rig(sim_seed) if sim
+        with _signals(box), (simulated_rig(sim_seed, sim_config) if sim
                              else contextlib.nullcontext((None, None))) as (rig_sim, rig_cfg):
             hooks = SimHooks(rig_sim) if rig_sim is not None else None
             if rig_cfg is None:
@@ -187,10 +195,22 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool) -
                                operator=hooks.operator if hooks else _terminal_operator(plan),
                                mount=hooks.mount if hooks else None,
                                listener=progress, engine_hook=hook,
-                               extra={"sim": sim, "sim_seed": sim_seed})
+                               extra={"sim": sim, "sim_seed": sim_seed,
+                                      "sim_config": str(sim_config.resolve())
+                                      if sim_config else ""})
     except KeyboardInterrupt:
         print("rig: interrupted before the run started; nothing moved", file=sys.stderr)
         return 130
+    except ConfigError as exc:
+        print(f"rig: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except Exception as exc:
+        from simulators.simrig.config import SimConfigError
+
+        if not isinstance(exc, SimConfigError):
+            raise
+        print(f"rig: the simulated rig's config: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     except RigError as exc:
         print(f"rig: {exc}", file=sys.stderr)
         return 1
