@@ -363,7 +363,13 @@ class Executor:
         else:
             v = float(stage.move_velocity(cmd.velocity_m_s))
             planned = float(cmd.duration_s)  # type: ignore[arg-type]
-        self.attrs.update(commanded_velocity=v, start_position=start)
+        intruder = cmd.intruder
+        self.attrs.update(
+            commanded_velocity=v, start_position=start,
+            intruder=getattr(intruder, "name", "wire"),
+            bead_diameter=getattr(intruder, "bead_diameter_m", None) or 0.0,
+            drive_vpp=self.drive.vpp, drive_fraction=self.drive.vpp / self.drive.max_vpp,
+            drive_frequency=self.drive.frequency_hz if self.drive.vpp > 0 else 0.0)
         t0 = self.t_s
         try:
             self._loop(cmd.name, planned, cmd.record, force=True, velocity=v,
