@@ -111,13 +111,44 @@ def test_listens_on_loopback_only(daemon):
         assert not any(ln.split()[1].endswith(":" + hexport) and ln.split()[3] == "0A"
                        for ln in v6.read_text().splitlines()[1:])
     # and nothing answers on this host's other addresses
-    others = {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
-    for addr in others - {"127.0.0.1"}:
-        if addr.startswith("127."):
-            continue
+    for addr in host_addresses():
         with socket.socket() as s, pytest.raises(OSError):
             s.settimeout(1)
             s.connect((addr, port))
+
+
+def host_addresses() -> list[str]:
+    """This host's non-loopback IPv4 addresses."""
+    found = set()
+    try:
+        found |= set(subprocess.run(["hostname", "-I"], capture_output=True, text=True,
+                                    timeout=5).stdout.split())
+    except (OSError, subprocess.SubprocessError):
+        pass
+    try:
+        found |= {a[4][0] for a in socket.getaddrinfo(socket.gethostname(), None,
+                                                      socket.AF_INET)}
+    except OSError:
+        pass
+    return sorted(a for a in found if "." in a and not a.startswith("127."))
+
+
+def test_another_interface_only_when_asked_with_a_warning(tmp_path):
+    addrs = host_addresses()
+    if not addrs:
+        pytest.skip("this host has no non-loopback IPv4 address to reach the daemon by")
+    with DaemonProcess(tmp_path / "state", "--host", "0.0.0.0") as d:
+        assert "WARNING" in d.log_text() and "reachable from the network" in d.log_text()
+        t = token(d)
+        conn = http.client.HTTPConnection(addrs[0], d.info["port"], timeout=10)
+        conn.request("GET", "/api/status")
+        r = conn.getresponse()
+        assert r.status == 401, r.read()  # reads need the token from off this host
+        r.read()
+        conn.request("GET", "/api/status", headers={"Authorization": f"Bearer {t}"})
+        r = conn.getresponse()
+        assert r.status == 200 and json.loads(r.read())["state"] == "idle"
+        conn.close()
 
 
 @pytest.mark.parametrize("path", ["/api/pause", "/api/resume", "/api/abort", "/api/confirm",

@@ -1,0 +1,135 @@
+"""The daemon's pieces in-process: the SQLite state survives a reopen, the token file is
+private and stable, the event fan-out never blocks on a slow subscriber, the recovery
+decision follows the protocol, loopback detection, and a non-loopback bind warns."""
+
+from __future__ import annotations
+
+import json
+import stat
+import threading
+import time
+from types import SimpleNamespace
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rig.daemon import token as tokens
+from rig.daemon.api import is_loopback
+from rig.daemon.state import StateDB
+from rig.daemon.stream import HISTORY, Broadcaster, encode
+from rig.daemon.worker import recovery_decision
+
+
+def test_queue_and_history_survive_a_reopen(tmp_path):
+    db = StateDB(tmp_path / "d.sqlite")
+    a = db.submit("/p/a.yaml", "a", "0" * 64, {"seed": 1}, units_total=3, estimated_s=9.0)
+    b = db.submit("/p/b.yaml", "b", "1" * 64, {})
+    db.update(a["id"], status="done", counts={"done": 3})
+    db.update(b["id"], status="waiting", resume=1, run_file="/r/b.h5")
+    db.log("submit", "hello", a["id"])
+    db.set_setting("held", "1")
+    db.close()
+    db = StateDB(tmp_path / "d.sqlite")
+    assert db.job(a["id"])["counts"] == {"done": 3} and db.job(a["id"])["options"] == {"seed": 1}
+    assert db.job(b["id"])["resume"] is True and db.job(b["id"])["run_file"] == "/r/b.h5"
+    assert db.setting("held") == "1"
+    assert [e["message"] for e in db.logs()] == ["hello"]
+    assert db.job(999) is None
+
+
+def test_interrupted_runs_go_first(tmp_path):
+    db = StateDB(tmp_path / "d.sqlite")
+    first = db.submit("/p/1.yaml", "one", "0" * 64, {})
+    second = db.submit("/p/2.yaml", "two", "0" * 64, {})
+    assert db.next_queued()["id"] == first["id"]
+    db.update(second["id"], resume=1)
+    assert db.next_queued()["id"] == second["id"]
+    assert db.transition(second["id"], ("queued",), status="cancelled")
+    assert not db.transition(second["id"], ("queued",), status="running")
+    assert db.next_queued()["id"] == first["id"]
+
+
+def test_token_is_private_and_kept(tmp_path):
+    t = tokens.load_or_create(tmp_path)
+    path = tokens.token_path(tmp_path)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert tokens.load_or_create(tmp_path) == t == tokens.read(tmp_path)
+    path.chmod(0o644)  # someone loosened it: tightened again at the next start
+    assert tokens.load_or_create(tmp_path) == t
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert tokens.matches(t, t) and not tokens.matches(t + "x", t)
+    assert not tokens.matches(None, t)
+    other = tmp_path / "other"
+    other.mkdir()
+    assert tokens.load_or_create(other) != t
+
+
+def test_a_stalled_subscriber_never_blocks_publish():
+    bus = Broadcaster(queue_max=8)
+    stalled = bus.subscribe()  # never read
+    live = bus.subscribe()
+    got: list[bytes] = []
+    stop = threading.Event()
+
+    def reader() -> None:
+        while not stop.is_set():
+            try:
+                got.append(live.queue.get(timeout=0.1))
+            except Exception:
+                continue
+
+    th = threading.Thread(target=reader)
+    th.start()
+    t0 = time.perf_counter()
+    n = 5000
+    for i in range(n):
+        bus.publish("sample", {"t_s": float(i)})
+    elapsed = time.perf_counter() - t0
+    stop.set()
+    th.join()
+    assert stalled.dropped > 0 and stalled.queue.qsize() == stalled.queue.maxsize
+    assert bus.published == n
+    assert elapsed < 2.0  # about 10 us per event: nothing waited on the stalled queue
+    # a late subscriber gets a bounded replay, never the whole history
+    late = bus.subscribe()
+    assert late.queue.qsize() == HISTORY
+
+
+def test_replay_keeps_events_and_clear_run_forgets_traces():
+    bus = Broadcaster()
+    bus.publish("event", {"kind": "fault"})
+    bus.publish("sample", {"t_s": 1.0})
+    bus.publish("point", {"velocity_m_s": 1e-5})
+    bus.publish("status", {"state": "idle"})
+    assert bus.subscribe().queue.qsize() == 3  # status is sent fresh, never replayed
+    bus.clear_run()
+    assert bus.subscribe().queue.qsize() == 1
+
+
+@settings(derandomize=True, max_examples=100)
+@given(st.sampled_from(["status", "sample", "event"]),
+       st.dictionaries(st.text(), st.one_of(st.text(), st.floats(allow_nan=False),
+                                            st.integers(), st.none())))
+def test_sse_frames_round_trip(kind, data):
+    frame = encode(kind, data).decode()
+    assert frame.endswith("\n\n") and frame.count("\n") == 3  # one data line, no breaks
+    head, body = frame[:-2].split("\n")
+    assert head == f"event: {kind}" and json.loads(body[len("data: "):]) == data
+
+
+@pytest.mark.parametrize(("after_crash", "attended", "decision"), [
+    (None, False, "resume"), (None, True, "wait"), ("wait", False, "wait"),
+    ("resume", True, "resume")])
+def test_recovery_decision(after_crash, attended, decision):
+    plan = SimpleNamespace(attended=attended,
+                           resume=SimpleNamespace(after_crash=after_crash))
+    got, why = recovery_decision(plan)
+    assert got == decision and why
+
+
+@pytest.mark.parametrize(("host", "loop"), [
+    ("127.0.0.1", True), ("127.3.4.5", True), ("::1", True), ("0.0.0.0", False),
+    ("192.168.1.10", False), ("::", False), ("example.org", False)])
+def test_is_loopback(host, loop):
+    assert is_loopback(host) is loop
