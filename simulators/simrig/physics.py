@@ -127,13 +127,15 @@ class RigPhysics:
         self.initial = (model.prepared() if config.preparation == "prepared"
                         else CompactionState())
         self._segments: list[DriveSegment] = []
-        self._last: DriveState | None = None
+        self._last: tuple[DriveState, float] | None = None
         self._last_poll: float | None = None
         self._history = VibrationHistory(p, [], self.initial)
         self._motion_key: list[Segment] | None = None
         self._moves: list[Move] = []
         self._phi: dict[tuple[int, float], float] = {}  # (id(history), pull start) -> phi
         self.extra_force_n = 0.0  # fault injection: an overload pushes on the probe
+        self.amplifier_factor = 1.0  # fault injection: the piezo amplifier sags
+        self.lid_knocks: list[tuple[float, float]] = []  # fault injection: (t, jump [m])
         # The intruder and its depth, as the operator sets them between runs: (from
         # time, bead diameter or None, depth); a pull uses the setting at its start.
         self._mounts: list[tuple[float, float | None, float]] = [
@@ -160,7 +162,7 @@ class RigPhysics:
     # ---- state seen by the sensors ---------------------------------------------------
     def poll_drive(self) -> VibrationHistory:
         """Record a change of the generator's output; the drive history so far."""
-        state = self._drive()
+        state = (self._drive(), self.amplifier_factor)
         with self._lock:
             now = self._now()
             # The change happened after the previous poll: stamp it there, the earliest
@@ -169,12 +171,13 @@ class RigPhysics:
             if state != self._last:
                 was = self._last
                 self._last = state
-                v = (self.config.drive.model_voltage(state.amplitude_vpp, self.model.params)
-                     if state.output_on else 0.0)
-                seg = DriveSegment(t, v, state.frequency)
+                drive, factor = state
+                v = (self.config.drive.model_voltage(drive.amplitude_vpp, self.model.params)
+                     * factor if drive.output_on else 0.0)
+                seg = DriveSegment(t, v, drive.frequency)
                 if self._segments and self._segments[-1].start >= t:
                     self._segments[-1] = DriveSegment(self._segments[-1].start, v,
-                                                      state.frequency)
+                                                      drive.frequency)
                 elif was is not None or v > 0:
                     self._segments.append(seg)
                 self._phi.clear()  # packing fractions of the old history
@@ -227,6 +230,8 @@ class RigPhysics:
             return self.config.force.output(self.force_n(first, count, rate, history))
         if role == "lid":
             h = self.model.signals.lid_samples(history, first, count, rate)
+            for t_knock, dz in self.lid_knocks:  # from the sample at or after the knock
+                h[max(0, math.ceil(t_knock * rate - 1e-9) - first):] += dz
             return self.config.lid.volts(h)
         g = self.model.signals.accel_samples(history, first, count, rate)
         g /= STANDARD_GRAVITY

@@ -145,6 +145,18 @@ class SimulatedRig:
     def enable_stage_driver(self) -> None:
         self.axis.enable_driver()
 
+    def sag_amplifier(self, factor: float) -> None:
+        """The piezo amplifier delivers ``factor`` of its voltage from now on (1: healthy):
+        the packing is shaken less, and the accelerometer shows it."""
+        if not (math.isfinite(factor) and factor >= 0):
+            raise ValueError(f"amplifier factor {factor!r} must be >= 0")
+        self.physics.amplifier_factor = float(factor)
+        self.physics.poll_drive()
+
+    def knock_lid(self, dz_m: float) -> None:
+        """The lid jumps by ``dz_m`` [m] from now on (someone touched the cell)."""
+        self.physics.lid_knocks.append((self.clock.now(), float(dz_m)))
+
     # ---- what an operator does between runs ----------------------------------------
     def mount_intruder(self, bead_diameter_m: float | None) -> None:
         """Mount the wire alone (None) or a bead of this diameter [m] on it; pulls that
