@@ -65,7 +65,8 @@ def test_record_defaults_merge_builtin_then_protocol_then_step():
                  "record: {force: raw}}\n"
                  "  - pull: {vibration: 0 %, velocity: 10 um/s, distance: 1 mm, return: true}\n")
     first, second = (u.steps[0] for u in plan.units)
-    assert first.record == {"force": Record("raw", rate_hz=1000.0), "lid": Record("off"),
+    # "raw" is every sample at the rate the hardware runs (the DAQ may coerce the request)
+    assert first.record == {"force": Record("raw"), "lid": Record("off"),
                             "accel": Record("stats", interval_s=2.0)}
     assert second.record["force"] == Record("auto")
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import difflib
 import itertools
 from collections.abc import Callable, Hashable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -222,8 +222,6 @@ class Parser:
             if problem:
                 self.p.add((*path, key), f"{problem} (value {value!r})")
                 continue
-            if r.mode == "raw" and r.rate_hz is None and self.limits.known:
-                r = replace(r, rate_hz=self.limits.rate(channel))
             out[channel] = r
         return out
 

@@ -65,6 +65,9 @@ class SimulatedRig:
                     self.stage_pty = server
             self.daq.start()
             self._running.append(self.daq)
+            # The physics stamps a generator change at its previous poll: poll once now,
+            # so a drive switched on before the first DAQ read starts at time 0.
+            self.physics.poll_drive()
         except BaseException:
             self.stop()
             raise
@@ -153,9 +156,11 @@ class SimulatedRig:
         self.physics.amplifier_factor = float(factor)
         self.physics.poll_drive()
 
-    def knock_lid(self, dz_m: float) -> None:
-        """The lid jumps by ``dz_m`` [m] from now on (someone touched the cell)."""
-        self.physics.lid_knocks.append((self.clock.now(), float(dz_m)))
+    def knock_lid(self, dz_m: float, *, at: float | None = None) -> None:
+        """The lid jumps by ``dz_m`` [m] from now, or from virtual time ``at`` on
+        (someone touched the cell)."""
+        self.physics.lid_knocks.append((self.clock.now() if at is None else float(at),
+                                        float(dz_m)))
 
     # ---- what an operator does between runs ----------------------------------------
     def mount_intruder(self, bead_diameter_m: float | None) -> None:

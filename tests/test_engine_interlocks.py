@@ -1,0 +1,116 @@
+"""Interlocks and the steps beyond prepare/tare/pull, on the simulated rig."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+from enginekit import SIM_RIG, protocol, run
+
+from rig.storage import Journal
+
+G = 9.80665
+
+SHAKEN = """
+protocol: shaken
+rig: {rig}
+steps:
+  - prepare: {{vibration: 100 %, duration: 5 min, record: {{lid: {{stats: 10 s}}, accel: 1 s every 1 min}}}}
+  - tare: {{}}
+  - pull: {{vibration: 100 %, velocity: 1 mm/s, distance: 2 mm, return: true, record: {{force: auto}}}}
+interlocks:
+  accel_rms: {{min: 0.25 g, max: 0.6 g}}
+  lid_jump: 0.5 mm
+  settle: 30 s
+  hysteresis: 10 %
+on_fault: {{accel_out_of_band: suspend, lid_jump: skip_unit, default: abort}}
+"""
+
+
+def test_a_sagging_amplifier_suspends_until_the_vibration_is_back(tmp_path):
+    state = {"sagged": False}
+
+    def inject(sim, engine, kind, message, data):
+        if kind == "unit_start" and message.startswith("u0000") and not state["sagged"]:
+            state["sagged"] = True
+            sim.sag_amplifier(0.3)
+        elif kind == "suspended":
+            sim.sag_amplifier(1.0)
+
+    res = run(protocol(tmp_path, SHAKEN.format(rig=SIM_RIG)), on_event=inject)
+    assert res.outcome.status == "done", res.outcome.reason
+    faults = [d["fault"] for k, _, d in res.events if k == "fault"]
+    assert faults == ["accel_out_of_band"]
+    rec = [d for k, _, d in res.events if k == "recovered"]
+    assert rec and rec[0]["waited_s"] >= 30.0  # in band for the settle time first
+    with h5py.File(res.paths.run_file, "r") as f:
+        prep = f["/entry/units/u0000-prepare"]
+        assert prep["attempt1"].attrs["status"] == "failed: accel_out_of_band"
+        assert prep["attempt2"].attrs["status"] == "done"
+        rms = prep["attempt2/prepare_accel_snapshots/rms"][:] / G
+        assert len(rms) == 5 and np.all((rms > 0.25) & (rms < 0.6))
+        kinds = [k.decode() for k in f["/entry/events/kind"][:]]
+        assert kinds.count("suspended") == 1 and kinds.count("recovered") == 1
+
+
+def test_a_knocked_lid_spoils_the_preparation_which_is_skipped(tmp_path):
+    def inject(sim, engine, kind, message, data):
+        if kind == "unit_start" and message.startswith("u0000"):
+            sim.knock_lid(2e-3, at=sim.clock.now() + 150.0)  # mid-preparation
+
+    res = run(protocol(tmp_path, SHAKEN.format(rig=SIM_RIG)), on_event=inject)
+    assert res.outcome.status == "done"
+    assert [d["fault"] for k, _, d in res.events if k == "fault"] == ["lid_jump"]
+    journal = Journal(res.paths.journal)
+    skipped = [r["unit"] for r in journal.records() if r.get("event") == "unit_skipped"]
+    assert skipped == ["u0000-prepare"]
+    assert {"u0001-tare", "u0002-pull"} <= journal.done()
+    msg = next(m for k, m, _ in res.events if k == "fault")
+    assert "jumped" in msg and "mm" in msg
+
+
+STEPS = """
+protocol: steps
+rig: {rig}
+attended: true
+steps:
+  - home: {{}}
+  - wait: {{duration: 20 s, vibration: 50 %}}
+  - frequency_response: {{frequencies: [300 Hz, 400 Hz, 500 Hz], vibration: 100 %, dwell: 2 s}}
+  - operator: {{message: glue the 3 mm bead on the wire}}
+  - tare: {{}}
+  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0 %, velocity: 2 mm/s, distance: 3 mm, return: true,
+           record: {{force: raw, lid: {{decimate: 10 Hz}}}}}}
+  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0.2 g, velocity: 2 mm/s, distance: 3 mm, return: true,
+           record: {{force: {{stats: 0.1 s}}, lid: off}}}}
+"""
+
+
+def test_every_other_step_and_recording_policy(tmp_path):
+    mounted = []
+
+    def watch(sim, engine, kind, message, data):
+        if kind == "mount":
+            mounted.append(sim.physics.intruder)
+
+    res = run(protocol(tmp_path, STEPS.format(rig=SIM_RIG)), on_event=watch)
+    assert res.outcome.status == "done", res.outcome.reason
+    kinds = res.kinds()
+    assert "operator" in kinds and "operator_confirmed" in kinds and "calibration" in kinds
+    assert mounted and mounted[0][0] == 3e-3  # the simulated operator mounted the bead
+    with h5py.File(res.paths.run_file, "r") as f:
+        units = f["/entry/units"]
+        fr = units["u0002-frequency_response/attempt1/frequency_response"]
+        freqs, rms = fr["frequency"][:], fr["rms"][:]
+        assert list(freqs) == [300.0, 400.0, 500.0]
+        assert rms[1] > rms[0] and rms[1] > rms[2]  # the packing resonates near 400 Hz
+        raw = units["u0005-pull/attempt1"]
+        assert raw["pull_force"].attrs["kind"] == "raw"
+        assert raw["pull_force"].attrs["rate_hz"] > 1000
+        assert raw["pull_lid"].attrs["rate_hz"] == 10.0 and "pull_lid_min" in raw
+        assert raw.attrs["summary_intruder"] == "bead"
+        stats = units["u0006-pull/attempt1"]
+        assert "pull_force_stats" in stats and "pull_lid" not in stats
+        t = stats["pull_force_stats/t"][:]
+        assert np.allclose(np.diff(t), 0.1, rtol=0.02)
+        # A level in g was reached through the accelerometer calibration.
+        assert 0 < stats.attrs["summary_drive_fraction"] < 1
