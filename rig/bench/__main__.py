@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition} [options]``."""
+"""Dispatch ``python -m rig.bench {acquisition,campaign} [options]``."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import sys
 #: Benchmark name -> module holding its ``main(argv) -> int``, imported only when asked.
 BENCHMARKS = {
     "acquisition": "rig.bench.acquisition",
+    "campaign": "rig.bench.campaign",
 }
 
 
