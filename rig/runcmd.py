@@ -98,6 +98,50 @@ class ProgressLog:
               flush=True)
 
 
+class ProgressDisplay(ProgressLog):
+    """On a terminal: one live status line (unit, units done / total, ETA, last mean
+    force, suspension) under the same event lines as `ProgressLog`."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+        from rich.live import Live
+
+        self.console = Console()
+        super().__init__(self.console.file)
+        self.live = Live(console=self.console, refresh_per_second=4, transient=True)
+        self._last = 0.0
+
+    def __enter__(self) -> ProgressDisplay:
+        self.live.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.live.stop()
+
+    def __call__(self, kind: str, message: str, data: dict[str, Any]) -> None:
+        if kind in self.SHOWN:
+            self.console.print(f"{time.strftime('%H:%M:%S')} {message}", markup=False,
+                               highlight=False)
+        now = time.monotonic()
+        if now - self._last > 0.25 or kind in ("unit_start", "unit_end"):
+            self._last = now
+            self.live.update(self._status())
+
+    def _status(self) -> str:
+        p = self.engine.progress if self.engine is not None else None
+        if p is None:
+            return "starting"
+        parts = [f"[bold]{p.state}[/]", f"{p.units_done}/{p.units_total} units",
+                 f"{p.unit_id or ''}"]
+        if p.eta_wall_s is not None:
+            parts.append(f"ETA {_duration(p.eta_wall_s)}")
+        if p.last_force_n is not None:
+            parts.append(f"last mean force {p.last_force_n:.4g} N")
+        if p.suspended:
+            parts.append(f"[red]suspended: {p.suspended}[/]")
+        return "  ".join(parts)
+
+
 def _duration(s: float) -> str:
     if s < 120:
         return f"{s:.0f} s"
@@ -174,7 +218,7 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     from rig.config import load_rig_config
     from rig.engine.session import run_plan
 
-    progress = ProgressLog()
+    progress: ProgressLog = (ProgressDisplay() if sys.stdout.isatty() else ProgressLog())
     box: list[Any] = []
 
     def hook(engine: Any) -> None:
@@ -183,7 +227,9 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
 
     print(f"run file: {paths.run_file}", flush=True)
     try:
-        with _signals(box), (simulated_rig(sim_seed, sim_config) if sim
+        display = (progress if isinstance(progress, ProgressDisplay)
+                   else contextlib.nullcontext())
+        with _signals(box), display, (simulated_rig(sim_seed, sim_config) if sim
                              else contextlib.nullcontext((None, None))) as (rig_sim, rig_cfg):
             hooks = SimHooks(rig_sim) if rig_sim is not None else None
             if rig_cfg is None:
