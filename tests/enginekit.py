@@ -49,7 +49,8 @@ class Result:
 
 
 def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 1,
-        resume_paths: RunPaths | None = None, out: Path | None = None) -> Result:
+        resume_paths: RunPaths | None = None, out: Path | None = None,
+        wall_clock: Callable[[], float] | None = None) -> Result:
     """Run (or resume) the protocol at ``path`` on a new simulated rig.
 
     ``on_event(sim, engine, kind, message, data)`` is called for every engine event: the
@@ -70,5 +71,6 @@ def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 
         outcome = run_plan(plan, rig, paths, resume=resume_paths is not None,
                            operator=hooks.operator, mount=hooks.mount, listener=listener,
                            engine_hook=lambda e: box.__setitem__("engine", e),
-                           extra={"sim": True, "sim_seed": seed})
+                           extra={"sim": True, "sim_seed": seed},
+                           **({"wall_clock": wall_clock} if wall_clock else {}))
     return Result(outcome, paths, events, box.get("engine"))

@@ -75,3 +75,44 @@ def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
             statuses = [g.attrs.get("status") for g in f[f"/entry/units/{uid}"].values()]
             assert statuses.count("done") == 1, (uid, statuses)
         assert f["/entry"].attrs["status"] == "done"
+
+
+def test_sigint_stops_in_the_safe_state_with_exit_130_and_resume_finishes(tmp_path):
+    proto = tmp_path / "p.yaml"
+    proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort"))
+    expected = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
+    out = tmp_path / "runs"
+    proc = _rig("run", str(proto), "--sim", "--out", str(out))
+    run_file = _wait_for("*.h5", out, proc)
+    assert run_file is not None
+    journal = Journal(run_file.with_name(run_file.stem + ".journal.jsonl"))
+    end = time.monotonic() + 60
+    while not journal.done() and time.monotonic() < end:  # wait for a unit to finish
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    text = proc.communicate(timeout=60)[0]
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == 130, text
+    assert "interrupted: SIGINT received" in text and "rig resume" in text
+    records = journal.records()
+    assert records[-1]["event"] == "run_end" and records[-1]["status"] == "interrupted"
+    with open_run(run_file) as f:
+        assert f["/entry"].attrs["status"] == "interrupted"
+        kinds = [k.decode() for k in f["/entry/events/kind"][:]]
+        assert kinds[-1] == "safe_state"
+    resumed = _rig("resume", str(run_file))
+    assert resumed.wait(timeout=120) == 0, resumed.communicate()[0]
+    assert journal.done() == expected
+
+
+def test_exit_code_2_names_the_file_and_line_and_touches_nothing(tmp_path):
+    proto = tmp_path / "bad.yaml"
+    proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort")
+                     .replace("duration: 30 s", "duration: -30 s"))
+    out = tmp_path / "runs"
+    proc = _rig("run", str(proto), "--sim", "--out", str(out))
+    text = proc.communicate(timeout=60)[0]
+    assert proc.returncode == 2
+    assert f"{proto}:6" in text and "-30 s" in text
+    assert not out.exists()

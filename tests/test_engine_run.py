@@ -176,3 +176,28 @@ def test_an_invalid_protocol_never_starts_the_rig(tmp_path, bad, capsys):
     assert code == 2
     assert f"{p}:" in err and "velocity" in err
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_resume_after_a_long_idle_prepares_again_first(tmp_path):
+    import time
+
+    text = protocol(tmp_path).read_text() + "resume: {reprepare_after_idle: 30 min, prepare: first}\n"
+    path = protocol(tmp_path, text, name="idle.yaml")
+
+    def stop(sim, engine, kind, message, data):
+        if kind == "unit_start" and message.startswith("u0003"):
+            engine.request_abort("SIGTERM received")
+
+    first = run(path, on_event=stop)
+    assert first.outcome.status == "interrupted"
+    soon = run(path, resume_paths=first.paths, on_event=stop,
+               wall_clock=lambda: time.time() + 60.0)  # back within 30 min: no new prepare
+    assert "reprepare" not in soon.kinds()
+    later = run(path, resume_paths=first.paths, wall_clock=lambda: time.time() + 7200.0)
+    assert later.outcome.status == "done"
+    kinds = later.kinds()
+    assert kinds.index("reprepare") < kinds.index("unit_start")
+    first_unit = next(m for k, m, _ in later.events if k == "unit_start")
+    assert first_unit.startswith("reprepare") and "preparation again" in first_unit
+    assert Journal(first.paths.journal).done() == set(units_of(first.paths.run_file)) - {
+        "reprepare"}

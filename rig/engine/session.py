@@ -124,7 +124,8 @@ def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
              mount: Callable[[Any], None] | None = None,
              listener: Callable[[str, str, dict[str, Any]], None] | None = None,
              engine_hook: Callable[[Engine], None] | None = None,
-             extra: dict[str, Any] | None = None) -> Outcome:
+             extra: dict[str, Any] | None = None,
+             wall_clock: Callable[[], float] = time.time) -> Outcome:
     """Run (or continue) ``plan`` on the rig of ``rig``, recording into ``paths``."""
     from rig.storage import Journal, RunFile
 
@@ -140,7 +141,7 @@ def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
                 attempts[str(r["unit"])] = max(attempts.get(str(r["unit"]), 0),
                                                int(r.get("attempt", 1)))
         walls = [float(r["wall"]) for r in records if "wall" in r]
-        idle_s = time.time() - max(walls) if walls else 0.0
+        idle_s = wall_clock() - max(walls) if walls else 0.0
     with open_instruments(rig) as inst:
         if resume:
             run = RunFile.reopen(paths.run_file)
