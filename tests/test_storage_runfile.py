@@ -67,7 +67,9 @@ def test_layout_metadata_and_units_attrs(tmp_path: Path) -> None:
         f = g["force"]
         np.testing.assert_array_equal(f[:], np.linspace(0, 1, 5000))
         assert f.attrs["t0_s"] == 12.5 and f.attrs["rate_hz"] == 1612.9
-        assert f.compression == "lzf" and f.chunks[0] == chunk_length(1612.9)
+        # deflate by default: every HDF5 reader has it (h5py's lzf needs h5py)
+        assert f.compression == "gzip" and f.compression_opts == 1
+        assert f.chunks[0] == chunk_length(1612.9)
         assert f.maxshape == (None,)
         np.testing.assert_array_equal(g["temperature_time"][:], [0.5, 7.25])
         assert g["temperature"].attrs["time"] == "temperature_time"
@@ -89,14 +91,14 @@ def test_layout_metadata_and_units_attrs(tmp_path: Path) -> None:
         assert missing == []
 
 
-def test_gzip_choice_and_refusals(tmp_path: Path) -> None:
+def test_lzf_choice_and_refusals(tmp_path: Path) -> None:
     p = tmp_path / "g.h5"
-    run = RunFile.create(p, meta(compression="gzip1"))
+    run = RunFile.create(p, meta(compression="lzf"))
     run.unit("a", {}).channel("x", "m", rate_hz=10.0, t0_s=0.0).append(np.zeros(3))
     run.close("done", "", {})
     with h5py.File(p, "r") as h5:
         ds = h5["entry/units/a/attempt1/x"]
-        assert ds.compression == "gzip" and ds.compression_opts == 1
+        assert ds.compression == "lzf"
     with pytest.raises(StorageError, match="never overwritten"):
         RunFile.create(p, meta())
     with pytest.raises(StorageError, match="compression"):

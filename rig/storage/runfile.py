@@ -1,6 +1,6 @@
 """One HDF5 run file per run: NeXus-style, append-only, crash safe, readable while written.
 
-Crash safety is HDF5's single-writer/multiple-reader mode (SWMR, libver "latest"): in it
+Crash safety is HDF5's single-writer/multiple-reader mode (SWMR, HDF5 1.10 format): in it
 the library orders its metadata writes so that the file on disk is consistent after every
 flush, whatever happens next, and readers (`h5py.File(path, "r", swmr=True)`) can follow
 it. SWMR only allows appending to existing datasets, so every structural change (a new
@@ -40,7 +40,9 @@ import rig
 from rig.errors import RigError
 from rig.storage.superblock import clear_status
 
-#: Compression filters a run file may use; "lzf" is the default (see docs/run-file.md
+#: Compression filters a run file may use; "gzip1" is the default: deflate is in every
+#: HDF5 library, so h5dump, HDFView and other viewers read the data, which they cannot
+#: do for h5py's own lzf filter (see docs/run-file.md
 #: and `python -m rig.bench acquisition` for the measured trade-off).
 COMPRESSION: dict[str, dict[str, Any]] = {
     "lzf": {"compression": "lzf"},
@@ -49,6 +51,10 @@ COMPRESSION: dict[str, dict[str, Any]] = {
 }
 
 FLUSH_INTERVAL_S = 1.0
+#: The HDF5 1.10 file format: the oldest with SWMR, and the newest that the HDF5 tools of
+#: today's Linux distributions (h5dump 1.10, HDFView) read. h5py's own library (2.0)
+#: would otherwise write a format they refuse.
+LIBVER = ("v110", "v110")
 STR = h5py.string_dtype("utf-8")  # only in datasets written once, before SWMR
 #: appendable text is fixed-length UTF-8 bytes: variable-length strings live in HDF5's
 #: global heap, which SWMR does not protect (a reopened crashed file had dangling heap
@@ -115,7 +121,7 @@ class RunMeta:
     seed: int | None = None
     order: str = ""
     extra: Mapping[str, Any] = field(default_factory=dict)  # more /entry attributes
-    compression: str = "lzf"
+    compression: str = "gzip1"
 
 
 class _Appendable:
@@ -376,7 +382,7 @@ class RunFile:
     def _open(path: Path, mode: str) -> h5py.File:
         # locking off: SWMR readers in other processes must not block the writer's
         # reopen at a unit boundary (single writer is the engine's job: the journal)
-        return h5py.File(path, mode, libver="latest", locking=False)
+        return h5py.File(path, mode, libver=LIBVER, locking=False)
 
     @classmethod
     def create(cls, path: str | os.PathLike[str], meta: RunMeta) -> RunFile:
@@ -410,7 +416,7 @@ class RunFile:
         recovered = clear_status(p)
         h5 = cls._open(p, "r+")
         entry = h5[cls.ENTRY]
-        compression = str(entry.attrs.get("compression", "lzf"))
+        compression = str(entry.attrs.get("compression", "gzip1"))
         n = int(entry.attrs.get("resumes", 0)) + 1
         entry.attrs["resumes"] = n
         entry.attrs["status"] = "running"
