@@ -1,0 +1,7 @@
+"""``python -m rig.report RUN... [--out DIR]``, the same as ``rig report``."""
+
+import sys
+
+from rig.report.cmd import main
+
+sys.exit(main())

@@ -1,0 +1,316 @@
+"""The paper's figures from the points and fits (matplotlib, Agg backend, PNG).
+
+- figure 2: accelerometer rms against drive frequency (frequency responses);
+- figure 3: wire mu_eff against V at each vibration level: linear axes, the same zoomed
+  on the fitted linear regime, and lin-log axes; error bars = rms over repeats; the fitted
+  line mu = V / V*;
+- figure 5: beads: (a) mu_eff against V per D, (b) F_b against D with the fitted lines,
+  (c) mu_eff against D on log-log axes with a 1/D guide, (d) beta_est against vibration;
+- compaction: lid height and packing fraction against time during the preparations.
+
+Each function returns the written path, or None when the campaign has no data for it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from rig.report.runs import Campaign
+from rig.report.tables import FitRow, Point, curves
+
+G = 9.80665
+DPI = 110
+
+
+def _bar(p: Point, attr: str = "mu") -> float:
+    """The paper's error bar (rms over repeats), 0 for a single pull."""
+    v = getattr(p, f"{attr}_rms")
+    return float(v) if math.isfinite(v) else 0.0
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _level_label(vib: str, pts: Sequence[Point]) -> str:
+    n = sum(p.count for p in pts)
+    return f"vibration {vib} ({len(pts)} V, {n} pulls)"
+
+
+def _colors(n: int, cmap: str = "viridis") -> list[tuple[float, float, float, float]]:
+    cm = plt.get_cmap(cmap)
+    return [cm(x) for x in (np.linspace(0.0, 0.85, n) if n > 1 else [0.0])]
+
+
+def figure2(campaign: Campaign, path: Path) -> Path | None:
+    """Accelerometer rms (g) against drive frequency (Hz), peak marked."""
+    if not campaign.responses:
+        return None
+    from rig.analysis import frequency_response
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for r, c in zip(campaign.responses, _colors(len(campaign.responses), "tab10"),
+                    strict=True):
+        fr = frequency_response(r.frequency_hz, r.rms_m_s2)
+        f = np.array(fr.frequencies_hz)
+        g = np.array(fr.rms_m_s2) / G
+        ax.plot(f, g, "o-", ms=3, color=c, label=f"{r.run_id} {r.unit_id}")
+        ax.axvline(fr.peak_hz, color=c, ls=":", lw=1)
+        ax.annotate(f"peak {fr.peak_hz:.0f} Hz, {fr.peak_rms_m_s2 / G:.3f} g",
+                    (fr.peak_hz, fr.peak_rms_m_s2 / G), textcoords="offset points",
+                    xytext=(8, -4), fontsize=8, color=c)
+    ax.set_xlabel("drive frequency f (Hz)")
+    ax.set_ylabel("accelerometer rms (g)")
+    ax.set_title("Figure 2: frequency response of the packing")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def _vstar(fits: Sequence[FitRow]) -> FitRow | None:
+    return next((f for f in fits if f.parameter == "V*" and math.isfinite(f.value)), None)
+
+
+def _linear_range(fit: FitRow) -> tuple[float, float]:
+    # the note says "the k lowest velocities, A .. B m/s"
+    try:
+        span = fit.note.split(", ")[1].split(" m/s")[0]
+        lo, hi = (float(s) for s in span.split(" .. "))
+        return lo, hi
+    except (IndexError, ValueError):
+        return math.nan, math.nan
+
+
+def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | None:
+    """Wire mu_eff against V: (a) linear axes, (b) linear axes on the linear regime,
+    (c) lin-log; error bars rms over repeats; the fitted mu = V / V*."""
+    wire = curves(pts, "wire")
+    if not wire:
+        return None
+    vs = _vstar(fits)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
+    colors = _colors(len(wire), "plasma")
+    lo, hi = _linear_range(vs) if vs is not None else (math.nan, math.nan)
+    for (vib, cp), c in zip(wire.items(), colors, strict=True):
+        cp = [p for p in cp if math.isfinite(p.mu_eff)]
+        v = np.array([p.velocity_m_s for p in cp])
+        m = np.array([p.mu_eff for p in cp])
+        e = np.array([_bar(p) for p in cp])
+        for ax, scale in zip(axes, (1e3, 1e3, 1.0), strict=True):
+            ax.errorbar(v * scale, m, yerr=e, fmt="o-", ms=4, lw=1, capsize=3, color=c,
+                        label=_level_label(vib, cp))
+    if vs is not None:
+        label = (f"fit mu = V / V*, V* = {vs.value * 1e3:.4g} ± {vs.stderr * 1e3:.2g} mm/s "
+                 f"({vs.n} points, vibration {vs.vibration})")
+        vmax = max(p.velocity_m_s for cp in wire.values() for p in cp)
+        for ax, scale, top in ((axes[0], 1e3, vmax), (axes[1], 1e3, hi * 1.15),
+                               (axes[2], 1.0, hi * 3)):
+            xx = np.linspace(0, top, 200) if ax is not axes[2] else np.geomspace(lo / 2, top)
+            yy = xx / vs.value
+            ymax = max(p.mu_eff + _bar(p) for cp in wire.values() for p in cp
+                       if math.isfinite(p.mu_eff))
+            keep = yy <= 1.05 * ymax
+            ax.plot(xx[keep] * scale, yy[keep], "k--", lw=1.2, label=label)
+        zoom = [p for cp in wire.values() for p in cp if p.velocity_m_s <= hi * 1.15
+                and math.isfinite(p.mu_eff)]
+        axes[1].set_xlim(0, hi * 1.15e3)
+        axes[1].set_ylim(0, 1.15 * max(p.mu_eff + _bar(p) for p in zoom
+                                       if p.vibration == vs.vibration))
+        axes[1].set_title(f"(b) the linear regime, V ≤ {hi * 1e3:.3g} mm/s")
+    else:
+        axes[1].set_title("(b) no linear regime fitted")
+        axes[1].set_xscale("log")
+    axes[0].set_title("(a) linear axes")
+    axes[2].set_title("(c) lin-log axes")
+    axes[0].set_xlabel("pulling velocity V (mm/s)")
+    axes[1].set_xlabel("pulling velocity V (mm/s)")
+    axes[2].set_xlabel("pulling velocity V (m/s), log scale")
+    axes[2].set_xscale("log")
+    for ax in axes:
+        ax.set_ylabel("wire effective friction mu_eff = sigma_t / P(h)")
+        ax.grid(alpha=0.3, which="both")
+        if ax is not axes[1] or vs is None:
+            ax.set_ylim(bottom=0)
+    axes[0].set_xlim(left=0)
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle("Figure 3: wire, effective friction against velocity "
+                 "(error bars: rms over repeats)")
+    return _save(fig, path)
+
+
+def _bead_series(pts: Sequence[Point]) -> list[str]:
+    return sorted({p.series for p in pts if p.intruder == "bead"},
+                  key=lambda s: next(p.bead_diameter_m for p in pts if p.series == s))
+
+
+_LINES = ("--", ":", "-.", "-")
+
+
+def _vib_styles(levels: list[str]) -> dict[str, tuple[str, str]]:
+    """(linestyle, marker fill) per vibration: the highest level solid and filled."""
+    out = {}
+    for i, vib in enumerate(levels):
+        last = i == len(levels) - 1
+        out[vib] = ("-" if last else _LINES[i % 3], "full" if last else "none")
+    return out
+
+
+def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | None:
+    """Beads: (a) mu_eff vs V per D, (b) F_b vs D with the line fits, (c) mu_eff vs D on
+    log-log axes with a 1/D guide, (d) beta_est vs vibration level."""
+    beads = [p for p in pts if p.intruder == "bead" and math.isfinite(p.mu_eff)]
+    if not beads:
+        return None
+    series = _bead_series(beads)
+    levels = sorted({p.vibration for p in beads},
+                    key=lambda v: np.nanmean([p.level for p in beads if p.vibration == v]))
+    styles = _vib_styles(levels)
+    dcol = dict(zip(series, _colors(len(series), "viridis"), strict=True))
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9.5))
+    ax = axes[0, 0]
+    for s in series:
+        for vib, cp in curves(beads, s).items():
+            ls, fill = styles[vib]
+            ax.errorbar([p.velocity_m_s for p in cp], [p.mu_eff for p in cp],
+                        yerr=[_bar(p) for p in cp], fmt="o", ls=ls, fillstyle=fill, ms=5,
+                        lw=1, capsize=3, color=dcol[s], label=f"D = {s[5:]}, vib {vib}")
+    ax.set_xscale("log")
+    ax.set_xlabel("pulling velocity V (m/s), log scale")
+    ax.set_ylabel("bead mu_eff = F_b / (pi D^2) / P(h)")
+    ax.set_title("(a) bead effective friction against velocity")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=6, ncol=2)
+
+    vels = sorted({round(p.velocity_m_s, 12) for p in beads})
+    vcol = dict(zip(vels, _colors(len(vels), "plasma"), strict=True))
+    ax = axes[0, 1]
+    ax3 = axes[1, 0]
+    for vib in levels:
+        ls, fill = styles[vib]
+        for v in vels:
+            grp = sorted((p for p in beads if p.vibration == vib
+                          and math.isclose(p.velocity_m_s, v, rel_tol=1e-3)),
+                         key=lambda p: p.bead_diameter_m)
+            if not grp:
+                continue
+            d = np.array([p.bead_diameter_m for p in grp])
+            fb = np.array([p.bead_force_n for p in grp])
+            ax.errorbar(d * 1e3, fb * 1e3, yerr=[_bar(p, "bead_force") * 1e3 for p in grp],
+                        fmt="o", fillstyle=fill, ms=5, capsize=3, color=vcol[v])
+            fit = next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
+                        and f.parameter == "slope b"
+                        and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
+            icpt = next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
+                         and f.parameter == "intercept a"
+                         and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
+            if fit is not None and icpt is not None:
+                xx = np.linspace(0, d.max() * 1.05, 50)
+                ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
+                        color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}: "
+                        f"slope {fit.value:.3g} N/m")
+            ax3.errorbar(d * 1e3, [p.mu_eff for p in grp], yerr=[_bar(p) for p in grp],
+                         fmt="o", ls=ls, fillstyle=fill, ms=5, lw=1, capsize=3,
+                         color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}")
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
+    ax.set_xlabel("bead diameter D (mm)")
+    ax.set_ylabel("bead force F_b = F(wire + bead) - F(wire) (mN)")
+    ax.set_title("(b) F_b against D, straight-line fits")
+    ax.legend(fontsize=6)
+    ax.grid(alpha=0.3)
+    dd = np.array(sorted({p.bead_diameter_m for p in beads}))
+    if dd.size:
+        mid = np.exp(np.mean(np.log([p.mu_eff for p in beads if p.mu_eff > 0])))
+        guide = mid * np.exp(np.mean(np.log(dd))) / dd
+        ax3.plot(dd * 1e3, guide, "k:", lw=1.5, label="~ 1/D")
+    ax3.set_xscale("log")
+    ax3.set_yscale("log")
+    ax3.set_xlabel("bead diameter D (mm), log scale")
+    ax3.set_ylabel("bead mu_eff, log scale")
+    ax3.set_title("(c) mu_eff against D (1/D: geometrical hardening)")
+    ax3.legend(fontsize=6, ncol=2)
+    ax3.grid(alpha=0.3, which="both")
+
+    ax = axes[1, 1]
+    rows = [f for f in fits if f.fit == "beta_est"]
+    lev = {vib: float(np.nanmean([p.level for p in pts if p.vibration == vib]))
+           for vib in {f.vibration for f in rows}}
+    for s in [*series, "wire"]:
+        sr = sorted((f for f in rows if f.series == s), key=lambda f: lev[f.vibration])
+        if not sr:
+            continue
+        ax.errorbar([lev[f.vibration] * 100 for f in sr], [f.value for f in sr],
+                    yerr=[f.stderr for f in sr], fmt="s-", ms=5, capsize=3,
+                    color=dcol.get(s, "grey"), label=s)
+    if rows:
+        ax.set_title("(d) beta_est against vibration\n" + rows[0].note.replace(
+            " (the paper's", "\n(the paper's"), fontsize=9)
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("vibration level (% of the maximal drive)")
+    ax.set_ylabel("beta_est = d mu_eff / d ln V")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.suptitle("Figure 5: bead intruders (error bars: rms over repeats; open symbols and "
+                 "broken lines: lower vibration)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def compaction(campaign: Campaign, path: Path) -> Path | None:
+    """Lid height (mm) and packing fraction against time in each preparation."""
+    preps = [p for p in campaign.prepares if p.t_s.size]
+    if not preps:
+        return None
+    has_phi = any(p.phi is not None for p in preps)
+    fig, axes = plt.subplots(1, 2 if has_phi else 1, figsize=(12 if has_phi else 6.4, 4.4),
+                             squeeze=False)
+    colors = _colors(len(preps), "viridis")
+    few = len(preps) <= 8
+    for p, c in zip(preps, colors, strict=True):
+        t = (p.t_s - p.t_s[0]) / 60.0
+        lab = f"{p.unit_id}" if few else None
+        axes[0, 0].plot(t, p.lid_m * 1e3, color=c, lw=1, label=lab)
+        if has_phi and p.phi is not None:
+            axes[0, 1].plot(t, p.phi, color=c, lw=1, label=lab)
+    axes[0, 0].set_ylabel("lid height (mm)")
+    axes[0, 0].set_title("lid height during preparation")
+    if has_phi:
+        axes[0, 1].set_ylabel("packing fraction phi")
+        axes[0, 1].set_title("packing fraction phi = M / (rho L W h)")
+    for ax in axes[0]:
+        ax.set_xlabel("time since the preparation started (min)")
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", useOffset=False)
+    if few:
+        axes[0, 0].legend(fontsize=7)
+    else:
+        axes[0, 0].text(0.98, 0.95, f"{len(preps)} preparations, colour = order",
+                        transform=axes[0, 0].transAxes, ha="right", va="top", fontsize=8)
+    fig.suptitle("Compaction curve" + ("" if has_phi else
+                                       " (no packing fraction: grain mass and cell section "
+                                       "unknown)"))
+    return _save(fig, path)
+
+
+def write_figures(out: Path, campaign: Campaign, pts: Sequence[Point],
+                  fits: Sequence[FitRow]) -> dict[str, Path]:
+    """Every figure the campaign has data for, by name."""
+    made = {
+        "figure2": figure2(campaign, out / "figure2-frequency-response.png"),
+        "figure3": figure3(pts, fits, out / "figure3-wire.png"),
+        "figure5": figure5(pts, fits, out / "figure5-bead.png"),
+        "compaction": compaction(campaign, out / "compaction.png"),
+    }
+    return {k: v for k, v in made.items() if v is not None}

@@ -1,0 +1,541 @@
+"""Run files -> per-unit records: what each unit measured, and what is missing.
+
+One `PullRecord` per pull that finished (its steady window, mean force with the blocking
+error, lid height, packing fraction, pressure, mu_eff), one `Gap` per planned unit that
+gave nothing usable (not run, failed, interrupted, still running, no force recorded, or
+no steady window), one `PrepareRecord` per preparation (the compaction curve) and one
+`ResponseRecord` per frequency response.
+
+The cell's numbers come from the rig config text stored in the run file (``cell``
+section), so the report never falls back on the simulator's values. Two things the rig
+config does not hold are taken from elsewhere and named in ``Campaign.notes``:
+- the packing fraction phi of P(h) = P0 + phi rho g h: from the lid height when the grain
+  mass and the cell's section are known (`Geometry`), else the paper's phi = 0.6;
+- the overshoot length of the steady-window rule: the paper's "a few mm" for the wire
+  (1 mm, a third of 3 mm) and one grain diameter d for a bead (d / 3).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import yaml
+
+from rig.analysis import AnalysisError, Cell, analyse_pull, packing_fraction, wire_mu
+from rig.analysis.derived import pressure
+from rig.errors import ConfigError, RigError
+from rig.units import to_si
+
+
+class ReportError(RigError):
+    """A run file cannot be read as a run (missing, not HDF5, not a sonorig run)."""
+
+
+PAPER_PHI = 0.6  # physics.md: packing fraction after preparation
+WIRE_STEADY_AFTER_M = 3e-3  # physics.md: the wire's force is steady after a few mm
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the packing fraction needs: phi = mass / (rho L W (h_lid - offset))."""
+
+    grain_mass_kg: float
+    cell_length_m: float
+    cell_width_m: float
+    lid_offset_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class Options:
+    """Choices of the analysis a user may override (None: the defaults above)."""
+
+    geometry: Geometry | None = None
+    wire_scale_m: float | None = None
+    bead_scale_m: float | None = None
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """One run file's metadata, as the page shows it."""
+
+    path: str
+    run_id: str
+    title: str
+    status: str
+    reason: str
+    start_time: str
+    end_time: str
+    protocol_file: str
+    protocol_sha256: str
+    protocol_text: str
+    rig_config_file: str
+    software_version: str
+    host: str
+    sim: bool
+    sim_config: str
+    sim_seed: str
+    n_planned: int
+    n_done: int
+    order: str
+    seed: str
+    events: tuple[tuple[str, str, float, str], ...]  # kind, message, t_s, unit_id
+
+
+@dataclass(frozen=True)
+class PullRecord:
+    """One finished pull. Lengths in m, velocities in m/s, forces in N, pressure in Pa.
+
+    ``window_*_m`` are travel (distance from the pull's start); ``mu_eff`` is the wire's
+    (NaN for a bead: it needs the wire's force at the same point, see tables); ``note``
+    is empty when the pull is fine, else what is doubtful (not steady, ...)."""
+
+    run_id: str
+    unit_id: str
+    attempt: int
+    index: int
+    label: str
+    intruder: str  # "wire" or "bead"
+    bead_diameter_m: float  # 0 for the wire
+    vibration: str  # the level as written, e.g. "100 %"
+    vibration_kind: str
+    vibration_value: float
+    drive_fraction: float
+    velocity_m_s: float  # commanded (after the stage's quantisation)
+    repeat: int
+    travel_m: float
+    window_start_m: float
+    window_end_m: float
+    steady: bool
+    window_rule: str
+    force_n: float
+    force_stderr: float
+    force_n_eff: float
+    lid_height_m: float
+    phi: float
+    pressure_pa: float
+    mu_eff: float
+    mu_stderr: float
+    accel_rms_m_s2: float
+    note: str = ""
+
+    @property
+    def series(self) -> str:
+        """The intruder as a curve label: "wire" or "bead 2 mm"."""
+        if self.intruder == "bead":
+            return f"bead {self.bead_diameter_m * 1e3:g} mm"
+        return "wire"
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A planned unit that gave no usable pull: ``what`` says why."""
+
+    run_id: str
+    unit_id: str
+    label: str
+    what: str
+
+
+@dataclass(frozen=True)
+class PrepareRecord:
+    """A preparation's lid height (1 row per stats interval) and accelerometer rms."""
+
+    run_id: str
+    unit_id: str
+    t_s: np.ndarray
+    lid_m: np.ndarray
+    phi: np.ndarray | None
+    accel_t_s: np.ndarray
+    accel_rms_m_s2: np.ndarray
+
+
+@dataclass(frozen=True)
+class ResponseRecord:
+    """A frequency response: rms acceleration per drive frequency."""
+
+    run_id: str
+    unit_id: str
+    frequency_hz: np.ndarray
+    rms_m_s2: np.ndarray
+
+
+@dataclass
+class Campaign:
+    """Everything read from one or more run files."""
+
+    runs: list[RunInfo] = field(default_factory=list)
+    pulls: list[PullRecord] = field(default_factory=list)
+    gaps: list[Gap] = field(default_factory=list)
+    prepares: list[PrepareRecord] = field(default_factory=list)
+    responses: list[ResponseRecord] = field(default_factory=list)
+    cell: Cell = field(default_factory=Cell)
+    notes: list[str] = field(default_factory=list)
+
+
+# ---- small readers ---------------------------------------------------------------------
+def _text(value: Any) -> str:
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray) and value.shape == ():
+        return _text(value[()])
+    return "" if value is None else str(value)
+
+
+def _attr(obj: h5py.HLObject, name: str, default: Any = "") -> Any:
+    return obj.attrs[name] if name in obj.attrs else default
+
+
+def _float(value: Any, default: float = math.nan) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return default
+
+
+def _dataset_text(group: h5py.Group, name: str) -> str:
+    if name not in group:
+        return ""
+    return _text(group[name][()])
+
+
+def _times(ds: h5py.Dataset) -> np.ndarray:
+    """Sample times (s) of a channel: t0 + i / rate, mid-interval for decimated means."""
+    rate = _float(_attr(ds, "rate_hz", math.nan))
+    t0 = _float(_attr(ds, "t0_s", 0.0), 0.0)
+    n = ds.shape[0]
+    if math.isfinite(rate) and rate > 0:
+        half = 0.5 if _text(_attr(ds, "kind", "raw")) == "mean" else 0.0
+        return t0 + (np.arange(n) + half) / rate
+    tname = _text(_attr(ds, "time", ""))
+    parent = ds.parent
+    if tname and tname in parent:
+        return np.asarray(parent[tname][:n], dtype=float)
+    raise ReportError(f"{ds.name}: neither rate_hz nor a time dataset")
+
+
+def _table(group: h5py.Group, name: str) -> dict[str, np.ndarray] | None:
+    if name not in group or not isinstance(group[name], h5py.Group):
+        return None
+    g = group[name]
+    cols = {k: np.asarray(g[k][()]) for k in g if isinstance(g[k], h5py.Dataset)}
+    n = min((c.shape[0] for c in cols.values()), default=0)  # a torn row: shortest wins
+    return {k: v[:n] for k, v in cols.items()}
+
+
+# ---- the cell ---------------------------------------------------------------------------
+_CELL_KEYS = {"wire_surface": ("S_t", "m**2"), "wire_depth": ("h", "m"),
+              "grain_diameter": ("d", "m"), "grain_density": ("rho", "kg/m**3")}
+_GEOMETRY_KEYS = {"grain_mass": "kg", "cell_length": "m", "cell_width": "m",
+                  "lid_offset": "m"}
+
+
+def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geometry | None,
+                                                                      list[str]]:
+    """The analysis's `Cell` from a rig config's ``cell`` section (and a `Geometry` if
+    the section has grain_mass, cell_length and cell_width), with notes on what was
+    missing and taken from the paper instead."""
+    notes: list[str] = []
+    try:
+        data = yaml.safe_load(text) if text else None
+    except yaml.YAMLError as exc:
+        data = None
+        notes.append(f"{where}: the stored rig config is not YAML ({exc})")
+    section = data.get("cell") if isinstance(data, Mapping) else None
+    if not isinstance(section, Mapping):
+        notes.append(f"{where}: no cell section; the paper's cell numbers are used")
+        section = {}
+    values: dict[str, float] = {}
+    for key, (name, unit) in _CELL_KEYS.items():
+        if key in section:
+            try:
+                values[name] = to_si(section[key], unit, where=f"{where} cell.{key}")
+            except ConfigError as exc:
+                notes.append(f"{exc}; the paper's value is used")
+        else:
+            notes.append(f"{where}: cell.{key} missing; the paper's value is used")
+    geo: dict[str, float] = {}
+    for key, unit in _GEOMETRY_KEYS.items():
+        if key in section:
+            try:
+                geo[key] = to_si(section[key], unit, where=f"{where} cell.{key}")
+            except ConfigError as exc:
+                notes.append(str(exc))
+    geometry = None
+    if {"grain_mass", "cell_length", "cell_width"} <= geo.keys():
+        geometry = Geometry(geo["grain_mass"], geo["cell_length"], geo["cell_width"],
+                            geo.get("lid_offset", 0.0))
+    return Cell(phi=PAPER_PHI, **values), geometry, notes
+
+
+# ---- one run file -----------------------------------------------------------------------
+def _run_info(path: Path, f: h5py.File) -> RunInfo:
+    e = f["entry"]
+    plan = e.get("plan")
+    n_planned = int(_attr(plan, "n_units", 0)) if plan is not None else 0
+    prot = e.get("protocol")
+    inst = e.get("instrument")
+    rigc = inst.get("rig_config") if inst is not None else None
+    soft = e.get("software")
+    events: list[tuple[str, str, float, str]] = []
+    ev = _table(e, "events")
+    if ev is not None and "kind" in ev:
+        for i in range(ev["kind"].shape[0]):
+            events.append((_text(ev["kind"][i]), _text(ev.get("message", ev["kind"])[i]),
+                           _float(ev["t_s"][i]) if "t_s" in ev else math.nan,
+                           _text(ev["unit_id"][i]) if "unit_id" in ev else ""))
+    exit_g = e.get("exit")
+    n_done = int(_attr(exit_g, "count_done", -1)) if exit_g is not None else -1
+    return RunInfo(
+        path=str(path), run_id=_text(_attr(e, "run_id", path.stem)),
+        title=_text(_attr(e, "title", "")), status=_text(_attr(e, "status", "unknown")),
+        reason=_text(_attr(e, "reason", "")), start_time=_text(_attr(e, "start_time", "")),
+        end_time=_text(_attr(e, "end_time", "")),
+        protocol_file=_text(_attr(prot, "file_name", "")) if prot is not None else "",
+        protocol_sha256=_text(_attr(prot, "sha256", "")) if prot is not None else "",
+        protocol_text=_dataset_text(prot, "data") if prot is not None else "",
+        rig_config_file=_text(_attr(rigc, "file_name", "")) if rigc is not None else "",
+        software_version=_text(_attr(soft, "version", "")) if soft is not None else "",
+        host=_text(_attr(soft, "host", "")) if soft is not None else "",
+        sim=bool(_attr(e, "sim", False)), sim_config=_text(_attr(e, "sim_config", "")),
+        sim_seed=_text(_attr(e, "sim_seed", "")), n_planned=n_planned, n_done=n_done,
+        order=_text(_attr(plan, "order", "")) if plan is not None else "",
+        seed=_text(_attr(plan, "seed", "")) if plan is not None else "",
+        events=tuple(events),
+    )
+
+
+def _planned(f: h5py.File) -> list[tuple[str, str, dict[str, Any]]]:
+    plan = f["entry"].get("plan")
+    if plan is None or "unit_id" not in plan:
+        return []
+    ids = [_text(x) for x in plan["unit_id"][()]]
+    labels = [_text(x) for x in plan["label"][()]] if "label" in plan else [""] * len(ids)
+    params: list[dict[str, Any]] = []
+    raw = plan["params"][()] if "params" in plan else [b"{}"] * len(ids)
+    for p in raw:
+        try:
+            params.append(json.loads(_text(p)))
+        except json.JSONDecodeError:
+            params.append({})
+    return list(zip(ids, labels, params, strict=False))
+
+
+def _attempts(group: h5py.Group) -> list[h5py.Group]:
+    out = [(int(k[len("attempt"):]), group[k]) for k in group
+           if k.startswith("attempt") and k[len("attempt"):].isdigit()]
+    return [g for _, g in sorted(out, key=lambda kv: kv[0])]
+
+
+def _lid_mean(att: h5py.Group) -> float:
+    for name in ("pull_lid", "prepare_lid"):
+        if name in att and att[name].shape[0]:
+            return float(np.mean(att[name][()]))
+    st = _table(att, "prepare_lid_stats")
+    if st is not None and st["mean"].size:
+        return float(np.mean(st["mean"][-max(1, st["mean"].size // 10):]))
+    return math.nan
+
+
+def _phi(h_lid: float, geometry: Geometry | None, rho: float) -> float:
+    if geometry is None or not math.isfinite(h_lid):
+        return math.nan
+    try:
+        return float(packing_fraction(h_lid, mass_kg=geometry.grain_mass_kg, rho_kg_m3=rho,
+                                      length_m=geometry.cell_length_m,
+                                      width_m=geometry.cell_width_m,
+                                      offset_m=geometry.lid_offset_m))
+    except AnalysisError:
+        return math.nan
+
+
+def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
+          options: Options) -> PullRecord | str:
+    """The pull of one done attempt, or why there is none."""
+    if "pull_force" not in att:
+        return "no force recorded (pull_force missing)"
+    a = att.attrs
+    params: dict[str, Any] = {}
+    try:
+        params = json.loads(_text(_attr(att, "params", "{}")))
+    except json.JSONDecodeError:
+        pass
+    ds = att["pull_force"]
+    force = np.asarray(ds[()], dtype=float)
+    if force.size == 0:
+        return "no force samples"
+    t = _times(ds)
+    t0 = _float(_attr(ds, "t0_s", 0.0), 0.0)
+    v = _float(_attr(att, "summary_commanded_velocity", params.get("velocity_m_s")))
+    if not (math.isfinite(v) and v > 0):
+        return "no commanded velocity (summary_commanded_velocity missing)"
+    travel = _float(_attr(att, "summary_travel", math.nan))
+    x = v * (t - t0)
+    if math.isfinite(travel) and travel > 0:
+        x = np.minimum(x, travel)  # the stage stopped: samples after it are at rest
+    else:
+        travel = float(x[-1])
+    intruder = _text(_attr(att, "summary_intruder", params.get("intruder", "wire"))) or "wire"
+    diameter = _float(_attr(att, "summary_bead_diameter",
+                            params.get("bead_diameter_m", 0.0)), 0.0)
+    if intruder == "bead":
+        scale = options.bead_scale_m or (cell.d / 3.0)
+    else:
+        scale = options.wire_scale_m or (WIRE_STEADY_AFTER_M / 3.0)
+    try:
+        res = analyse_pull(x, force, overshoot_scale_m=scale, dt=None)
+    except AnalysisError as exc:
+        return f"no steady window: {exc}"
+    w = res.window
+    note = "" if w.steady else "not steady: " + w.rule.split("; ")[-1]
+    h_lid = _lid_mean(att)
+    phi = _phi(h_lid, options.geometry, cell.rho)
+    phi_used = phi if math.isfinite(phi) else cell.phi
+    p = pressure(cell, phi=phi_used)
+    mu = wire_mu(res.force, cell, phi=phi_used) if intruder != "bead" else None
+    snaps = _table(att, "pull_accel_snapshots")
+    accel = float(np.mean(snaps["rms"])) if snaps is not None and snaps["rms"].size else math.nan
+    return PullRecord(
+        run_id=run_id, unit_id=uid, attempt=int(_attr(att, "attempt", 1)),
+        index=int(_attr(att, "index", -1)) if "index" in a else -1, label=label,
+        intruder=intruder, bead_diameter_m=diameter,
+        vibration=str(params.get("vibration", "")),
+        vibration_kind=str(params.get("vibration_kind", "")),
+        vibration_value=_float(params.get("vibration_value")),
+        drive_fraction=_float(_attr(att, "summary_drive_fraction", math.nan)),
+        velocity_m_s=v, repeat=int(params.get("repeat", 1) or 1), travel_m=travel,
+        window_start_m=float(x[w.start_index] - x[0]),
+        window_end_m=float(x[w.end_index - 1] - x[0]), steady=bool(w.steady),
+        window_rule=w.rule, force_n=res.force.value, force_stderr=res.force.stderr,
+        force_n_eff=res.force.n_eff, lid_height_m=h_lid, phi=phi, pressure_pa=p,
+        mu_eff=mu.value if mu is not None else math.nan,
+        mu_stderr=mu.stderr if mu is not None else math.nan, accel_rms_m_s2=accel,
+        note=note,
+    )
+
+
+def _prepare(run_id: str, uid: str, att: h5py.Group, cell: Cell,
+             geometry: Geometry | None) -> PrepareRecord | None:
+    st = _table(att, "prepare_lid_stats")
+    lid_t = lid = None
+    if st is not None and "mean" in st and st["mean"].size:
+        g = att["prepare_lid_stats"]
+        dt = _float(_attr(g, "interval_s", 0.0), 0.0)
+        lid_t = st["t"].astype(float) + dt / 2  # rows are stamped at the interval start
+        lid = st["mean"].astype(float)
+    elif "prepare_lid" in att and att["prepare_lid"].shape[0]:
+        lid_t, lid = _times(att["prepare_lid"]), np.asarray(att["prepare_lid"][()], float)
+    if lid is None or lid_t is None:
+        return None
+    phi = None
+    if geometry is not None:
+        try:
+            phi = packing_fraction(lid, mass_kg=geometry.grain_mass_kg, rho_kg_m3=cell.rho,
+                                   length_m=geometry.cell_length_m,
+                                   width_m=geometry.cell_width_m, offset_m=geometry.lid_offset_m)
+        except AnalysisError:
+            phi = None
+    snaps = _table(att, "prepare_accel_snapshots")
+    at = snaps["t_s"].astype(float) if snaps is not None else np.zeros(0)
+    ar = snaps["rms"].astype(float) if snaps is not None else np.zeros(0)
+    return PrepareRecord(run_id, uid, lid_t, lid, phi, at, ar)
+
+
+def read_run(path: str | os.PathLike[str], campaign: Campaign, options: Options) -> None:
+    """Add one run file's records, gaps and metadata to ``campaign``."""
+    from rig.storage import open_run
+
+    p = Path(path)
+    try:
+        ctx = open_run(p)
+        f = ctx.__enter__()
+    except (OSError, RigError) as exc:
+        raise ReportError(f"{p}: cannot be read as a run file: {exc}") from exc
+    try:
+        if "entry" not in f or "units" not in f["entry"]:
+            raise ReportError(f"{p}: not a sonorig run file (no /entry/units)")
+        info = _run_info(p, f)
+        campaign.runs.append(info)
+        rig_text = ""
+        inst = f["entry"].get("instrument")
+        if inst is not None and "rig_config" in inst:
+            rig_text = _dataset_text(inst["rig_config"], "data")
+        cell, geometry, notes = cell_from_rig_text(rig_text, where=f"{info.run_id} rig config")
+        if len(campaign.runs) == 1:
+            campaign.cell = cell
+        elif cell != campaign.cell:
+            notes.append(f"{info.run_id}: its cell differs from the first run's; each run's "
+                         "own cell is used for its pulls")
+        if options.geometry is not None:
+            geometry = options.geometry
+        if geometry is None:
+            notes.append(f"{info.run_id}: the grain mass and cell section are not in the rig "
+                         f"config: phi = {PAPER_PHI} (the paper's) in P(h), no packing "
+                         "fraction curve (pass --grain-mass, --cell-length, --cell-width)")
+        campaign.notes.extend(n for n in notes if n not in campaign.notes)
+        opts = Options(geometry, options.wire_scale_m, options.bead_scale_m)
+        units = f["entry"]["units"]
+        planned = _planned(f)
+        seen: set[str] = set()
+        for uid, label, _params in planned or [(k, "", {}) for k in units]:
+            seen.add(uid)
+            _unit(info.run_id, uid, label, units.get(uid), cell, opts, campaign)
+        for uid in units:  # units in the file but not in the plan (should not happen)
+            if uid not in seen:
+                _unit(info.run_id, uid, "", units[uid], cell, opts, campaign)
+    finally:
+        ctx.__exit__(None, None, None)
+
+
+def _unit(run_id: str, uid: str, label: str, group: h5py.Group | None, cell: Cell,
+          options: Options, campaign: Campaign) -> None:
+    if group is None:
+        campaign.gaps.append(Gap(run_id, uid, label, "not run"))
+        return
+    attempts = _attempts(group)
+    if not attempts:
+        campaign.gaps.append(Gap(run_id, uid, label, "not run (no attempt recorded)"))
+        return
+    done = [a for a in attempts if _text(_attr(a, "status", "")) == "done"]
+    att = done[-1] if done else attempts[-1]
+    label = label or _text(_attr(att, "param_label", "")) or _text(_attr(att, "label", ""))
+    status = _text(_attr(att, "status", "")) or "running (no status yet)"
+    if "prepare_lid_stats" in att or "prepare_lid" in att:
+        rec = _prepare(run_id, uid, att, cell, options.geometry)
+        if rec is not None:
+            campaign.prepares.append(rec)
+    fr = _table(att, "frequency_response")
+    if fr is not None and "frequency" in fr and fr["frequency"].size:
+        campaign.responses.append(ResponseRecord(run_id, uid, fr["frequency"].astype(float),
+                                                 fr["rms"].astype(float)))
+    is_pull = "pull_force" in att or "summary_intruder" in att.attrs
+    if status != "done":
+        earlier = f" ({len(attempts)} attempts)" if len(attempts) > 1 else ""
+        campaign.gaps.append(Gap(run_id, uid, label, f"{status}{earlier}"))
+        return
+    if not is_pull:
+        return
+    rec_or_why = _pull(run_id, uid, label, att, cell, options)
+    if isinstance(rec_or_why, str):
+        campaign.gaps.append(Gap(run_id, uid, label, rec_or_why))
+    else:
+        campaign.pulls.append(rec_or_why)
+
+
+def load_campaign(paths: Iterable[str | os.PathLike[str]],
+                  options: Options | None = None) -> Campaign:
+    """Read every run file into one `Campaign` (raises `ReportError` on unreadable input)."""
+    campaign = Campaign()
+    opts = options or Options()
+    for p in paths:
+        read_run(p, campaign, opts)
+    if not campaign.runs:
+        raise ReportError("no run file given")
+    return campaign

@@ -1,0 +1,427 @@
+"""Per-unit records -> points over repeats -> fits, and their CSV tables.
+
+- `points`: one `Point` per (intruder, vibration, velocity): mean, rms (the paper's error
+  bar) and standard error of the force and of mu_eff; for a bead, F_b = F(wire + bead) -
+  F(wire) paired with the wire's point at the same vibration and velocity, and its
+  mu_eff = F_b / (pi D^2) / P(h).
+- `fits`: V* of the wire's linear regime at the maximal vibration, mu0 and beta of the
+  logarithmic regime per vibration level, beta_est from two velocities, the vibration
+  level at which the wire's threshold vanishes, F_b against D (slope, linearity) and
+  mu_eff against D (power law) per vibration and velocity.
+
+Fit weights: the standard errors of the points from the scatter pooled over the curve
+(`pooled_stderr`, relative model), since the rms of 3-5 repeats is itself uncertain by
+35-50 %; a point's own error when no repeats exist.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from rig.analysis import (
+    AnalysisError,
+    Estimate,
+    PointStats,
+    Repeat,
+    aggregate,
+    bead_mu,
+    beta_est,
+    fit_force_vs_diameter,
+    fit_linear,
+    fit_log,
+    fit_power_law,
+    pooled_stderr,
+    threshold_vanishing,
+)
+from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
+from rig.report.runs import Campaign, PullRecord
+
+VELOCITY_RTOL = 1e-3  # pulls at one planned velocity differ only by the stage's quantisation
+LINEAR_P_MIN = 1e-3  # a linear-regime fit worse than this (chi^2 p-value) is too long
+
+
+@dataclass(frozen=True)
+class Point:
+    """One (intruder, vibration, velocity) over its repeats; SI units, NaN when absent."""
+
+    series: str
+    intruder: str
+    bead_diameter_m: float
+    vibration: str
+    level: float  # drive fraction 0..1 (mean over the pulls)
+    velocity_m_s: float
+    count: int
+    n_not_steady: int
+    force_n: float
+    force_rms: float
+    force_stderr: float
+    mu_eff: float
+    mu_rms: float
+    mu_stderr: float
+    bead_force_n: float
+    bead_force_rms: float
+    bead_force_stderr: float
+    lid_height_m: float
+    pressure_pa: float
+    units: str  # the unit ids, ";"-separated
+
+
+@dataclass(frozen=True)
+class FitRow:
+    """One fitted parameter: ``fit`` names the model, ``series``/``vibration``/``velocity``
+    the data it was fitted on."""
+
+    fit: str
+    series: str
+    vibration: str
+    velocity_m_s: float
+    parameter: str
+    value: float
+    stderr: float
+    unit: str
+    n: int
+    reduced_chi2: float
+    p_value: float
+    note: str
+
+
+def _members(pulls: Sequence[PullRecord], p: PointStats) -> list[PullRecord]:
+    return [r for r in pulls if r.series == p.intruder and r.vibration == p.vibration
+            and math.isclose(r.velocity_m_s, p.velocity_m_s, rel_tol=VELOCITY_RTOL)]
+
+
+def _nanmean(values: Iterable[float]) -> float:
+    a = np.array([v for v in values if math.isfinite(v)], dtype=float)
+    return float(a.mean()) if a.size else math.nan
+
+
+def points(campaign: Campaign) -> list[Point]:
+    """Aggregate the campaign's pulls over repeats (see the module doc)."""
+    pulls = campaign.pulls
+    forces = aggregate(
+        (Repeat(r.series, r.vibration, r.velocity_m_s, r.force_n, r.force_stderr)
+         for r in pulls), velocity_rtol=VELOCITY_RTOL)
+    mus = {(m.intruder, m.vibration, round(m.velocity_m_s, 12)): m for m in aggregate(
+        (Repeat(r.series, r.vibration, r.velocity_m_s, r.mu_eff, r.mu_stderr)
+         for r in pulls if r.intruder != "bead"), velocity_rtol=VELOCITY_RTOL)}
+    wire = [f for f in forces if f.intruder == "wire"]
+    out: list[Point] = []
+    for f in forces:
+        mem = _members(pulls, f)
+        first = mem[0]
+        lid = _nanmean(r.lid_height_m for r in mem)
+        pres = _nanmean(r.pressure_pa for r in mem)
+        mu = mus.get((f.intruder, f.vibration, round(f.velocity_m_s, 12)))
+        mu_v, mu_r, mu_s = (mu.mean, mu.rms, mu.stderr) if mu is not None else (math.nan,) * 3
+        fb = fb_r = fb_s = math.nan
+        if first.intruder == "bead":
+            partner = next((w for w in wire if w.vibration == f.vibration and math.isclose(
+                w.velocity_m_s, f.velocity_m_s, rel_tol=VELOCITY_RTOL)), None)
+            if partner is not None:
+                fb = f.mean - partner.mean
+                fb_r = math.hypot(f.rms, partner.rms)
+                fb_s = math.hypot(f.stderr, partner.stderr)
+                phi = _nanmean(r.phi for r in mem)
+                est = bead_mu(Estimate(fb, fb_s, float(f.count), "F_b"), first.bead_diameter_m,
+                              campaign.cell, phi=phi if math.isfinite(phi) else None)
+                mu_v, mu_s = est.value, est.stderr
+                mu_r = fb_r * (est.value / fb) if fb != 0 else math.nan
+        out.append(Point(
+            series=f.intruder, intruder=first.intruder, bead_diameter_m=first.bead_diameter_m,
+            vibration=str(f.vibration), level=_nanmean(r.drive_fraction for r in mem),
+            velocity_m_s=f.velocity_m_s, count=f.count,
+            n_not_steady=sum(1 for r in mem if not r.steady), force_n=f.mean,
+            force_rms=f.rms, force_stderr=f.stderr, mu_eff=mu_v, mu_rms=mu_r, mu_stderr=mu_s,
+            bead_force_n=fb, bead_force_rms=fb_r, bead_force_stderr=fb_s, lid_height_m=lid,
+            pressure_pa=pres, units=";".join(r.unit_id for r in mem),
+        ))
+    return out
+
+
+def curves(pts: Sequence[Point], series: str) -> dict[str, list[Point]]:
+    """The points of one intruder series per vibration level, sorted by velocity, the
+    levels in increasing drive."""
+    by: dict[str, list[Point]] = {}
+    for p in pts:
+        if p.series == series:
+            by.setdefault(p.vibration, []).append(p)
+    for v in by.values():
+        v.sort(key=lambda p: p.velocity_m_s)
+    return dict(sorted(by.items(), key=lambda kv: (_nanmean(p.level for p in kv[1]), kv[0])))
+
+
+def _errors(pts: Sequence[Point]) -> np.ndarray:
+    """Fit errors of the points' mu_eff: pooled scatter, else each point's own stderr."""
+    stats = [PointStats(p.series, p.vibration, p.velocity_m_s, p.mu_eff, p.mu_rms,
+                        p.mu_stderr, p.count) for p in pts]
+    pooled = pooled_stderr(stats, model="relative")
+    own = np.array([p.mu_stderr for p in pts], dtype=float)
+    return np.where(np.isfinite(pooled), pooled, own)
+
+
+def linear_points(pts: Sequence[Point]) -> int:
+    """How many of the lowest velocities are in the linear regime mu = V / V*: the most
+    (at least 2) that a line through the origin fits with neither a chi^2 p-value below
+    LINEAR_P_MIN nor a quadratic term (mu = a V + b V^2) beyond 3 sigma; 0 with < 2 points.
+    The thresholds are loose on purpose: a test at 5 % would cut a truly linear curve
+    every twentieth campaign."""
+    v = np.array([p.velocity_m_s for p in pts])
+    m = np.array([p.mu_eff for p in pts])
+    e = _errors(pts)
+    for k in range(len(pts), 2, -1):
+        try:
+            lf = fit_linear(v[:k], m[:k], e[:k])
+        except AnalysisError:
+            continue
+        if not lf.goodness.p_value >= LINEAR_P_MIN:
+            continue
+        w = 1.0 / e[:k]
+        design = np.column_stack([v[:k], v[:k] ** 2]) * w[:, None]
+        coef, *_ = np.linalg.lstsq(design, m[:k] * w, rcond=None)
+        cov = np.linalg.inv(design.T @ design)
+        if abs(coef[1]) <= 3.0 * math.sqrt(cov[1, 1]):
+            return k
+    return 2 if len(pts) >= 2 else 0
+
+
+def _row(fit: str, series: str, vib: str, vel: float, par: str, value: float, err: float,
+         unit: str, n: int, rchi2: float = math.nan, p: float = math.nan,
+         note: str = "") -> FitRow:
+    return FitRow(fit, series, vib, vel, par, float(value), float(err), unit, int(n),
+                  float(rchi2), float(p), note)
+
+
+def _nearest(pts: Sequence[Point], target: float) -> Point:
+    return min(pts, key=lambda p: abs(math.log(p.velocity_m_s / target)))
+
+
+def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
+    usable = [p for p in pts if math.isfinite(p.mu_eff)]
+    if len(usable) < 2:
+        return None
+    lo = _nearest(usable, PAPER_BETA_VELOCITIES_M_S[0])
+    hi = _nearest(usable, PAPER_BETA_VELOCITIES_M_S[1])
+    if lo is hi:
+        lo, hi = usable[0], usable[-1]
+    if lo.velocity_m_s > hi.velocity_m_s:
+        lo, hi = hi, lo
+    err = _errors(usable)
+    e = {id(p): float(x) for p, x in zip(usable, err, strict=True)}
+    est = beta_est(Estimate(lo.mu_eff, e[id(lo)], lo.count, ""),
+                   Estimate(hi.mu_eff, e[id(hi)], hi.count, ""),
+                   v_low_m_s=lo.velocity_m_s, v_high_m_s=hi.velocity_m_s)
+    paper = (math.isclose(lo.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[0], rel_tol=0.05)
+             and math.isclose(hi.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[1], rel_tol=0.05))
+    note = (f"two-point slope between V = {lo.velocity_m_s:.3g} and {hi.velocity_m_s:.3g} m/s"
+            + ("" if paper else " (the paper's 3.3e-5 and 5e-4 m/s were not both measured)"))
+    return _row("beta_est", series, vib, math.nan, "beta_est", est.value, est.stderr, "",
+                min(lo.count, hi.count), note=note)
+
+
+def fits(pts: Sequence[Point]) -> list[FitRow]:
+    """Every fit the points allow (see the module doc); a fit the data cannot give is
+    left out, and a row with ``note`` says why when the figure needs it."""
+    rows: list[FitRow] = []
+    wire = curves(pts, "wire")
+    levels = list(wire)
+    if levels:
+        top = levels[-1]
+        tp = [p for p in wire[top] if math.isfinite(p.mu_eff)]
+        k = linear_points(tp) if _nanmean(p.level for p in tp) > 0 else 0
+        if k >= 2:
+            v = np.array([p.velocity_m_s for p in tp[:k]])
+            m = np.array([p.mu_eff for p in tp[:k]])
+            e = _errors(tp)[:k]
+            lf = fit_linear(v, m, e)
+            g = lf.goodness
+            rng = (f"the {k} lowest velocities, {v[0]:.3g} .. {v[-1]:.3g} m/s, of {len(tp)} "
+                   "at the highest vibration")
+            rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
+                             lf.v_star_stderr, "m/s", lf.n, g.reduced_chi2, g.p_value, rng))
+            if k >= 3:
+                rows.append(_limit_row(v, m, e, top, rng))
+        elif tp:
+            rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
+                             math.nan, "m/s", 0, note="no linear regime found at the highest "
+                             "vibration" if k == 0 else "no vibration"))
+        linear_level = top if k >= 2 else None
+    else:
+        linear_level = None
+    for series in sorted({p.series for p in pts}):
+        for vib, cp in curves(pts, series).items():
+            cp = [p for p in cp if math.isfinite(p.mu_eff) and p.mu_eff > 0]
+            if len(cp) >= 3 and not (series == "wire" and vib == linear_level):
+                rows.extend(_log_rows(series, vib, cp))
+            be = _beta_est(series, vib, cp)
+            if be is not None:
+                rows.append(be)
+    if len(levels) >= 4:  # a line and a floor need two levels each
+        lows = [wire[v][0] for v in levels]
+        if all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
+               for p in lows):
+            try:
+                tv = threshold_vanishing(np.array([p.level for p in lows]),
+                                         np.array([p.mu_eff for p in lows]),
+                                         _errors(lows))
+                rows.append(_row("threshold vanishing", "wire", "", lows[0].velocity_m_s,
+                                 "drive fraction", tv.level, tv.level_stderr, "", len(tv.used),
+                                 note=tv.method + (" (extrapolated)" if tv.extrapolated
+                                                   else "") if tv.found else tv.method))
+            except AnalysisError:
+                pass
+    rows.extend(_diameter_fits(pts))
+    return rows
+
+
+LINEAR_FIT = "linear mu = V / V*"
+LIMIT_FIT = "V -> 0 limit: mu = V / V* + b V^2"
+LOG_FIT = "log mu = mu0 + beta ln(V/V0)"
+LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
+
+
+def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str) -> FitRow:
+    """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
+    (weighted least squares; unbiased by a mild hardening, at the price of a larger error)."""
+    w = 1.0 / e
+    design = np.column_stack([v, v**2]) * w[:, None]
+    coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
+    cov = np.linalg.inv(design.T @ design)
+    a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
+    resid = (m - (coef[0] * v + coef[1] * v**2)) / e
+    chi2 = float(np.sum(resid**2))
+    dof = v.size - 2
+    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
+    vstar = 1.0 / a if a > 0 else math.nan
+    return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
+                sa / a**2 if a > 0 else math.nan, "m/s", v.size,
+                chi2 / dof if dof > 0 else math.nan, p, rng + "; b = "
+                f"{float(coef[1]):.3g} ± {math.sqrt(float(cov[1, 1])):.2g} s^2/m^2")
+
+
+def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
+    """mu0 and beta over all velocities, and over the top LOG_DECADES decades."""
+    rows: list[FitRow] = []
+    vmax = max(p.velocity_m_s for p in cp)
+    for label, sel in (("all velocities", list(cp)),
+                       (f"top {LOG_DECADES:g} decades", [p for p in cp if p.velocity_m_s
+                                                         >= vmax / 10**LOG_DECADES * 0.999])):
+        if len(sel) < 3 or (label != "all velocities" and len(sel) == len(cp)):
+            continue
+        try:
+            lg = fit_log(np.array([p.velocity_m_s for p in sel]),
+                         np.array([p.mu_eff for p in sel]), _errors(sel))
+        except AnalysisError:
+            continue
+        g = lg.goodness
+        note = (f"{label}: {sel[0].velocity_m_s:.3g} .. {sel[-1].velocity_m_s:.3g} m/s; "
+                f"V0 = {lg.v0_m_s:.3g} m/s fixed (geometric mean)")
+        fit = f"{LOG_FIT}, {label}"
+        rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta, lg.beta_stderr, "",
+                         lg.n, g.reduced_chi2, g.p_value, note))
+        rows.append(_row(fit, series, vib, math.nan, "mu0", lg.mu0, lg.mu0_stderr, "", lg.n,
+                         g.reduced_chi2, g.p_value, note))
+    return rows
+
+
+def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
+    rows: list[FitRow] = []
+    beads = [p for p in pts if p.intruder == "bead" and math.isfinite(p.bead_force_n)]
+    keys = sorted({(p.vibration, p.velocity_m_s) for p in beads}, key=lambda k: (k[0], k[1]))
+    seen: set[tuple[str, float]] = set()
+    for vib, vel in keys:
+        key = (vib, round(vel, 12))
+        if key in seen:
+            continue
+        seen.add(key)
+        group = sorted((p for p in beads if p.vibration == vib and math.isclose(
+            p.velocity_m_s, vel, rel_tol=VELOCITY_RTOL)), key=lambda p: p.bead_diameter_m)
+        if len({p.bead_diameter_m for p in group}) < 2:
+            continue
+        d = np.array([p.bead_diameter_m for p in group])
+        fb = np.array([p.bead_force_n for p in group])
+        fe = np.array([p.bead_force_stderr for p in group])
+        fe = np.where(np.isfinite(fe) & (fe > 0), fe, np.nan)
+        sig = fe if np.all(np.isfinite(fe)) else None
+        try:
+            df = fit_force_vs_diameter(d, fb, sig)
+        except AnalysisError:
+            continue
+        g = df.goodness
+        lin = {True: "linear (quadratic term not significant)", False: "NOT linear "
+               "(quadratic term significant)", None: "linearity not tested (< 4 diameters)"}
+        note = f"R^2 = {df.r2:.4f}; {lin[df.linear]}"
+        rows.append(_row("F_b = a + b D", "bead", vib, vel, "slope b", df.slope,
+                         df.slope_stderr, "N/m", df.n, g.reduced_chi2, g.p_value, note))
+        rows.append(_row("F_b = a + b D", "bead", vib, vel, "intercept a", df.intercept,
+                         df.intercept_stderr, "N", df.n, g.reduced_chi2, g.p_value, note))
+        mu = np.array([p.mu_eff for p in group])
+        me = np.array([p.mu_stderr for p in group])
+        try:
+            pl = fit_power_law(d, mu, me if np.all(np.isfinite(me) & (me > 0)) else None)
+        except AnalysisError:
+            continue
+        g = pl.goodness
+        rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", pl.exponent,
+                         pl.exponent_stderr, "", pl.n, g.reduced_chi2, g.p_value,
+                         "p = -1 is mu_eff ~ 1/D (F_b linear in D through the origin)"))
+    return rows
+
+
+# ---- CSV --------------------------------------------------------------------------------
+UNIT_COLUMNS = ("run_id", "unit_id", "attempt", "label", "intruder", "bead_diameter_m",
+                "vibration", "drive_fraction", "velocity_m_s", "repeat", "travel_m",
+                "window_start_m", "window_end_m", "steady", "force_n", "force_stderr",
+                "force_n_eff", "lid_height_m", "phi", "pressure_pa", "mu_eff", "mu_stderr",
+                "accel_rms_m_s2", "note", "window_rule")
+
+
+def _fmt(v: object) -> object:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.6g}"
+    return v
+
+
+def write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence[object]]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([_fmt(v) for v in r])
+    return path
+
+
+def unit_rows(campaign: Campaign) -> tuple[list[str], list[list[object]]]:
+    """One row per unit: every pull, then every gap (``note`` says what is missing)."""
+    header = [*UNIT_COLUMNS]
+    rows: list[list[object]] = []
+    for r in sorted(campaign.pulls, key=lambda r: (r.run_id, r.unit_id)):
+        d = asdict(r)
+        rows.append([d[c] for c in UNIT_COLUMNS])
+    for g in campaign.gaps:
+        row: list[object] = [""] * len(UNIT_COLUMNS)
+        row[0], row[1], row[3] = g.run_id, g.unit_id, g.label
+        row[UNIT_COLUMNS.index("note")] = f"GAP: {g.what}"
+        rows.append(row)
+    return header, rows
+
+
+def write_tables(out: Path, campaign: Campaign, pts: Sequence[Point],
+                 fit_rows: Sequence[FitRow]) -> list[Path]:
+    """units.csv, points.csv, fits.csv in ``out``."""
+    header, rows = unit_rows(campaign)
+    pnames = [f.name for f in fields(Point)]
+    fnames = [f.name for f in fields(FitRow)]
+    return [
+        write_csv(out / "units.csv", header, rows),
+        write_csv(out / "points.csv", pnames, ([getattr(p, n) for n in pnames] for p in pts)),
+        write_csv(out / "fits.csv", fnames, ([getattr(f, n) for n in fnames]
+                                             for f in fit_rows)),
+    ]
