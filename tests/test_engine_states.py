@@ -55,3 +55,20 @@ def test_from_any_reachable_state_a_terminal_state_is_reachable(events):
 def test_aborting_ends_in_idle_or_faulted_only():
     outs = {dst for (src, _), dst in TRANSITIONS.items() if src is State.ABORTING}
     assert outs == {State.IDLE, State.FAULTED}
+
+
+def test_blocks_shrink_to_half_a_wall_second_on_real_time_hardware():
+    from types import SimpleNamespace
+
+    from rig.engine.executor import MAX_BLOCK_S, Executor
+
+    inst = SimpleNamespace(daq=SimpleNamespace(config=SimpleNamespace(buffer_s=120.0)))
+    ex = Executor(inst, {"force": 1612.9}, None, None, events=lambda *a, **k: None)
+    rates = {"force": 1612.9, "lid": 100.0}
+    ex._wall_per_daq = 1e-4  # simulated rig: a DAQ second costs 0.1 ms
+    assert ex._max_block_s(rates) == MAX_BLOCK_S
+    ex._wall_per_daq = 1.0  # hardware: a DAQ second is a wall second
+    assert ex._max_block_s(rates) == 0.5
+    inst.daq.config.buffer_s = None  # DAQmx's own buffers: 1 kS at 100 S/s is 10 s
+    ex._wall_per_daq = 1e-4
+    assert ex._max_block_s(rates) == 5.0

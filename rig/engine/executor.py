@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +26,12 @@ from rig.errors import RigError, StageError
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0
+#: Wall time one read should take at most: on hardware, where a DAQ second takes a wall
+#: second, blocks shrink to this, so the file is flushed and the interlocks checked at
+#: least this often; on the simulated rig a DAQ second takes microseconds and blocks
+#: grow to MAX_BLOCK_S.
+WALL_PER_READ_S = 0.5
+MIN_BLOCK_S = 0.1
 #: Lid sampling that keeps the lid-jump interlock and the engine's clock going when no
 #: step records the lid (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
@@ -108,6 +115,7 @@ class Executor:
         self._daq_rates: dict[str, float] = {}
         self._next_accel_check = 0.0
         self.samples_read = 0
+        self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
 
     # ---- dispatch -------------------------------------------------------------------
     def execute(self, cmd: Any) -> Any:
@@ -151,7 +159,11 @@ class Executor:
 
     def _read(self, seconds: float, rate: float) -> Block:
         n = max(1, round(seconds * rate))
+        t = time.monotonic()
         block = self.inst.daq.read_block(n)
+        wall = time.monotonic() - t
+        if block.duration_s > 0:  # smoothed wall seconds per DAQ second
+            self._wall_per_daq = 0.7 * self._wall_per_daq + 0.3 * wall / block.duration_s
         block = dataclasses.replace(block, start_s=self.t_s)
         self.t_s += block.duration_s
         self.samples_read += sum(a.size for a in (block.force, block.lid) if a is not None)
@@ -169,7 +181,8 @@ class Executor:
         buffer_s = getattr(getattr(self.inst.daq, "config", None), "buffer_s", None)
         halves = [0.5 * (buffer_s if buffer_s else daqmx_buffer(r) / r)
                   for k, r in rates.items() if not k.startswith("_")]
-        return min([MAX_BLOCK_S, *halves])
+        paced = max(MIN_BLOCK_S, WALL_PER_READ_S / max(self._wall_per_daq, 1e-9))
+        return min([MAX_BLOCK_S, paced, *halves])
 
     def _acquire_rates(self, record: Mapping[str, Any], *, force: bool) -> dict[str, float]:
         """Hardware rates for the continuous roles a step needs (accel snapshots aside)."""
@@ -243,7 +256,6 @@ class Executor:
         if check_accel:
             next_snap = max(t_start, self._next_accel_check)
             snap_every = ACCEL_CHECK_EVERY_S
-        max_block = self._max_block_s(actual)
         plateau_ref: list[tuple[float, float]] = []
         try:
             while self.t_s < t_end - 0.5 / pace_rate:
@@ -264,6 +276,7 @@ class Executor:
                         snap_recorder.feed(snap)
                     self.interlocks.check_accel(rms, full_drive=self.drive.full)
                     next_snap += snap_every  # type: ignore[operator]
+                max_block = self._max_block_s(actual)
                 span = min(max_block, t_end - self.t_s, max(next_snap - self.t_s, 0.0)
                            if next_snap > self.t_s else max_block)
                 block = self._read(span, pace_rate)
