@@ -69,6 +69,7 @@ def test_blocks_shrink_to_half_a_wall_second_on_real_time_hardware():
     assert ex._max_block_s(rates) == MAX_BLOCK_S
     ex._wall_per_daq = 1.0  # hardware: a DAQ second is a wall second
     assert ex._max_block_s(rates) == 0.5
-    inst.daq.config.buffer_s = None  # DAQmx's own buffers: 1 kS at 100 S/s is 10 s
+    # DAQmx's own buffers: 10 kS at 1612.9 S/s is 6.2 s, 1 kS at 100 S/s is 10 s
+    inst.daq.config.buffer_s = None
     ex._wall_per_daq = 1e-4
-    assert ex._max_block_s(rates) == 5.0
+    assert ex._max_block_s(rates) == pytest.approx(0.5 * 10_000 / 1612.9)
