@@ -78,8 +78,15 @@ def test_signal_rms_and_spectrum_match_the_model():
     assert np.sqrt(np.mean(a**2)) == pytest.approx(expected, rel=2e-3)
     spec = np.abs(np.fft.rfft(a)) * 2 / a.size  # 1 Hz bins, 400 Hz is periodic in 1 s
     _, amp, _ = harmonics(P, 400.0, VMAX)
-    np.testing.assert_allclose(spec[[400, 1200, 2000, 2800]], amp, rtol=0.02)
+    # Noise-free, the harmonics are the model's exactly; with the sensor noise, each
+    # bin's amplitude departs by white noise of rms accel_noise sqrt(2 / N) (per component).
+    clean = _model(accel_noise=0.0).accel(h, 10.0, 1.0, rate)
+    spec_clean = np.abs(np.fft.rfft(clean)) * 2 / clean.size
+    np.testing.assert_allclose(spec_clean[[400, 1200, 2000, 2800]], amp, rtol=1e-9)
+    sigma_bin = P.accel_noise * np.sqrt(2.0 / a.size)
+    np.testing.assert_allclose(spec[[400, 1200, 2000, 2800]], amp, rtol=0, atol=5 * sigma_bin)
     assert spec[800] < 0.01 * amp[0]  # no even harmonics
+    assert spec_clean[800] < 1e-9 * amp[0]
 
 
 def test_signal_is_noise_only_with_the_drive_off_and_follows_changes():

@@ -13,12 +13,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from .accelerometer import accel_rms, harmonics, vibration_level
 from .compaction import VibrationHistory
 from .drag import DragModel, SteadyDrag
-from .noise import Stream, sawtooth, smooth_gaussian
+from .noise import Stream, _normal, _slip
 from .params import PackingModelError, PackingParams
 
 __all__ = ["Pull", "SignalGenerator", "sample_grid"]
@@ -92,6 +93,7 @@ class SignalGenerator:
         self.seed = seed
         Stream(seed, ())  # validates the seed now rather than at the first request
         self._pulls: dict[Pull, tuple[SteadyDrag, float, float]] = {}
+        self._force_args: dict[tuple[Pull, int], tuple] = {}
 
     # --- force probe --------------------------------------------------------------------
     def pull_rms(self, pull: Pull) -> float:
@@ -131,68 +133,41 @@ class SignalGenerator:
     def force_samples(self, pull: Pull, first: int, count: int, rate: float) -> NDArray[np.float64]:
         """Force-probe samples first .. first + count - 1 at ``rate`` [N]."""
         out = np.empty(count)
-        # In chunks, so temporaries stay small and warm in cache (samples do not depend
-        # on the chunking: every step is per sample).
-        for lo in range(0, count, _CHUNK):
-            hi = min(count, lo + _CHUNK)
-            self._force_chunk(pull, first + lo, rate, out[lo:hi])
-        if self.params.force_noise > 0:
-            key = (FORCE, _SENSOR, pull.realization, _rate_key(rate))
-            Stream(self.seed, key).add_normal_range(out, first, self.params.force_noise)
+        if count:
+            _force_kernel(out, first, float(rate), *self._force_constants(pull, rate))
         return out
 
-    def _force_chunk(self, pull: Pull, first: int, rate: float, out: NDArray[np.float64]
-                     ) -> None:
-        """Noise-free force at samples first .. first + out.size - 1, written into out."""
-        t = np.arange(first, first + out.size, dtype=np.int64) / rate
-        # t is sorted: before the start (0), moving, then stopped (held, creeping).
-        t_stop = math.inf if pull.travel is None else pull.start + pull.travel / pull.velocity
-        i0, i1 = np.searchsorted(t, [pull.start, t_stop], side="left")
-        out[:i0] = 0.0
-        if i1 > i0:
-            x = t[i0:i1]
-            x -= pull.start
-            x *= pull.velocity
-            out[i0:i1] = self._moving_force(pull, x)
-        if i1 < out.size:
-            held = self._moving_force(pull, np.array([pull.travel]))
-            out[i1:] = held[0] * np.exp((t_stop - t[i1:]) / self.params.creep_time)
-
-    def _moving_force(self, pull: Pull, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Noise-free force at travel ``x`` [m]: start-up transient, steady mean, fluctuations."""
+    def _force_constants(self, pull: Pull, rate: float) -> tuple:
+        """The per-pull numbers of the force kernel, computed once per (pull, rate)."""
+        key = (pull, _rate_key(rate))
+        hit = self._force_args.get(key)
+        if hit is not None:
+            return hit
+        if len(self._force_args) > 4096:
+            self._force_args.clear()
         p = self.params
         drag = self.model_drag(pull)
         k = self.run_factor(pull)
         wire, bead = drag.wire * k, drag.bead * k
         total = wire + bead
-        shape = np.full(x.shape, total)
-        # Exponentials only where they are not already below round-off (x < 40 lengths).
-        for amp, length, force in ((p.wire_overshoot, p.wire_relax_length, wire),
-                                   (p.bead_overshoot, p.bead_relax_length, bead)):
-            m = int(np.searchsorted(x, 40.0 * length))
-            if amp > 0 and force > 0 and m:
-                tmp = x[:m] * (-1.0 / length)
-                np.exp(tmp, out=tmp)
-                tmp *= force * amp
-                shape[:m] += tmp
         level = min(1.0, vibration_level(p, self.pull_rms(pull)))
-        if level < 1.0 and p.slip_amplitude > 0:
-            stream = Stream(self.seed, (FORCE, _SLIPS, pull.realization), block=1024)
-            saw = sawtooth(stream, x, p.slip_spacing)
-            saw *= total * (1.0 - level) * p.slip_amplitude
-            shape += saw
-        if level > 0.0 and p.vibrated_fluctuation > 0:
-            stream = Stream(self.seed, (FORCE, _KNOTS, pull.realization), block=1024)
-            g = smooth_gaussian(stream, x, p.fluctuation_length)
-            g *= total * level * p.vibrated_fluctuation
-            shape += g
-        m = int(np.searchsorted(x, 40.0 * p.rise_length))
-        if m:
-            tmp = x[:m] * (-1.0 / p.rise_length)
-            np.expm1(tmp, out=tmp)
-            tmp *= -1.0
-            shape[:m] *= tmp
-        return shape
+        saw = total * (1.0 - level) * p.slip_amplitude if level < 1.0 else 0.0
+        fluct = total * level * p.vibrated_fluctuation if level > 0.0 else 0.0
+        slips = Stream(self.seed, (FORCE, _SLIPS, pull.realization)).uniform_hash
+        knots = Stream(self.seed, (FORCE, _KNOTS, pull.realization)).normal_hash
+        noise = Stream(self.seed, (FORCE, _SENSOR, pull.realization, _rate_key(rate)))
+        travel = math.inf if pull.travel is None else float(pull.travel)
+        # An overshoot term is left out where its amplitude or force is zero.
+        w_amp = p.wire_overshoot * wire if p.wire_overshoot > 0 and wire > 0 else 0.0
+        b_amp = p.bead_overshoot * bead if p.bead_overshoot > 0 and bead > 0 else 0.0
+        hit = (float(pull.start), float(pull.velocity), travel, total,
+               w_amp, float(p.wire_relax_length), b_amp, float(p.bead_relax_length),
+               float(p.rise_length), saw if p.slip_amplitude > 0 else 0.0,
+               float(p.slip_spacing), slips, fluct if p.vibrated_fluctuation > 0 else 0.0,
+               float(p.fluctuation_length), knots, float(p.creep_time),
+               float(p.force_noise), noise.normal_hash)
+        self._force_args[key] = hit
+        return hit
 
     def force(self, pull: Pull, t0: float, span: float, rate: float) -> NDArray[np.float64]:
         """Force-probe signal over [t0, t0 + span) at ``rate`` S/s [N]."""
@@ -292,3 +267,68 @@ def _cycles_at_starts(history: VibrationHistory) -> NDArray[np.float64]:
         return np.zeros(len(history.segments))
     steps = history.frequencies[:-1] * np.diff(history.starts)
     return np.concatenate([[0.0], np.mod(np.cumsum(steps), 1.0)])
+
+
+_FAR = -(2**62)  # no cell or knot yet
+
+
+@njit(cache=True)
+def _force_kernel(out: NDArray[np.float64], first: int, rate: float, start: float,
+                  velocity: float, travel: float, total: float, w_amp: float, w_len: float,
+                  b_amp: float, b_len: float, rise: float, saw: float, spacing: float,
+                  h_slips: np.uint64, fluct: float, flen: float, h_knots: np.uint64,
+                  creep: float, noise: float, h_noise: np.uint64) -> None:
+    """Force samples first .. first + out.size - 1 [N], one pass, written into out.
+
+    Sample n at t = n / rate: zero before the start, then the moving force at travel
+    x = (t - start) V (start-up transient, steady mean, fluctuations), and after the
+    stop the force held at x = travel creeping away; plus the probe's own noise. Each
+    sample depends on n alone; the slips and knots around the last sample are kept.
+    """
+    t_stop = start + travel / velocity
+    held = math.nan
+    cell = knot = np.int64(_FAR)
+    p_prev = p_here = p_next = g0 = g1 = 0.0
+    for i in range(out.size):
+        n = first + i
+        t = n / rate
+        if t < start:
+            f = 0.0
+        else:
+            moving = t < t_stop
+            if not moving and not math.isnan(held):
+                f = held * math.exp((t_stop - t) / creep)
+            else:
+                x = (t - start) * velocity if moving else travel
+                f = total
+                if w_amp != 0.0 and x < 40.0 * w_len:  # else below round-off
+                    f += math.exp(x * (-1.0 / w_len)) * w_amp
+                if b_amp != 0.0 and x < 40.0 * b_len:
+                    f += math.exp(x * (-1.0 / b_len)) * b_amp
+                if saw != 0.0:
+                    c = np.int64(math.floor(x / spacing))
+                    if c != cell:
+                        cell = c
+                        p_prev = _slip(h_slips, c - 1, spacing)
+                        p_here = _slip(h_slips, c, spacing)
+                        p_next = _slip(h_slips, c + 1, spacing)
+                    # (x - last) - (next - last) / 2 = x - mid of the slips around x.
+                    mid = 0.5 * (p_here + p_next) if x >= p_here else 0.5 * (p_prev + p_here)
+                    f += (x - mid) * (1.0 / spacing) * saw
+                if fluct != 0.0:
+                    pos = x / flen
+                    k = np.int64(math.floor(pos))
+                    if k != knot:
+                        g0 = g1 if k == knot + 1 else _normal(h_knots, k)
+                        g1 = _normal(h_knots, k + 1)
+                        knot = k
+                    s = pos - k
+                    f += ((1.0 - s) * g0 + s * g1) / math.sqrt((1.0 - s) ** 2 + s * s) * fluct
+                if x < 40.0 * rise:
+                    f *= -math.expm1(x * (-1.0 / rise))
+                if not moving:
+                    held = f
+                    f = held * math.exp((t_stop - t) / creep)
+        if noise > 0.0:
+            f += noise * _normal(h_noise, n)
+        out[i] = f

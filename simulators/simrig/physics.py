@@ -169,7 +169,6 @@ class RigPhysics:
             # it can be (exact in virtual time, where commands fall between reads).
             t, self._last_poll = (now if self._last_poll is None else self._last_poll), now
             if state != self._last:
-                was = self._last
                 self._last = state
                 drive, factor = state
                 v = (self.config.drive.model_voltage(drive.amplitude_vpp, self.model.params)
@@ -178,7 +177,9 @@ class RigPhysics:
                 if self._segments and self._segments[-1].start >= t:
                     self._segments[-1] = DriveSegment(self._segments[-1].start, v,
                                                       drive.frequency)
-                elif was is not None or v > 0:
+                elif v > 0 or (self._segments and self._segments[-1].voltage > 0):
+                    # A change while nothing drives (e.g. the frequency set with the
+                    # output off) changes nothing the sensors see: no segment.
                     self._segments.append(seg)
                 self._phi.clear()  # packing fractions of the old history
                 self._history = VibrationHistory(self.model.params, self._segments,
