@@ -96,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
                                                     for g in campaign.gaps[:5])
               + (" ..." if len(campaign.gaps) > 5 else ""), file=sys.stderr)
     for f in fit_rows:
-        if f.parameter in ("V*", "beta", "slope b"):
+        if f.parameter in ("V*", "V* (V -> 0)", "beta", "slope b") and f.value == f.value:
             print(f"{f.fit} [{f.series} {f.vibration}]: {f.parameter} = {f.value:.4g} ± "
                   f"{f.stderr:.2g} {f.unit}", file=sys.stderr)
     return 0

@@ -140,11 +140,13 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     axes[2].set_xscale("log")
     for ax in axes:
         ax.set_ylabel("wire effective friction mu_eff = sigma_t / P(h)")
-        ax.grid(alpha=0.3, which="both")
+        ax.grid(alpha=0.3)
         if ax is not axes[1] or vs is None:
             ax.set_ylim(bottom=0)
     axes[0].set_xlim(left=0)
-    axes[0].legend(fontsize=7, loc="upper left")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8,
+               bbox_to_anchor=(0.5, -0.06), frameon=False)
     fig.suptitle("Figure 3: wire, effective friction against velocity "
                  "(error bars: rms over repeats)")
     return _save(fig, path)
@@ -197,7 +199,9 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     vcol = dict(zip(vels, _colors(len(vels), "plasma"), strict=True))
     ax = axes[0, 1]
     ax3 = axes[1, 0]
-    for vib in levels:
+    # (b) and (c) at the lowest and the highest level only: every level is in (a) and the
+    # fits table, and more lines would hide the straight lines
+    for vib in sorted({levels[0], levels[-1]}, key=levels.index):
         ls, fill = styles[vib]
         for v in vels:
             grp = sorted((p for p in beads if p.vibration == vib
@@ -219,7 +223,7 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
                 xx = np.linspace(0, d.max() * 1.05, 50)
                 ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
                         color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}: "
-                        f"slope {fit.value:.3g} N/m")
+                        f"{fit.value:.3g} ± {fit.stderr:.2g} N/m")
             ax3.errorbar(d * 1e3, [p.mu_eff for p in grp], yerr=[_bar(p) for p in grp],
                          fmt="o", ls=ls, fillstyle=fill, ms=5, lw=1, capsize=3,
                          color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}")
@@ -227,7 +231,7 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
     ax.set_xlabel("bead diameter D (mm)")
     ax.set_ylabel("bead force F_b = F(wire + bead) - F(wire) (mN)")
-    ax.set_title("(b) F_b against D, straight-line fits")
+    ax.set_title("(b) F_b against D, straight-line fits (slopes in the legend)")
     ax.legend(fontsize=6)
     ax.grid(alpha=0.3)
     dd = np.array(sorted({p.bead_diameter_m for p in beads}))
@@ -237,6 +241,13 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
         ax3.plot(dd * 1e3, guide, "k:", lw=1.5, label="~ 1/D")
     ax3.set_xscale("log")
     ax3.set_yscale("log")
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter, ScalarFormatter
+
+    ax3.set_xticks(dd * 1e3)
+    ax3.xaxis.set_major_formatter(ScalarFormatter())
+    ax3.xaxis.set_minor_formatter(NullFormatter())
+    ax3.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+    ax3.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
     ax3.set_xlabel("bead diameter D (mm), log scale")
     ax3.set_ylabel("bead mu_eff, log scale")
     ax3.set_title("(c) mu_eff against D (1/D: geometrical hardening)")
@@ -247,7 +258,7 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     rows = [f for f in fits if f.fit == "beta_est"]
     lev = {vib: float(np.nanmean([p.level for p in pts if p.vibration == vib]))
            for vib in {f.vibration for f in rows}}
-    for s in [*series, "wire"]:
+    for s in series:  # the wire's is not a log slope once vibrated (linear regime)
         sr = sorted((f for f in rows if f.series == s), key=lambda f: lev[f.vibration])
         if not sr:
             continue
@@ -260,7 +271,10 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("vibration level (% of the maximal drive)")
     ax.set_ylabel("beta_est = d mu_eff / d ln V")
-    ax.legend(fontsize=7)
+    if rows:
+        ax.legend(fontsize=7)
+    else:
+        ax.set_title("(d) beta_est: needs two velocities per bead")
     ax.grid(alpha=0.3)
     fig.suptitle("Figure 5: bead intruders (error bars: rms over repeats; open symbols and "
                  "broken lines: lower vibration)")
@@ -269,38 +283,42 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
 
 
 def compaction(campaign: Campaign, path: Path) -> Path | None:
-    """Lid height (mm) and packing fraction against time in each preparation."""
+    """Lid height (mm) and packing fraction against the run's time (h): every
+    preparation of a run on the run's DAQ clock, one colour per run, so the compaction
+    carried over from one preparation to the next shows."""
     preps = [p for p in campaign.prepares if p.t_s.size]
     if not preps:
         return None
     has_phi = any(p.phi is not None for p in preps)
     fig, axes = plt.subplots(1, 2 if has_phi else 1, figsize=(12 if has_phi else 6.4, 4.4),
                              squeeze=False)
-    colors = _colors(len(preps), "viridis")
-    few = len(preps) <= 8
-    for p, c in zip(preps, colors, strict=True):
-        t = (p.t_s - p.t_s[0]) / 60.0
-        lab = f"{p.unit_id}" if few else None
-        axes[0, 0].plot(t, p.lid_m * 1e3, color=c, lw=1, label=lab)
-        if has_phi and p.phi is not None:
-            axes[0, 1].plot(t, p.phi, color=c, lw=1, label=lab)
+    runs = list(dict.fromkeys(p.run_id for p in preps))
+    colors = dict(zip(runs, _colors(len(runs), "tab10"), strict=True))
+    span = max(float(p.t_s[-1]) for p in preps)
+    unit, scale = ("h", 3600.0) if span > 2 * 3600 else ("min", 60.0)
+    for run in runs:
+        mine = [p for p in preps if p.run_id == run]
+        for i, p in enumerate(mine):
+            lab = f"{run} ({len(mine)} preparations)" if i == 0 else None
+            axes[0, 0].plot(p.t_s / scale, p.lid_m * 1e3, ".-", ms=2, lw=0.8,
+                            color=colors[run], label=lab)
+            if has_phi and p.phi is not None:
+                axes[0, 1].plot(p.t_s / scale, p.phi, ".-", ms=2, lw=0.8, color=colors[run],
+                                label=lab)
     axes[0, 0].set_ylabel("lid height (mm)")
-    axes[0, 0].set_title("lid height during preparation")
+    axes[0, 0].set_title("lid height during the preparations")
     if has_phi:
         axes[0, 1].set_ylabel("packing fraction phi")
         axes[0, 1].set_title("packing fraction phi = M / (rho L W h)")
     for ax in axes[0]:
-        ax.set_xlabel("time since the preparation started (min)")
+        ax.set_xlabel(f"run time on the DAQ clock ({unit}); gaps: pulls")
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="y", useOffset=False)
-    if few:
-        axes[0, 0].legend(fontsize=7)
-    else:
-        axes[0, 0].text(0.98, 0.95, f"{len(preps)} preparations, colour = order",
-                        transform=axes[0, 0].transAxes, ha="right", va="top", fontsize=8)
+        ax.legend(fontsize=7)
     fig.suptitle("Compaction curve" + ("" if has_phi else
                                        " (no packing fraction: grain mass and cell section "
                                        "unknown)"))
+    fig.tight_layout()
     return _save(fig, path)
 
 

@@ -1,0 +1,161 @@
+"""rig.report on hand-made run files: known forces, gaps, unreadable input, the page.
+
+The run files are written with rig.storage's own writer, so the layout is the engine's;
+the force records have a known steady mean and a known start-up overshoot.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from rig.analysis import wire_mu
+from rig.report import cmd
+from rig.report.runs import ReportError, cell_from_rig_text, load_campaign
+from rig.report.tables import points
+from rig.storage.runfile import RunFile, RunMeta
+
+RIG_TEXT = """rig: hand-made
+cell:
+  wire_surface: 6e-5 m**2
+  wire_depth: 13 mm
+  grain_diameter: 1.2 mm
+  grain_density: 2600 kg/m**3
+"""
+
+RATE = 200.0
+
+
+def _force(rng: np.random.Generator, mean: float, n: int, v: float) -> np.ndarray:
+    """A wire pull's force: rise, overshoot relaxing over 1 mm of travel, AR(1) noise."""
+    x = v * np.arange(n) / RATE
+    shape = (1 - np.exp(-x / 5e-5)) * (1 + 0.3 * np.exp(-x / 1e-3))
+    noise = np.empty(n)
+    e = rng.normal(0, 0.02 * mean, n)
+    noise[0] = e[0]
+    for i in range(1, n):
+        noise[i] = 0.9 * noise[i - 1] + e[i]
+    return mean * shape + noise
+
+
+def make_run(path: Path, *, means: dict[str, float], failed: tuple[str, ...] = (),
+             missing: tuple[str, ...] = (), interrupted: str | None = None,
+             seed: int = 0, close: bool = True) -> Path:
+    """A run of pulls at 10 um/s, 100 %: unit id -> steady mean force (N)."""
+    rng = np.random.default_rng(seed)
+    ids = [*means, *failed, *missing] + ([interrupted] if interrupted else [])
+    units = [{"id": u, "index": i, "label": f"pull {u}",
+              "params": {"velocity_m_s": 1e-5, "vibration": "100 %", "repeat": i + 1}}
+             for i, u in enumerate(ids)]
+    meta = RunMeta(run_id=path.stem, protocol_name="hand", protocol_text="protocol: hand\n",
+                   rig_config_text=RIG_TEXT, units=units, order="sequential")
+    run = RunFile.create(path, meta)
+    v = 1e-5
+    n = int(0.012 / v * RATE)  # 12 mm of travel
+    for i, (uid, mean) in enumerate(means.items()):
+        params = {"velocity_m_s": v, "vibration": "100 %", "vibration_value": 1.0,
+                  "vibration_kind": "fraction", "repeat": i + 1}
+        u = run.unit(uid, params, label=f"pull {uid}", index=i)
+        ch = u.channel("pull_force", "N", rate_hz=RATE, t0_s=100.0 + i)
+        ch.append(_force(rng, mean, n, v))
+        u.end("done", {"commanded_velocity": v, "travel": 0.012, "intruder": "wire",
+                       "bead_diameter": 0.0, "drive_fraction": 1.0})
+    for uid in failed:
+        u = run.unit(uid, {"velocity_m_s": v, "vibration": "100 %"}, label=f"pull {uid}")
+        u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
+        u.end("failed: overload", {"intruder": "wire"})
+    if interrupted:
+        u = run.unit(interrupted, {"velocity_m_s": v, "vibration": "100 %"})
+        u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
+        run.flush()
+    if close:
+        run.close("done" if not interrupted else "interrupted", "test", {"done": len(means)})
+    return path
+
+
+def test_known_force_recovered_and_gaps_named(tmp_path: Path) -> None:
+    truth = {"u0000-a": 2.0e-4, "u0001-b": 2.2e-4, "u0002-c": 1.9e-4}
+    path = make_run(tmp_path / "r.h5", means=truth, failed=("u0003-f",),
+                    missing=("u0004-m",), seed=1)
+    c = load_campaign([path])
+    got = {r.unit_id: r for r in c.pulls}
+    assert set(got) == set(truth)
+    for uid, mean in truth.items():
+        r = got[uid]
+        assert r.steady
+        # the window starts after the overshoot (1 mm e-folding): at least 3 mm in
+        assert r.window_start_m >= 3e-3
+        assert abs(r.force_n - mean) < 4 * r.force_stderr, (uid, r.force_n, r.force_stderr)
+        assert r.force_stderr > 0
+        assert math.isclose(r.mu_eff, wire_mu(r.force_n, c.cell).value, rel_tol=1e-12)
+    gaps = {g.unit_id: g.what for g in c.gaps}
+    assert gaps == {"u0003-f": "failed: overload", "u0004-m": "not run"}
+    (pt,) = points(c)
+    assert pt.count == 3
+    assert math.isclose(pt.force_n, np.mean([got[u].force_n for u in truth]), rel_tol=1e-12)
+    assert math.isclose(pt.force_rms, np.std([got[u].force_n for u in truth], ddof=1),
+                        rel_tol=1e-9)
+
+
+def test_cell_from_the_stored_rig_config() -> None:
+    cell, geo, notes = cell_from_rig_text(RIG_TEXT.replace("13 mm", "20 mm"))
+    assert cell.h == pytest.approx(0.020)
+    assert cell.S_t == pytest.approx(6e-5)
+    assert geo is None and not notes
+    text = RIG_TEXT + "  grain_mass: 0.5 kg\n  cell_length: 19 cm\n  cell_width: 23 mm\n"
+    _, geo, _ = cell_from_rig_text(text)
+    assert geo is not None and geo.cell_length_m == pytest.approx(0.19)
+    _, _, notes = cell_from_rig_text("rig: x\n")
+    assert any("no cell section" in n for n in notes)
+
+
+def test_unfinished_run_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = make_run(tmp_path / "open.h5", means={"u0000-a": 2e-4}, interrupted="u0001-i",
+                    close=False)
+    out = tmp_path / "rep"
+    rc = cmd.main([str(path), "--out", str(out)])
+    assert rc == 0
+    err = capsys.readouterr().err
+    assert "u0001-i" in err and "running" in err
+    rows = list(csv.DictReader((out / "units.csv").open()))
+    assert [r["unit_id"] for r in rows] == ["u0000-a", "u0001-i"]
+    assert rows[1]["note"].startswith("GAP: running")
+    page = (out / "report.html").read_text()
+    assert "u0001-i" in page and "Gaps" in page
+
+
+def test_unreadable_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cmd.main([str(tmp_path / "nope.h5")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    junk = tmp_path / "junk.h5"
+    junk.write_text("not hdf5")
+    assert cmd.main([str(junk), "--out", str(tmp_path / "o")]) == 2
+    assert "cannot be read as a run file" in capsys.readouterr().err
+    other = tmp_path / "other.h5"
+    with h5py.File(other, "w") as f:
+        f.create_dataset("x", data=[1, 2])
+    assert cmd.main([str(other), "--out", str(tmp_path / "o")]) == 2
+    assert "not a sonorig run file" in capsys.readouterr().err
+    empty = tmp_path / "emptydir"
+    empty.mkdir()
+    assert cmd.main([str(empty)]) == 2
+    with pytest.raises(ReportError):
+        load_campaign([])
+
+
+def test_page_is_self_contained(tmp_path: Path) -> None:
+    means = {f"u{i:04d}-r": 2e-4 * (1 + 0.03 * i) for i in range(3)}
+    path = make_run(tmp_path / "r.h5", means=means, seed=3)
+    out = tmp_path / "rep"
+    assert cmd.main([str(path), "--out", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "data:image/png;base64," in page
+    assert "src=\"http" not in page and "href=\"http" not in page
+    for name in ("units.csv", "points.csv", "fits.csv", "figure3-wire.png"):
+        assert (out / name).stat().st_size > 0
+    assert len(list(csv.DictReader((out / "points.csv").open()))) == 1
