@@ -65,6 +65,9 @@ class DaemonServer(ThreadingHTTPServer):
 class Handler(BaseHTTPRequestHandler):
     server: DaemonServer
     protocol_version = "HTTP/1.1"
+    # headers and body go out as two writes: with Nagle's algorithm on, the second one
+    # waits for the client's delayed ACK (40 ms) on every keep-alive request
+    disable_nagle_algorithm = True
 
     def log_message(self, format: str, *args: Any) -> None:
         log.debug("%s %s", self.address_string(), format % args)

@@ -81,6 +81,8 @@ class Worker:
         self._accel_rms: float | None = None
         self._unit: dict[str, Any] = {}
         self.cell = _cell(rig.config)
+        self._queue_info: dict[str, Any] = {}
+        self._refresh_queue_info()
 
     # ---- life ----------------------------------------------------------------------
     def start(self) -> None:
@@ -279,9 +281,19 @@ class Worker:
         self.db.set_setting("held", "1" if held else "0")
 
     def _changed(self) -> None:
+        self._refresh_queue_info()
         with self._wake:
             self._wake.notify_all()
         self.bus.publish("status", self.status())
+
+    def _refresh_queue_info(self) -> None:
+        # what status needs from the database, read when something changed rather than
+        # at every status request (those must stay fast while the engine acquires)
+        self._queue_info = {
+            "job": self.db.job(self.job_id) if self.job_id is not None else None,
+            "queued": len(self.db.jobs(("queued",))),
+            "waiting": len(self.db.jobs(("waiting",))),
+        }
 
     # ---- status --------------------------------------------------------------------
     def status(self) -> dict[str, Any]:
@@ -289,7 +301,7 @@ class Worker:
         progress = asdict(eng.progress) if eng is not None else None
         if progress is not None:
             progress["last_accel_rms_m_s2"] = self._accel_rms
-        job = self.db.job(self.job_id) if self.job_id is not None else None
+        info = self._queue_info
         queue_state = "faulted" if self.fault else "held" if self.held else "running"
         return {
             "state": str(eng.state.value) if eng is not None else "idle",
@@ -297,11 +309,11 @@ class Worker:
             "held": self.held,
             "fault_job": int(self.fault) if self.fault else None,
             "on_failure": self.on_failure,
-            "job": job,
+            "job": info["job"],
             "progress": progress,
             "prompt": self.prompt,
-            "queued": len(self.db.jobs(("queued",))),
-            "waiting": len(self.db.jobs(("waiting",))),
+            "queued": info["queued"],
+            "waiting": info["waiting"],
         }
 
     # ---- the thread ----------------------------------------------------------------
@@ -357,6 +369,7 @@ class Worker:
                 paths = new_run_paths(self.runs_dir, plan.name)
                 # the run file is known to the queue before the run can move anything
                 self.db.update(jid, run_file=str(paths.run_file))
+                self._refresh_queue_info()
             self.db.log("start", f"job {jid} {'resumes' if resume else 'starts'}: "
                         f"{plan.name} -> {paths.run_file}", jid)
             outcome = run_plan(plan, self.rig.config, paths, resume=resume,
