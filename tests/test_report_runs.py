@@ -159,3 +159,62 @@ def test_page_is_self_contained(tmp_path: Path) -> None:
     for name in ("units.csv", "points.csv", "fits.csv", "figure3-wire.png"):
         assert (out / name).stat().st_size > 0
     assert len(list(csv.DictReader((out / "points.csv").open()))) == 1
+
+
+KILLED = """protocol: killed
+rig: {rig}
+seed: 3
+steps:
+  - sweep:
+      over: {{vibration: [100 %], velocity: [1 mm/s, 2 mm/s]}}
+      repeats: 6
+      each:
+        - prepare: {{vibration: 100 %, duration: 30 s, record: {{lid: {{stats: 10 s}}}}}}
+        - tare: {{}}
+        - pull: {{intruder: wire, distance: 6 mm, return: true}}
+on_fault: {{default: abort}}
+"""
+
+
+def test_report_on_a_run_killed_mid_way(tmp_path: Path) -> None:
+    """kill -9 of a real `rig run`: the report reads the crashed file and names the gaps."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    rig = Path(__file__).resolve().parent.parent / "protocols" / "rigs" / "sim.yaml"
+    prot = tmp_path / "killed.yaml"
+    prot.write_text(KILLED.format(rig=rig), encoding="utf-8")
+    runs = tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "rig.cli", "run", str(prot), "--sim",
+                             "--out", str(runs)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60
+        done = 0
+        while time.monotonic() < deadline and proc.poll() is None:
+            journals = list(runs.glob("*.journal.jsonl")) if runs.exists() else []
+            if journals:
+                lines = journals[0].read_text().splitlines()
+                done = sum(1 for ln in lines if ln.strip().endswith("}")
+                           and json.loads(ln).get("event") == "unit_done")
+                if done >= 2:
+                    break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    (h5,) = runs.glob("*.h5")
+    out = tmp_path / "rep"
+    assert cmd.main([str(h5), "--out", str(out)]) == 0
+    c = load_campaign([h5])
+    assert c.runs[0].status == "running"
+    assert len(c.pulls) >= 2
+    assert len(c.pulls) + len(c.gaps) == 12
+    assert any(g.what == "not run" for g in c.gaps)
+    rows = list(csv.DictReader((out / "units.csv").open()))
+    assert len(rows) == 12

@@ -406,7 +406,7 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
         run_id=run_id, unit_id=uid, attempt=int(_attr(att, "attempt", 1)),
         index=int(_attr(att, "index", -1)) if "index" in a else -1, label=label,
         intruder=intruder, bead_diameter_m=diameter,
-        vibration=str(params.get("vibration", "")),
+        vibration=_vibration_label(params, att),
         vibration_kind=str(params.get("vibration_kind", "")),
         vibration_value=_float(params.get("vibration_value")),
         drive_fraction=_float(_attr(att, "summary_drive_fraction", math.nan)),
@@ -419,6 +419,14 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
         mu_stderr=mu.stderr if mu is not None else math.nan, accel_rms_m_s2=accel,
         note=note,
     )
+
+
+def _vibration_label(params: Mapping[str, Any], att: h5py.Group) -> str:
+    """The level as the protocol wrote it, else from the drive fraction the unit used."""
+    if params.get("vibration"):
+        return str(params["vibration"])
+    frac = _float(_attr(att, "summary_drive_fraction", math.nan))
+    return f"{frac * 100:.3g} %" if math.isfinite(frac) else "unknown"
 
 
 def _prepare(run_id: str, uid: str, att: h5py.Group, cell: Cell,
