@@ -101,7 +101,7 @@ def _unit(bits: np.uint64) -> float:
     return float(bits >> _S11) * _TO_UNIT
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normal(h: np.uint64, k: np.int64) -> float:
     """Value k of the N(0, 1) stream with hash h."""
     r = _bits(h, k)
@@ -136,20 +136,20 @@ def _normal(h: np.uint64, k: np.int64) -> float:
         r = _mix(sub + j * _G)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _add_normal_range(out: NDArray[np.float64], h: np.uint64, first: int, scale: float
                       ) -> None:
     for i in range(out.size):
         out[i] += scale * _normal(h, first + i)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _normal_at(h: np.uint64, index: NDArray[np.int64], out: NDArray[np.float64]) -> None:
     for i in range(index.size):
         out[i] = _normal(h, index[i])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _uniform_at(h: np.uint64, index: NDArray[np.int64], out: NDArray[np.float64]) -> None:
     for i in range(index.size):
         out[i] = _unit(_bits(h, index[i]))
@@ -203,7 +203,7 @@ def _slip(h: np.uint64, cell: np.int64, spacing: float) -> float:
     return (cell + 0.1 + 0.8 * _unit(_bits(h, cell))) * spacing
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sawtooth(h: np.uint64, x: NDArray[np.float64], spacing: float, scale: float,
               out: NDArray[np.float64]) -> None:
     """out += scale * sawtooth(x); the slips around the last sample are remembered."""
@@ -223,7 +223,7 @@ def _sawtooth(h: np.uint64, x: NDArray[np.float64], spacing: float, scale: float
         out[i] += scale * ((xi - mid) * inv)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _smooth_gaussian(h: np.uint64, x: NDArray[np.float64], length: float, scale: float,
                      out: NDArray[np.float64]) -> None:
     """out += scale * smooth_gaussian(x); the knots around the last sample are remembered."""

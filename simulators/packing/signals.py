@@ -94,6 +94,7 @@ class SignalGenerator:
         Stream(seed, ())  # validates the seed now rather than at the first request
         self._pulls: dict[Pull, tuple[SteadyDrag, float, float]] = {}
         self._force_args: dict[tuple[Pull, int], tuple] = {}
+        self._incs: dict[tuple[float, float, int], tuple[NDArray[np.float64], ...]] = {}
 
     # --- force probe --------------------------------------------------------------------
     def pull_rms(self, pull: Pull) -> float:
@@ -222,14 +223,14 @@ class SignalGenerator:
             lo, hi = int(bounds[j]), int(bounds[j + 1])
             if k < 0 or hi == lo or history.voltages[k] == 0:
                 continue
-            out[lo:hi] = self._harmonic_sum(
-                history, int(k), float(cycles0[k]), first + lo, hi - lo, rate)
+            self._harmonic_sum(history, int(k), float(cycles0[k]), first + lo, hi - lo,
+                               rate, out[lo:hi])
 
     def _harmonic_sum(
         self, history: VibrationHistory, k: int, cycles0: float, first: int, count: int,
-        rate: float,
-    ) -> NDArray[np.float64]:
-        """Drive segment k's harmonics at samples first .. first + count - 1.
+        rate: float, out: NDArray[np.float64],
+    ) -> None:
+        """Drive segment k's harmonics at samples first .. first + count - 1, into out.
 
         Samples are laid out in blocks aligned on absolute index multiples of _BLOCK;
         within a block, sin(a + b) = sin a cos b + cos a sin b with tables of cos b and
@@ -238,21 +239,24 @@ class SignalGenerator:
         """
         f = float(history.frequencies[k])
         _, amp, phase = harmonics(self.params, f, float(history.voltages[k]))
-        b0, b1 = first // _BLOCK, (first + count - 1) // _BLOCK
-        anchor = np.arange(b0, b1 + 1, dtype=np.int64) * _BLOCK
-        # Drive phase (cycles) at each block's first sample, and its step per sample.
-        cyc = f * (anchor / rate - history.starts[k]) + cycles0
-        cyc -= np.floor(cyc)
-        step = np.arange(_BLOCK) * (f / rate)
-        y = np.zeros((anchor.size, _BLOCK))
-        for h, (a, ph) in enumerate(zip(amp, phase, strict=True)):
-            order = 2 * h + 1
-            start = 2.0 * np.pi * np.mod(order * cyc, 1.0) + ph
-            inc = 2.0 * np.pi * np.mod(order * step, 1.0)
-            y += (a * np.sin(start))[:, None] * np.cos(inc)[None, :]
-            y += (a * np.cos(start))[:, None] * np.sin(inc)[None, :]
-        off = first - b0 * _BLOCK
-        return y.reshape(-1)[off : off + count]
+        cos_inc, sin_inc = self._increments(f, rate, len(amp))
+        _harmonic_kernel(out, first, rate, f, float(history.starts[k]), cycles0,
+                         np.ascontiguousarray(amp, dtype=np.float64),
+                         np.ascontiguousarray(phase, dtype=np.float64), cos_inc, sin_inc)
+
+    def _increments(self, f: float, rate: float, harmonics: int
+                    ) -> tuple[NDArray[np.float64], ...]:
+        """cos and sin of each harmonic's phase step from a block's first sample."""
+        key = (f, rate, harmonics)
+        hit = self._incs.get(key)
+        if hit is None:
+            if len(self._incs) > 64:
+                self._incs.clear()
+            step = np.arange(_BLOCK) * (f / rate)
+            order = 2 * np.arange(harmonics) + 1
+            inc = 2.0 * np.pi * np.mod(order[:, None] * step[None, :], 1.0)
+            hit = self._incs[key] = (np.cos(inc), np.sin(inc))
+        return hit
 
     def accel(self, history: VibrationHistory, t0: float, span: float, rate: float
               ) -> NDArray[np.float64]:
@@ -272,7 +276,7 @@ def _cycles_at_starts(history: VibrationHistory) -> NDArray[np.float64]:
 _FAR = -(2**62)  # no cell or knot yet
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _force_kernel(out: NDArray[np.float64], first: int, rate: float, start: float,
                   velocity: float, travel: float, total: float, w_amp: float, w_len: float,
                   b_amp: float, b_len: float, rise: float, saw: float, spacing: float,
@@ -332,3 +336,39 @@ def _force_kernel(out: NDArray[np.float64], first: int, rate: float, start: floa
         if noise > 0.0:
             f += noise * _normal(h_noise, n)
         out[i] = f
+
+
+@njit(cache=True, nogil=True)
+def _harmonic_kernel(out: NDArray[np.float64], first: int, rate: float, f: float,
+                     seg_start: float, cycles0: float, amp: NDArray[np.float64],
+                     phase: NDArray[np.float64], cos_inc: NDArray[np.float64],
+                     sin_inc: NDArray[np.float64]) -> None:
+    """out[j] = sum_h amp_h sin(2 pi (2h + 1) cycles(n) + phase_h), n = first + j.
+
+    The drive phase (cycles) at each _BLOCK-aligned block's first sample, then the
+    per-harmonic steps from the tables: two multiply-adds per harmonic and sample.
+    """
+    count = out.size
+    nh = amp.size
+    s_start = np.empty(nh)
+    c_start = np.empty(nh)
+    b0 = first // _BLOCK
+    b1 = (first + count - 1) // _BLOCK
+    for b in range(b0, b1 + 1):
+        anchor = b * _BLOCK
+        cyc = f * (anchor / rate - seg_start) + cycles0
+        cyc -= math.floor(cyc)
+        for h in range(nh):
+            x = (2 * h + 1) * cyc
+            start = 2.0 * math.pi * (x - math.floor(x)) + phase[h]
+            s_start[h] = amp[h] * math.sin(start)
+            c_start[h] = amp[h] * math.cos(start)
+        lo = max(first, anchor)
+        hi = min(first + count, anchor + _BLOCK)
+        for n in range(lo, hi):
+            i = n - anchor
+            y = 0.0
+            for h in range(nh):
+                y += s_start[h] * cos_inc[h, i]
+                y += c_start[h] * sin_inc[h, i]
+            out[n - first] = y
