@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from rig.report.runs import Campaign
+from rig.report.runs import Campaign, PullRecord
 from rig.report.tables import FitRow, Point, curves
 
 G = 9.80665
@@ -322,6 +322,60 @@ def compaction(campaign: Campaign, path: Path) -> Path | None:
     return _save(fig, path)
 
 
+def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
+    """Force against travel of a few pulls with the steady window shaded."""
+    from rig.report.runs import read_trace
+
+    by: dict[str, list] = {}
+    for r in campaign.pulls:
+        by.setdefault(r.series, []).append(r)
+    # per intruder: the slowest pull at the lowest and at the highest drive, then the
+    # fastest at the highest, so every intruder shows before a second pull of any
+    def key(r: PullRecord) -> tuple[float, int]:
+        return (r.velocity_m_s, r.repeat)
+
+    rounds: list[list] = [[], [], []]
+    for series in sorted(by, key=lambda s: (s != "wire", s)):
+        rs = by[series]
+        levels = [r.drive_fraction for r in rs if math.isfinite(r.drive_fraction)]
+        lo, hi = (min(levels), max(levels)) if levels else (math.nan, math.nan)
+        if not levels:
+            rounds[0].append(min(rs, key=key))
+            continue
+        rounds[0].append(min((r for r in rs if r.drive_fraction == hi), key=key))
+        rounds[1].append(min((r for r in rs if r.drive_fraction == lo), key=key))
+        rounds[2].append(max((r for r in rs if r.drive_fraction == hi), key=key))
+    chosen = list(dict.fromkeys(r for rnd in rounds for r in rnd))
+    chosen = chosen[:max_panels]
+    if not chosen:
+        return None
+    ncol = min(3, len(chosen))
+    nrow = math.ceil(len(chosen) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 3.6 * nrow), squeeze=False)
+    for ax, r in zip(axes.flat, chosen, strict=False):
+        trace = read_trace(campaign, r)
+        if trace is None:
+            continue
+        x, f = trace
+        ax.plot(x * 1e3, f * 1e3, lw=0.6, color="tab:blue")
+        ax.axvspan(r.window_start_m * 1e3, r.window_end_m * 1e3, color="tab:green",
+                   alpha=0.15, label="steady window")
+        ax.axhline(r.force_n * 1e3, color="k", lw=1, ls="--",
+                   label=f"mean {r.force_n * 1e3:.4g} ± {r.force_stderr * 1e3:.2g} mN")
+        ax.set_title(f"{r.series}, vib {r.vibration}, V = {r.velocity_m_s:.3g} m/s"
+                     + ("" if r.steady else " (NOT steady)"), fontsize=9)
+        ax.set_xlabel("travel (mm)")
+        ax.set_ylabel("force (mN)")
+        ax.legend(fontsize=7, loc="lower right")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(chosen):]:
+        ax.set_visible(False)
+    fig.suptitle("Pulls: force against travel, the steady window and its mean "
+                 "(error: blocking)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def write_figures(out: Path, campaign: Campaign, pts: Sequence[Point],
                   fits: Sequence[FitRow]) -> dict[str, Path]:
     """Every figure the campaign has data for, by name."""
@@ -330,5 +384,6 @@ def write_figures(out: Path, campaign: Campaign, pts: Sequence[Point],
         "figure3": figure3(pts, fits, out / "figure3-wire.png"),
         "figure5": figure5(pts, fits, out / "figure5-bead.png"),
         "compaction": compaction(campaign, out / "compaction.png"),
+        "pulls": pulls(campaign, out / "pulls.png"),
     }
     return {k: v for k, v in made.items() if v is not None}

@@ -121,6 +121,8 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
                    "vibration.",
         "figure2": "Figure 2: accelerometer rms against the drive frequency.",
         "compaction": "Compaction: lid height (and packing fraction) during preparation.",
+        "pulls": "Example pulls: the raw (or decimated) force, the steady window the "
+                 "analysis chose, and its mean.",
     }
     for name, path in figures.items():
         parts.append(f"<figure>{_img(path, name)}<figcaption>{_e(captions.get(name, name))}"

@@ -547,3 +547,23 @@ def load_campaign(paths: Iterable[str | os.PathLike[str]],
     if not campaign.runs:
         raise ReportError("no run file given")
     return campaign
+
+
+def read_trace(campaign: Campaign, rec: PullRecord) -> tuple[np.ndarray, np.ndarray] | None:
+    """(travel m, force N) of one analysed pull, read again from its run file."""
+    from rig.storage import open_run
+
+    path = next((r.path for r in campaign.runs if r.run_id == rec.run_id), None)
+    if path is None:
+        return None
+    with open_run(path) as f:
+        try:
+            att = f["entry"]["units"][rec.unit_id][f"attempt{rec.attempt}"]
+            ds = att["pull_force"]
+        except KeyError:
+            return None
+        force = np.asarray(ds[()], dtype=float)
+        t = _times(ds)
+        x = np.minimum(rec.velocity_m_s * (t - _float(_attr(ds, "t0_s", 0.0), 0.0)),
+                       rec.travel_m)
+    return x, force
