@@ -158,9 +158,9 @@ def test_failed_job_stops_the_queue_until_clear(daemon, tmp_path, capsys):
     assert daemon.wait_job(ids[1], ("done", "faulted"))["status"] == "done"
 
 
-def test_logs_follow_until_the_daemon_stops(tmp_path):
-    d = DaemonProcess(tmp_path / "state").start()
-    (tmp_path / "quick.yaml").write_text(QUICK)
+def test_logs_follow_until_the_daemon_stops(daemon):
+    """The last test of the module: it stops the module's daemon."""
+    d = daemon
     env = dict(os.environ, PYTHONPATH=str(ROOT), SONORIG_STATE_DIR=str(d.state_dir))
     code = ("import argparse, sys; from rig.daemon import client_cmd as c; "
             "p = argparse.ArgumentParser(); s = p.add_subparsers(dest='command'); "
@@ -168,7 +168,7 @@ def test_logs_follow_until_the_daemon_stops(tmp_path):
     follower = subprocess.Popen([sys.executable, "-c", code], env=env, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
-        job = d.client.post("/api/jobs", {"protocol": str(tmp_path / "quick.yaml")})
+        job = d.client.post("/api/jobs", {"protocol": str(d.protocols / "quick.yaml")})
         d.wait_job(job["id"], ("done",))
         time.sleep(1.0)  # the follower polls every 0.5 s: let it print the end
         d.stop()

@@ -118,6 +118,7 @@ class Worker:
             self.db.log("recovery", note, job["id"])
             log.info("%s", note)
             notes.append(note)
+        self._refresh_queue_info()
         return notes
 
     def _recover_job(self, job: dict[str, Any]) -> str:
