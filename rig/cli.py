@@ -36,9 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     from rig import runcmd
     from rig.protocol import validate_cmd
+    from rig.report import cmd as report_cmd
 
     validate_cmd.add_parser(sub)
     runcmd.add_parsers(sub)
+    report_cmd.add_parser(sub)
     sim = sub.add_parser("sim", help="the simulated rig")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
@@ -54,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
         return runcmd.cmd_run(args)
     if args.command == "resume":
         return runcmd.cmd_resume(args)
+    if args.command == "report":
+        return report_cmd.run(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.
     from simulators.simrig.serve import main as serve
 
