@@ -13,6 +13,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
 from rig.analysis import wire_mu
 from rig.report import cmd
@@ -28,18 +29,14 @@ cell:
   grain_density: 2600 kg/m**3
 """
 
-RATE = 200.0
+RATE = 20.0  # 12 mm at 10 um/s: 24 000 samples
 
 
 def _force(rng: np.random.Generator, mean: float, n: int, v: float) -> np.ndarray:
     """A wire pull's force: rise, overshoot relaxing over 1 mm of travel, AR(1) noise."""
     x = v * np.arange(n) / RATE
     shape = (1 - np.exp(-x / 5e-5)) * (1 + 0.3 * np.exp(-x / 1e-3))
-    noise = np.empty(n)
-    e = rng.normal(0, 0.02 * mean, n)
-    noise[0] = e[0]
-    for i in range(1, n):
-        noise[i] = 0.9 * noise[i - 1] + e[i]
+    noise = lfilter([1.0], [1.0, -0.9], rng.normal(0, 0.02 * mean, n))  # AR(1), rho 0.9
     return mean * shape + noise
 
 
