@@ -250,3 +250,34 @@ def test_policies_are_checked_and_roles_derived() -> None:
             rec.feed(Block(start_s=0.0, duration_s=1.0, rates={"force": 100.0},
                            force=np.zeros(100)))
         run.close("done", "", {})
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 40), st.integers(1, 40), st.lists(st.integers(1, 90), min_size=1,
+                                                        max_size=25),
+       st.lists(st.integers(0, 60), max_size=25))
+def test_snapshot_segments_match_a_per_sample_selection(every, length, sizes, gaps) -> None:
+    # Blocks of any length, some separated by skipped samples: the stored samples are
+    # exactly those whose count from the first block is within length of a multiple of
+    # every, grouped by segment, whatever the blocks.
+    rate = 100.0
+    length = min(length, every)
+    pieces, a = [], 0
+    for k, s in enumerate(sizes):
+        pieces.append((a, a + s))
+        a += s + (gaps[k] if k < len(gaps) else 0)
+    x = np.random.default_rng(len(sizes)).normal(size=a)
+    got = record({"accel": Record("snapshot", interval_s=every / rate, length_s=length / rate)},
+                 {"accel": rate}, blocks(rate, 5.0, pieces, accel=x))
+    g = np.concatenate([np.arange(p, q) for p, q in pieces])
+    g = g[g % every < length]
+    if len(g) == 0:
+        assert "s_accel" not in got or len(got["s_accel"][0]) == 0
+        return
+    np.testing.assert_array_equal(got["s_accel"][0], x[g])
+    seg = g // every
+    starts = np.flatnonzero(np.r_[True, np.diff(seg) != 0])
+    table = {f: got[f"s_accel_snapshots/{f}"][0] for f in ("t_s", "index", "n", "rms")}
+    np.testing.assert_array_equal(table["index"], starts)
+    np.testing.assert_array_equal(table["n"], np.diff(np.r_[starts, len(g)]))
+    np.testing.assert_allclose(table["t_s"], 5.0 + g[starts] / rate, rtol=0, atol=1e-9)

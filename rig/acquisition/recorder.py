@@ -253,24 +253,25 @@ class _Snapshot(_Sink):
             self._end_segment()
         if n == 0:
             return
-        gs = g0 + np.arange(n)
-        sel = np.flatnonzero(gs % self.n_every < self.n_len)
-        if len(sel) == 0:
+        # The snapshot samples are whole runs [s e, s e + L) of the sample count: slice
+        # them out, no per-sample index arrays.
+        e, length = self.n_every, self.n_len
+        runs = [(s, max(g0, s * e), min(g0 + n, s * e + length))
+                for s in range(g0 // e, (g0 + n - 1) // e + 1)]
+        runs = [r for r in runs if r[2] > r[1]]
+        if not runs:
             return
-        segs = gs[sel] // self.n_every
-        cuts = np.flatnonzero(np.diff(segs)) + 1
-        for part in np.split(np.arange(len(sel)), cuts):
-            idx = sel[part]
-            s = int(segs[part[0]])
+        for s, lo, hi in runs:
             if s != self.seg:
                 self._end_segment()
-                self.seg, self.seg_t = s, (self.k0 + int(gs[idx[0]])) / self.rate
+                self.seg, self.seg_t = s, (self.k0 + lo) / self.rate
                 self.seg_first, self.seg_n, self.seg_ss = self.stored, 0, 0.0
-            v = np.asarray(x[idx], dtype="f8")
+            v = np.asarray(x[lo - g0:hi - g0], dtype="f8")
             self.ch.append(v)
             self.stored += len(v)
             self.seg_n += len(v)
-            self.seg_ss += float(np.dot(v, v))
+            # einsum, not np.dot: BLAS's threads cost ~1 ms per call on a busy machine.
+            self.seg_ss += float(np.einsum("i,i->", v, v))
             if self.seg_n >= self.n_len:
                 self._end_segment()
         self.n_in += n
