@@ -134,5 +134,23 @@ def test_kill9_then_restart_resumes_or_waits_as_the_policy_says(tmp_path, protoc
         assert job2["status"] == "done", job2
         assert len(journal_of(job2).done()) == 7
         assert_kept(before, datasets(run_file))
+
+        # --- SIGTERM mid-run: a clean stop in the safe state, resumable ----------------
+        jid3 = d3.client.post("/api/jobs", {"protocol": str(unattended)})["id"]
+        d3.wait(lambda s: s["progress"] and s["progress"]["units_done"] >= 1,
+                what="a unit done")
     finally:
-        d3.stop()
+        assert d3.stop() == 0
+    log = d3.log_text()
+    assert "daemon stopping (SIGTERM)" in log and log.rstrip().endswith("stopped")
+    from rig.daemon.state import StateDB
+
+    db = StateDB(state / "daemon.sqlite")
+    try:
+        job3 = db.job(jid3)
+    finally:
+        db.close()
+    assert job3["status"] == "interrupted" and job3["resume"], job3
+    ends = [r for r in journal_of(job3).records() if r.get("event") == "run_end"]
+    assert ends[-1]["status"] == "interrupted"
+    assert "SIGTERM" in ends[-1]["reason"]
