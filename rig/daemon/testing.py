@@ -45,6 +45,8 @@ class DaemonProcess:
                 raise RuntimeError(f"the daemon exited ({self.proc.returncode}):\n"
                                    + self.log_text())
             if time.monotonic() > end:
+                self.proc.kill()  # never leave a half-started daemon behind
+                self.proc.wait(10)
                 raise RuntimeError("the daemon did not start:\n" + self.log_text())
             time.sleep(0.02)
         self.client = Client.find(self.state_dir)
