@@ -18,6 +18,16 @@ from rig.daemon.service import INFO_FILE
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the test process dies, so no daemon is left behind."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 class DaemonProcess:
     def __init__(self, state_dir: Path, *extra: str, log: Path | None = None) -> None:
         self.state_dir = Path(state_dir)
@@ -38,7 +48,7 @@ class DaemonProcess:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "rig.daemon", "--sim", "--state-dir",
                  str(self.state_dir), "--port", "0", *self.extra],
-                stdout=log, stderr=subprocess.STDOUT, env=env)
+                stdout=log, stderr=subprocess.STDOUT, env=env, preexec_fn=_die_with_parent)
         end = time.monotonic() + timeout
         while not info.exists():  # bounded poll of a real child process
             if self.proc.poll() is not None:
