@@ -13,7 +13,7 @@ from types import TracebackType
 
 from simulators.fgen33500.instrument import ChannelState, GeneratorSnapshot, InstrumentModel
 
-_POLL = 0.05  # s: how often blocked threads look at the stop flags
+_POLL = 0.05  # s: how often the accept thread looks at the stop flags
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 
 
@@ -144,9 +144,14 @@ class Generator33500Server:
                 continue
             except OSError:
                 return
-            conn.settimeout(_POLL)
+            # Blocking reads: a connection thread sleeps until bytes come, and stop() or
+            # drop_link() wakes it by shutting the socket down (no polling for the GIL).
+            conn.settimeout(None)
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # no 40 ms ACK stalls
-            with self._lock:
+            with self._lock:  # the flags are set before _close_connections takes the lock
+                if not self._link_up.is_set() or self._stopping.is_set():
+                    conn.close()
+                    return
                 self._connections.append(conn)
             thread = threading.Thread(target=self._serve, args=(conn,),
                                       name="fgen33500-conn", daemon=True)

@@ -17,7 +17,16 @@ from typing import Self
 
 from .axis import ZaberAxisSim
 
-POLL_S = 0.01  # how often a quiet link looks for due alerts
+POLL_S = 0.01  # how often a quiet link looks for due alerts, while one may come
+
+
+def _alert_may_come(axis: ZaberAxisSim) -> bool:
+    """A finished move's alert is armed and alerts are on: the link must poll for it.
+
+    Otherwise a quiet link blocks until bytes arrive or the server stops (no wake-ups
+    that take the GIL from the rest of the simulated rig).
+    """
+    return bool(axis.comm_alert) and axis._alert_due is not None
 
 
 class _LineServer:
@@ -30,6 +39,7 @@ class _LineServer:
         self._garble = 0
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
+        self._wake_r, self._wake_w = os.pipe()  # readable once stop() is called
 
     def drop_link(self) -> None:
         """The cable is pulled: connections close (TCP) or go silent (pty)."""
@@ -86,8 +96,22 @@ class _LineServer:
 
     def stop(self) -> None:
         self._stop.set()
+        try:
+            os.write(self._wake_w, b"x")  # wakes every thread blocked in select
+        except OSError:
+            pass
         for t in self._threads:
             t.join(timeout=2)
+        if self._wake_r >= 0:  # once: a second stop() must not close reused fd numbers
+            os.close(self._wake_r)
+            os.close(self._wake_w)
+            self._wake_r = self._wake_w = -1
+
+    def _wait(self, fd: int | socket.socket) -> bool:
+        """Block until fd is readable (True) or an alert may be due or stop() (False)."""
+        timeout = POLL_S if _alert_may_come(self.axis) else None
+        ready, _, _ = select.select([fd, self._wake_r], [], [], timeout)
+        return fd in ready
 
 
 def _garble(line: str) -> str:
@@ -148,13 +172,9 @@ class ZaberTcpServer(_LineServer):
 
     def _serve(self, conn: socket.socket) -> None:
         buf = bytearray()
-        conn.settimeout(POLL_S)
         try:
             while not self._stop.is_set() and self.link_up:
-                try:
-                    data = conn.recv(4096)
-                except TimeoutError:
-                    data = None
+                data = conn.recv(4096) if self._wait(conn) else None
                 if data == b"":
                     return
                 out = self._feed(buf, data) if data else b""
@@ -192,7 +212,7 @@ class ZaberPtyServer(_LineServer):
     def _serve(self) -> None:
         buf = bytearray()
         while not self._stop.is_set():
-            ready, _, _ = select.select([self._master], [], [], POLL_S)
+            ready = self._wait(self._master)
             out = b""
             if ready:
                 try:
