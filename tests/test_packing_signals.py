@@ -229,3 +229,16 @@ def test_bad_requests_are_rejected():
     with pytest.raises(PackingModelError, match="seed"):
         _model(seed=-1)
     assert sample_grid(1.5, 2.0, 1000.0) == (1500, 2000)
+
+
+def test_force_into_a_given_array_is_the_same_and_checked():
+    m = _model()
+    pull = Pull(start=1.0, velocity=1e-5, voltage=0.5 * VMAX, travel=2e-5)
+    want = m.signals.force_samples(pull, 100, 5000, 1000.0)
+    buf = np.full(7000, np.nan)
+    got = m.signals.force_samples(pull, 100, 5000, 1000.0, out=buf[1000:6000])
+    assert got.base is buf and np.array_equal(buf[1000:6000], want)
+    assert np.isnan(buf[:1000]).all() and np.isnan(buf[6000:]).all()
+    for bad in (np.empty(4999), np.empty(5000, np.float32), np.empty(10000)[::2]):
+        with pytest.raises(PackingModelError):
+            m.signals.force_samples(pull, 100, 5000, 1000.0, out=bad)

@@ -131,9 +131,14 @@ class SignalGenerator:
             hit = self._pulls[pull] = (drag, factor, rms)
         return hit
 
-    def force_samples(self, pull: Pull, first: int, count: int, rate: float) -> NDArray[np.float64]:
-        """Force-probe samples first .. first + count - 1 at ``rate`` [N]."""
-        out = np.empty(count)
+    def force_samples(self, pull: Pull, first: int, count: int, rate: float,
+                      out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """Force-probe samples first .. first + count - 1 at ``rate`` [N] (into ``out``,
+        a contiguous float64 array of ``count``, when given)."""
+        if out is None:
+            out = np.empty(count)
+        elif out.shape != (count,) or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise PackingModelError(f"out must be a contiguous float64 array of {count}")
         if count:
             _force_kernel(out, first, float(rate), *self._force_constants(pull, rate))
         return out

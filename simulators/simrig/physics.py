@@ -265,7 +265,7 @@ class RigPhysics:
                     Stream(sig.seed, (1, 0, 1 << 30, round(rate * 1000))).add_normal_range(
                         piece, lo, sig.params.force_noise)
             else:
-                piece[:] = sig.force_samples(self._pull(k, moves[k], history, t), lo,
-                                             hi - lo, rate)
+                sig.force_samples(self._pull(k, moves[k], history, t), lo, hi - lo, rate,
+                                  out=piece)
         out += self.config.force.preload_n + self.extra_force_n
         return out
