@@ -115,7 +115,7 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
         label = (f"fit mu = V / V*, V* = {vs.value * 1e3:.4g} ± {vs.stderr * 1e3:.2g} mm/s "
                  f"({vs.n} points, vibration {vs.vibration})")
         vmax = max(p.velocity_m_s for cp in wire.values() for p in cp)
-        for ax, scale, top in ((axes[0], 1e3, vmax), (axes[1], 1e3, hi * 1.15),
+        for ax, scale, top in ((axes[0], 1e3, min(vmax, hi * 3)), (axes[1], 1e3, hi * 1.15),
                                (axes[2], 1.0, hi * 3)):
             xx = np.linspace(0, top, 200) if ax is not axes[2] else np.geomspace(lo / 2, top)
             yy = xx / vs.value
