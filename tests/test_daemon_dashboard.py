@@ -26,9 +26,9 @@ protocol: dash
 seed: 2
 steps:
   - sweep:
-      over: {velocity: [20 um/s, 40 um/s, 80 um/s, 160 um/s], vibration: [0 %, 100 %]}
+      over: {velocity: [20 um/s, 30 um/s, 40 um/s, 80 um/s], vibration: [0 %, 100 %]}
       each:
-        - pull: {intruder: wire, distance: 2 mm, settle: 1 s,
+        - pull: {intruder: wire, distance: 1.5 mm, settle: 1 s,
                  record: {force: raw, lid: auto, accel: 1 s every 10 s}}
 """
 
@@ -58,8 +58,10 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             page.wait_for_function(f"Number(document.getElementById('trace-info')"
                                    f".dataset.samples) > {first + 3}", timeout=30000)
             # progress: units done out of the plan's 8, the unit's label, a state
-            page.wait_for_function("/^[1-7] \\/ 8 units$/.test(document.getElementById("
+            page.wait_for_function("/^[2-7] \\/ 8 units$/.test(document.getElementById("
                                    "'progress-text').textContent)", timeout=30000)
+            shot = shots / "dashboard.png"
+            page.screenshot(path=str(shot), full_page=True)  # mid-run, for a person to look at
             assert page.text_content("#state") in ("running", "paused", "suspended")
             assert "pull" in page.text_content("#unit")
             width = page.evaluate("parseFloat(document.getElementById('bar-fill').style.width)")
@@ -67,9 +69,6 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             assert "force" in page.text_content("#last")
             events = page.text_content("#events")
             assert "unit_start" in events and "unit_end" in events
-            page.wait_for_timeout(300)  # one more animation frame of the plots
-            shot = shots / "dashboard.png"
-            page.screenshot(path=str(shot), full_page=True)
             assert shot.stat().st_size > 10_000
             assert not errors, errors
             d.wait_job(job["id"], ("done", "faulted"), timeout=60)

@@ -80,12 +80,16 @@ class Worker:
         self._pull_forces: list[float] = []
         self._accel_rms: float | None = None
         self._unit: dict[str, Any] = {}
-        self.cell = _cell(rig.config)
+        self._cell: Any = None
         self._queue_info: dict[str, Any] = {}
         self._refresh_queue_info()
 
     # ---- life ----------------------------------------------------------------------
     def start(self) -> None:
+        # rig.analysis (scipy) takes seconds to import: off the start-up path, and done
+        # before the first finished pull needs it for its mu_eff point
+        threading.Thread(target=self._load_cell, name="rig-analysis-import",
+                         daemon=True).start()
         self._thread = threading.Thread(target=self._loop, name="rig-worker", daemon=True)
         self._thread.start()
         self._sampler = threading.Thread(target=self._sample_loop, name="rig-sampler",
@@ -501,10 +505,11 @@ class Worker:
         point: dict[str, Any] = {"unit_id": unit.id, "velocity_m_s": float(v), "force_n": f,
                                  "vibration": str(unit.params.get("vibration", "")),
                                  "intruder": str(unit.params.get("intruder", "wire"))}
-        if self.cell is not None and point["intruder"] == "wire":
+        cell = self._cell
+        if cell is not None and point["intruder"] == "wire":
             from rig.analysis.derived import pressure
 
-            point["mu_eff"] = f / (self.cell.S_t * pressure(self.cell))
+            point["mu_eff"] = f / (cell.S_t * pressure(cell))
         self.bus.publish("point", point)
 
     def _sample_loop(self) -> None:
@@ -529,12 +534,12 @@ class Worker:
                                         "unit_label": p.unit_label})
 
 
-def _cell(rig: Any) -> Any:
-    """The analysis' cell from the rig config, for the dashboard's mu_eff points."""
-    cfg = getattr(rig, "cell", None)
-    if cfg is None:
-        return None
-    from rig.analysis.derived import Cell
+    def _load_cell(self) -> None:
+        """The analysis' cell from the rig config, for the dashboard's mu_eff points."""
+        cfg = getattr(self.rig.config, "cell", None)
+        if cfg is None:
+            return
+        from rig.analysis.derived import Cell
 
-    return Cell(S_t=cfg.wire_surface, h=cfg.wire_depth, d=cfg.grain_diameter,
-                rho=cfg.grain_density)
+        self._cell = Cell(S_t=cfg.wire_surface, h=cfg.wire_depth, d=cfg.grain_diameter,
+                          rho=cfg.grain_density)
