@@ -215,3 +215,15 @@ def test_report_on_a_run_killed_mid_way(tmp_path: Path) -> None:
     assert any(g.what == "not run" for g in c.gaps)
     rows = list(csv.DictReader((out / "units.csv").open()))
     assert len(rows) == 12
+
+
+def test_a_pushing_drag_is_flagged_and_no_vstar_is_made_up(tmp_path: Path) -> None:
+    """A negative mean force (a tare caught while the force still crept) is named, and the
+    linear fit says why it has no V* instead of failing or inventing one."""
+    path = make_run(tmp_path / "r.h5", means={"u0000-a": -2e-4, "u0001-b": -2.1e-4}, seed=5)
+    c = load_campaign([path])
+    assert all("negative mean force" in r.note for r in c.pulls)
+    out = tmp_path / "rep"
+    assert cmd.main([str(path), "--out", str(out)]) == 0
+    (row,) = [r for r in csv.DictReader((out / "fits.csv").open()) if r["parameter"] == "V*"]
+    assert row["value"] == "" and "no linear regime" in row["note"]

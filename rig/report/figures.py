@@ -379,11 +379,21 @@ def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
 def write_figures(out: Path, campaign: Campaign, pts: Sequence[Point],
                   fits: Sequence[FitRow]) -> dict[str, Path]:
     """Every figure the campaign has data for, by name."""
-    made = {
-        "figure2": figure2(campaign, out / "figure2-frequency-response.png"),
-        "figure3": figure3(pts, fits, out / "figure3-wire.png"),
-        "figure5": figure5(pts, fits, out / "figure5-bead.png"),
-        "compaction": compaction(campaign, out / "compaction.png"),
-        "pulls": pulls(campaign, out / "pulls.png"),
+    makers = {
+        "figure2": lambda: figure2(campaign, out / "figure2-frequency-response.png"),
+        "figure3": lambda: figure3(pts, fits, out / "figure3-wire.png"),
+        "figure5": lambda: figure5(pts, fits, out / "figure5-bead.png"),
+        "compaction": lambda: compaction(campaign, out / "compaction.png"),
+        "pulls": lambda: pulls(campaign, out / "pulls.png"),
     }
-    return {k: v for k, v in made.items() if v is not None}
+    made: dict[str, Path] = {}
+    for name, make in makers.items():
+        try:
+            path = make()
+        except Exception as exc:  # one broken figure must not cost the whole report
+            plt.close("all")
+            campaign.notes.append(f"{name}: not drawn ({type(exc).__name__}: {exc})")
+            continue
+        if path is not None:
+            made[name] = path
+    return made

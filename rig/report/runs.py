@@ -394,7 +394,12 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
     except AnalysisError as exc:
         return f"no steady window: {exc}"
     w = res.window
-    note = "" if w.steady else "not steady: " + w.rule.split("; ")[-1]
+    notes = [] if w.steady else ["not steady: " + w.rule.split("; ")[-1]]
+    if res.force.value < 0:
+        # a drag cannot push: the tare caught a force that had not relaxed (creep after
+        # the previous move) or the probe drifted
+        notes.append("negative mean force: check the tare")
+    note = "; ".join(notes)
     h_lid = _lid_mean(att)
     phi = _phi(h_lid, options.geometry, cell.rho)
     phi_used = phi if math.isfinite(phi) else cell.phi

@@ -235,11 +235,18 @@ def fits(pts: Sequence[Point]) -> list[FitRow]:
         top = levels[-1]
         tp = [p for p in wire[top] if math.isfinite(p.mu_eff)]
         k = linear_points(tp) if _nanmean(p.level for p in tp) > 0 else 0
+        lf = None
         if k >= 2:
             v = np.array([p.velocity_m_s for p in tp[:k]])
             m = np.array([p.mu_eff for p in tp[:k]])
             e = _errors(tp)[:k]
-            lf = fit_linear(v, m, e)
+            try:
+                lf = fit_linear(v, m, e)
+            except AnalysisError as exc:
+                lf = None
+                rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
+                                 math.nan, "m/s", 0, note=f"no linear regime: {exc}"))
+        if k >= 2 and lf is not None:
             g = lf.goodness
             rng = (f"the {k} lowest velocities, {v[0]:.3g} .. {v[-1]:.3g} m/s, of {len(tp)} "
                    "at the highest vibration")
@@ -247,11 +254,13 @@ def fits(pts: Sequence[Point]) -> list[FitRow]:
                              lf.v_star_stderr, "m/s", lf.n, g.reduced_chi2, g.p_value, rng))
             if k >= 3:
                 rows.append(_limit_row(v, m, e, top, rng))
-        elif tp:
+        elif k < 2 and tp:
             rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
-                             math.nan, "m/s", 0, note="no linear regime found at the highest "
-                             "vibration" if k == 0 else "no vibration"))
-        linear_level = top if k >= 2 else None
+                             math.nan, "m/s", 0,
+                             note="the highest level is no vibration: no linear regime"
+                             if not _nanmean(p.level for p in tp) > 0
+                             else "fewer than 2 velocities at the highest vibration"))
+        linear_level = top if k >= 2 and lf is not None else None
     else:
         linear_level = None
     for series in sorted({p.series for p in pts}):
