@@ -36,14 +36,16 @@ def _force(rng: np.random.Generator, mean: float, n: int, v: float) -> np.ndarra
     """A wire pull's force: rise, overshoot relaxing over 1 mm of travel, AR(1) noise."""
     x = v * np.arange(n) / RATE
     shape = (1 - np.exp(-x / 5e-5)) * (1 + 0.3 * np.exp(-x / 1e-3))
-    noise = lfilter([1.0], [1.0, -0.9], rng.normal(0, 0.02 * mean, n))  # AR(1), rho 0.9
+    noise = lfilter([1.0], [1.0, -0.9], rng.normal(0, 0.02 * abs(mean), n))  # AR(1), rho 0.9
     return mean * shape + noise
 
 
 def make_run(path: Path, *, means: dict[str, float], failed: tuple[str, ...] = (),
              missing: tuple[str, ...] = (), interrupted: str | None = None,
-             seed: int = 0, close: bool = True) -> Path:
-    """A run of pulls at 10 um/s, 100 %: unit id -> steady mean force (N)."""
+             seed: int = 0, close: bool = True,
+             velocities: dict[str, float] | None = None) -> Path:
+    """A run of pulls at 100 %, at 10 um/s unless ``velocities`` says otherwise: unit id
+    -> steady mean force (N)."""
     rng = np.random.default_rng(seed)
     ids = [*means, *failed, *missing] + ([interrupted] if interrupted else [])
     units = [{"id": u, "index": i, "label": f"pull {u}",
@@ -52,9 +54,9 @@ def make_run(path: Path, *, means: dict[str, float], failed: tuple[str, ...] = (
     meta = RunMeta(run_id=path.stem, protocol_name="hand", protocol_text="protocol: hand\n",
                    rig_config_text=RIG_TEXT, units=units, order="sequential")
     run = RunFile.create(path, meta)
-    v = 1e-5
-    n = int(0.012 / v * RATE)  # 12 mm of travel
     for i, (uid, mean) in enumerate(means.items()):
+        v = (velocities or {}).get(uid, 1e-5)
+        n = int(0.012 / v * RATE)  # 12 mm of travel
         params = {"velocity_m_s": v, "vibration": "100 %", "vibration_value": 1.0,
                   "vibration_kind": "fraction", "repeat": i + 1}
         u = run.unit(uid, params, label=f"pull {uid}", index=i)
@@ -62,6 +64,7 @@ def make_run(path: Path, *, means: dict[str, float], failed: tuple[str, ...] = (
         ch.append(_force(rng, mean, n, v))
         u.end("done", {"commanded_velocity": v, "travel": 0.012, "intruder": "wire",
                        "bead_diameter": 0.0, "drive_fraction": 1.0})
+    v = 1e-5
     for uid in failed:
         u = run.unit(uid, {"velocity_m_s": v, "vibration": "100 %"}, label=f"pull {uid}")
         u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
@@ -220,7 +223,8 @@ def test_report_on_a_run_killed_mid_way(tmp_path: Path) -> None:
 def test_a_pushing_drag_is_flagged_and_no_vstar_is_made_up(tmp_path: Path) -> None:
     """A negative mean force (a tare caught while the force still crept) is named, and the
     linear fit says why it has no V* instead of failing or inventing one."""
-    path = make_run(tmp_path / "r.h5", means={"u0000-a": -2e-4, "u0001-b": -2.1e-4}, seed=5)
+    path = make_run(tmp_path / "r.h5", means={"u0000-a": -2e-4, "u0001-b": -2.1e-4}, seed=5,
+                    velocities={"u0001-b": 2e-5})
     c = load_campaign([path])
     assert all("negative mean force" in r.note for r in c.pulls)
     out = tmp_path / "rep"
