@@ -8,7 +8,8 @@ A daemon on the simulated rig (a child process, as in use) runs a raw-recording 
 simulated clock moves as fast as the engine reads, so acquisition is CPU-bound and any
 load the daemon adds shows as a drop in rig seconds per wall second.
 
-- throughput: rig seconds and stored force samples per wall second of the job, with no
+- throughput: stored force samples per wall second of the job and per CPU second of the
+  daemon process (the figure that other load on a shared machine does not move), with no
   dashboard and with three SSE clients reading /api/stream; runs alternate, N each;
 - latency: GET /api/status from a client polling back to back (on its own thread)
   while a job acquires, with three dashboards connected; p50, p99, max.
@@ -21,6 +22,7 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
+import os
 import statistics
 import tempfile
 import threading
@@ -34,9 +36,9 @@ seed: 1
 steps:
   - home: {}
   - sweep:
-      over: {velocity: [20 um/s, 30 um/s, 40 um/s, 50 um/s, 60 um/s, 70 um/s]}
+      over: {velocity: [20 um/s, 30 um/s, 40 um/s, 50 um/s, 60 um/s, 70 um/s, 80 um/s, 90 um/s]}
       each:
-        - pull: {intruder: wire, distance: 3 mm, settle: 1 s, vibration: 50 %, return: true,
+        - pull: {intruder: wire, distance: 6 mm, settle: 1 s, vibration: 50 %, return: true,
                  record: {force: raw, lid: raw, accel: 1 s every 20 s}}
 """
 
@@ -98,6 +100,12 @@ def _force_samples(run_file: str) -> int:
     return n
 
 
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _one_job(d: Any, proto: Path, dashboards: int, poll: bool) -> dict[str, Any]:
     host, port = "127.0.0.1", d.info["port"]
     dash = [Dashboard(host, port) for _ in range(dashboards)]
@@ -107,8 +115,10 @@ def _one_job(d: Any, proto: Path, dashboards: int, poll: bool) -> dict[str, Any]
     poller = Poller(host, port) if poll else None
     if poller is not None:
         poller.start()
+    cpu0 = _cpu_s(d.proc.pid)
     job = d.client.post("/api/jobs", {"protocol": str(proto)})
     job = d.wait_job(job["id"], ("done", "faulted", "aborted"), timeout=600)
+    cpu = _cpu_s(d.proc.pid) - cpu0
     if job["status"] != "done":
         raise RuntimeError(f"the benchmark's job {job['status']}: {job['reason']}")
     if poller is not None:
@@ -120,6 +130,7 @@ def _one_job(d: Any, proto: Path, dashboards: int, poll: bool) -> dict[str, Any]
     samples = _force_samples(job["run_file"])
     out: dict[str, Any] = {"dashboards": dashboards, "status": job["status"], "wall_s": wall,
                            "force_samples": samples, "force_samples_per_s": samples / wall,
+                           "daemon_cpu_s": cpu, "force_samples_per_cpu_s": samples / cpu,
                            "events_per_dashboard": [x.events for x in dash]}
     if poller is not None and poller.latencies:
         lat = sorted(poller.latencies)
@@ -150,6 +161,7 @@ def main(argv: list[str] | None = None) -> int:
                     results["throughput"].append(r)
                     print(f"throughput  dashboards={n}  {r['wall_s']:.2f} s  "
                           f"{r['force_samples_per_s'] / 1e3:.0f} k force samples/s  "
+                          f"{r['force_samples_per_cpu_s'] / 1e3:.0f} k per daemon CPU s  "
                           f"events/dashboard {r['events_per_dashboard']}", flush=True)
             for n in (0, 3):
                 r = _one_job(d, proto, n, True)
@@ -158,16 +170,21 @@ def main(argv: list[str] | None = None) -> int:
                       f"while acquiring: p50 {r['p50_ms']:.2f} ms  p99 {r['p99_ms']:.2f} ms  "
                       f"max {r['max_ms']:.1f} ms  (job {r['wall_s']:.2f} s, "
                       f"{r['force_samples_per_s'] / 1e3:.0f} k samples/s)", flush=True)
-    by: dict[int, list[float]] = {0: [], 3: []}
-    for r in results["throughput"]:
-        by[r["dashboards"]].append(r["force_samples_per_s"])
-    m0, m3 = statistics.median(by[0]), statistics.median(by[3])
-    results["summary"] = {"median_samples_per_s_0": m0, "median_samples_per_s_3": m3,
-                          "change_with_3_dashboards": m3 / m0 - 1.0,
-                          "spread_0": (max(by[0]) - min(by[0])) / m0}
-    print(f"median: {m0 / 1e3:.0f} k/s without, {m3 / 1e3:.0f} k/s with 3 dashboards "
-          f"({100 * (m3 / m0 - 1):+.1f} %; run-to-run spread without: "
-          f"{100 * results['summary']['spread_0']:.1f} %)")
+    results["summary"] = {}
+    for key, what in (("force_samples_per_s", "per wall s"),
+                      ("force_samples_per_cpu_s", "per daemon CPU s")):
+        by: dict[int, list[float]] = {0: [], 3: []}
+        for r in results["throughput"]:
+            by[r["dashboards"]].append(r[key])
+        m0, m3 = statistics.median(by[0]), statistics.median(by[3])
+        spread = (max(by[0]) - min(by[0])) / m0
+        results["summary"][key] = {"median_0": m0, "median_3": m3,
+                                   "change_with_3_dashboards": m3 / m0 - 1.0,
+                                   "spread_0": spread}
+        print(f"median {what}: {m0 / 1e3:.0f} k without, {m3 / 1e3:.0f} k with 3 "
+              f"dashboards ({100 * (m3 / m0 - 1):+.1f} %; spread without: "
+              f"{100 * spread:.1f} %)")
+    results["load_average"] = os.getloadavg()
     if args.out is not None:
         args.out.write_text(json.dumps(results, indent=1))
     return 0
