@@ -205,3 +205,48 @@ def test_clear_status_refuses_other_files(tmp_path: Path) -> None:
     with pytest.raises(SuperblockError, match="checksum"):
         clear_status(q)
     assert os.path.getsize(q) == len(raw)
+
+
+@pytest.mark.parametrize("compression", ["gzip1", "lzf"])
+def test_incompressible_chunks_stored_unfiltered_and_read_by_any_reader(
+        tmp_path: Path, compression: str) -> None:
+    # Noise does not deflate: such whole chunks skip the filter (masked in the chunk
+    # index), smooth data is still compressed; h5py, a live SWMR reader and h5dump (a
+    # plain HDF5 1.10 tool) read both exactly.
+    import shutil
+    import subprocess
+
+    p = tmp_path / "n.h5"
+    run = RunFile.create(p, meta(compression=compression))
+    u = run.unit("u", {})
+    noise, smooth = u.channel("noise", "m/s^2", rate_hz=100.0, t0_s=0.0), \
+        u.channel("smooth", "N", rate_hz=100.0, t0_s=0.0)
+    c = chunk_length(100.0)
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=3 * c + 5)
+    b = np.round(np.sin(np.arange(3 * c + 5) * 1e-3), 3)  # quantised: it compresses
+    for lo in range(0, len(a), c // 3 + 1):
+        noise.append(a[lo:lo + c // 3 + 1])
+        smooth.append(b[lo:lo + c // 3 + 1])
+    run.flush()
+    with h5py.File(p, "r", swmr=True, locking=False) as live:
+        g = live["entry/units/u/attempt1"]
+        np.testing.assert_array_equal(g["noise"][:], a)
+        np.testing.assert_array_equal(g["smooth"][:], b)
+    run.close("done", "", {})
+    with h5py.File(p, "r") as h5:
+        g = h5["entry/units/u/attempt1"]
+        np.testing.assert_array_equal(g["noise"][:], a)
+        np.testing.assert_array_equal(g["smooth"][:], b)
+        masks = {name: [g[name].id.get_chunk_info(i).filter_mask
+                        for i in range(g[name].id.get_num_chunks())] for name in g
+                 if name in ("noise", "smooth")}
+        sizes = [g["smooth"].id.get_chunk_info(i).size for i in range(3)]
+    assert masks["noise"][:3] == [1, 1, 1]  # whole chunks of noise: unfiltered
+    assert masks["smooth"] == [0] * len(masks["smooth"])
+    assert max(sizes) < 0.5 * c * 8
+    if compression == "gzip1" and shutil.which("h5dump"):
+        raw = tmp_path / "noise.bin"  # the dataset's values as h5dump decodes them
+        subprocess.run(["h5dump", "-d", "/entry/units/u/attempt1/noise", "-b", "LE", "-o",
+                        str(raw), str(p)], capture_output=True, check=True)
+        np.testing.assert_array_equal(np.fromfile(raw, dtype="<f8"), a)

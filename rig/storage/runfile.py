@@ -26,6 +26,7 @@ import platform
 import socket
 import sys
 import time
+import zlib
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -142,6 +143,7 @@ class _Appendable:
             self._buf[: self._n] = ds[self._start : self.written]
         self._ds: h5py.Dataset | None = None
         self._gen = -1
+        self._skip_ok: bool | None = None
         run._live.add(self)
 
     @property
@@ -162,8 +164,31 @@ class _Appendable:
         end = start + len(data)
         if end > ds.shape[0]:
             ds.resize((end,))
-        ds[start:end] = data
+        c = self.chunk
+        if self._may_skip_filter(ds) and start % c == 0 and len(data) >= c:
+            # Whole chunks: each one that does not compress (sensor noise, e.g. the
+            # accelerometer's snapshots) is stored as it is, its filter masked off in
+            # the chunk index as HDF5 allows: every reader decodes it, and the deflate
+            # that would have saved nothing is not paid for.
+            k = len(data) // c * c
+            for i in range(0, k, c):
+                chunk = data[i:i + c]
+                if _incompressible(chunk):
+                    ds.id.write_direct_chunk((start + i,), chunk.tobytes(), filter_mask=1)
+                else:
+                    ds[start + i:start + i + c] = chunk
+            if k < len(data):
+                ds[start + k:end] = data[k:]
+        else:
+            ds[start:end] = data
         self.written = max(self.written, end)
+
+    def _may_skip_filter(self, ds: h5py.Dataset) -> bool:
+        if self._skip_ok is None:  # one filter (deflate or lzf) on native numbers
+            self._skip_ok = (ds.compression in ("gzip", "lzf") and not ds.shuffle
+                             and not ds.fletcher32 and ds.scaleoffset is None
+                             and ds.dtype.kind in "fiu" and ds.dtype.isnative)
+        return self._skip_ok
 
     def append(self, values: Any) -> None:
         if self.dtype.kind == "S":
@@ -200,6 +225,17 @@ class _Appendable:
     def close(self) -> None:
         self.flush()
         self._run._live.discard(self)
+
+
+#: A whole chunk is stored unfiltered when deflate-1 would not make a probe of its first
+#: PROBE_SAMPLES smaller than INCOMPRESSIBLE of its size.
+PROBE_SAMPLES = 4096
+INCOMPRESSIBLE = 0.9
+
+
+def _incompressible(chunk: np.ndarray) -> bool:
+    probe = np.ascontiguousarray(chunk[:PROBE_SAMPLES]).tobytes()
+    return len(zlib.compress(probe, 1)) > INCOMPRESSIBLE * len(probe)
 
 
 def _create_dataset(group: h5py.Group, name: str, *, units: str, dtype: Any, chunk: int,
