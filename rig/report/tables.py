@@ -169,26 +169,28 @@ def _errors(pts: Sequence[Point]) -> np.ndarray:
 def linear_points(pts: Sequence[Point]) -> int:
     """How many of the lowest velocities are in the linear regime mu = V / V*: the most
     (at least 2) that a line through the origin fits with neither a chi^2 p-value below
-    LINEAR_P_MIN nor a quadratic term (mu = a V + b V^2) beyond 3 sigma; 0 with < 2 points.
-    The thresholds are loose on purpose: a test at 5 % would cut a truly linear curve
-    every twentieth campaign."""
+    LINEAR_P_MIN nor, from 3 points, a quadratic term (mu = a V + b V^2) beyond 3 sigma;
+    0 when not even the 2 lowest fit. The thresholds are loose on purpose: a test at 5 %
+    would cut a truly linear curve every twentieth campaign."""
     v = np.array([p.velocity_m_s for p in pts])
     m = np.array([p.mu_eff for p in pts])
     e = _errors(pts)
-    for k in range(len(pts), 2, -1):
+    for k in range(len(pts), 1, -1):
         try:
             lf = fit_linear(v[:k], m[:k], e[:k])
         except AnalysisError:
             continue
         if not lf.goodness.p_value >= LINEAR_P_MIN:
             continue
+        if k == 2:
+            return k
         w = 1.0 / e[:k]
         design = np.column_stack([v[:k], v[:k] ** 2]) * w[:, None]
         coef, *_ = np.linalg.lstsq(design, m[:k] * w, rcond=None)
         cov = np.linalg.inv(design.T @ design)
         if abs(coef[1]) <= 3.0 * math.sqrt(cov[1, 1]):
             return k
-    return 2 if len(pts) >= 2 else 0
+    return 0
 
 
 def _row(fit: str, series: str, vib: str, vel: float, par: str, value: float, err: float,
@@ -259,7 +261,9 @@ def fits(pts: Sequence[Point]) -> list[FitRow]:
                              math.nan, "m/s", 0,
                              note="the highest level is no vibration: no linear regime"
                              if not _nanmean(p.level for p in tp) > 0
-                             else "fewer than 2 velocities at the highest vibration"))
+                             else "fewer than 2 velocities at the highest vibration"
+                             if len(tp) < 2 else "no linear regime: even the 2 lowest "
+                             "velocities are not on a line through the origin"))
         linear_level = top if k >= 2 and lf is not None else None
     else:
         linear_level = None
