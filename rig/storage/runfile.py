@@ -13,7 +13,10 @@ continues appending to the same file.
 
 Samples are buffered in memory per dataset and written one whole chunk at a time, plus
 the partial chunk at each flush, so a `kill -9` loses at most what was appended since the
-last flush (at most about one second of wall time with `maybe_flush`).
+last flush (at most about one second of wall time with `maybe_flush`). A whole chunk that
+the filter would not shrink (sensor noise: deflate-1 saves ~4 % on accelerometer
+snapshots at ~200 ns a sample) is written as it is with the filter masked off in the
+chunk index (HDF5's direct chunk write), which every HDF5 reader decodes.
 """
 
 from __future__ import annotations
