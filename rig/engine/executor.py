@@ -330,7 +330,7 @@ class Executor:
         n = max(1, round(cmd.duration_s * actual["force"]))
         tare = float(self.inst.daq.tare(n))
         self.t_s += n / actual["force"]
-        self.attrs["tare_n"] = tare
+        self.attrs.update(tare_n=tare, tare_duration=n / actual["force"])
         self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s", t_s=self.t_s,
                     tare_n=tare)
         return tare
@@ -415,6 +415,8 @@ class Executor:
 
     def _do_measureaccel(self, cmd: c.MeasureAccel) -> float:
         rms = self._measure_rms(cmd.length_s)
+        self.attrs.update(drive_vpp=self.drive.vpp,
+                          drive_fraction=self.drive.vpp / self.drive.max_vpp)
         fields = {k: "Hz" if k == "frequency" else "" for k in cmd.row} | {"rms": "m/s^2"}
         self.table(cmd.table, fields).append(**cmd.row, rms=rms)
         return rms

@@ -224,7 +224,8 @@ class Engine:
                                  "attempt": attempt, "wall": time.time(),
                                  "t_s": self.executor.t_s})
             writer = self.run_file.unit(unit.id, {**unit.params, "label": unit.label,
-                                                  "attempt": attempt})
+                                                  "attempt": attempt},
+                                        label=unit.label, index=unit.index)
             self.executor.begin_unit(writer)
             self.event("unit_start", f"{unit.id} attempt {attempt}: {unit.label}",
                        attempt=attempt, index=unit.index)
