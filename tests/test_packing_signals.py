@@ -242,3 +242,14 @@ def test_force_into_a_given_array_is_the_same_and_checked():
     for bad in (np.empty(4999), np.empty(5000, np.float32), np.empty(10000)[::2]):
         with pytest.raises(PackingModelError):
             m.signals.force_samples(pull, 100, 5000, 1000.0, out=bad)
+
+
+def test_lid_samples_are_the_history_lid_height_across_segments():
+    m = _model(lid_noise=0.0)
+    h = m.history([DriveSegment(10.0, VMAX, 400.0), DriveSegment(500.0, 0.0, 400.0),
+                   DriveSegment(900.5, 0.5 * VMAX, 300.0)], prepared_state(P))
+    rate = 10.0
+    got = m.signals.lid_samples(h, 0, 12_000, rate)
+    np.testing.assert_allclose(got, h.lid_height(np.arange(12_000) / rate), rtol=1e-14)
+    np.testing.assert_array_equal(m.signals.lid_samples(h, 4990, 30, rate), got[4990:5020])
+    assert m.signals.lid_samples(h, 0, 0, rate).size == 0

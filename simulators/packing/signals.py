@@ -185,11 +185,16 @@ class SignalGenerator:
         self, history: VibrationHistory, first: int, count: int, rate: float
     ) -> NDArray[np.float64]:
         """Lid-height samples [m]: compaction under the drive history plus sensor noise."""
-        t = np.arange(first, first + count, dtype=np.int64) / rate
-        h = history.lid_height(t)
-        if self.params.lid_noise > 0:
-            key = (LID, _SENSOR, _rate_key(rate))
-            Stream(self.seed, key).add_normal_range(h, first, self.params.lid_noise)
+        p = self.params
+        h = np.empty(count)
+        if count:
+            noise = Stream(self.seed, (LID, _SENSOR, _rate_key(rate))).normal_hash
+            _lid_kernel(h, first, float(rate), history.starts, history.te_starts,
+                        history.rates, float(history.initial.effective_time),
+                        float(p.phi_final), float(p.phi_initial), float(p.compaction_b),
+                        float(p.compaction_tau), float(p.grain_mass / p.grain_density),
+                        float(p.cell_length), float(p.cell_width),
+                        float(p.lid_noise) if p.lid_noise > 0 else 0.0, noise)
         return h
 
     def lid(self, history: VibrationHistory, t0: float, span: float, rate: float
@@ -377,3 +382,32 @@ def _harmonic_kernel(out: NDArray[np.float64], first: int, rate: float, f: float
                 y += s_start[h] * cos_inc[h, i]
                 y += c_start[h] * sin_inc[h, i]
             out[n - first] = y
+
+
+@njit(cache=True, nogil=True)
+def _lid_kernel(out: NDArray[np.float64], first: int, rate: float,
+                starts: NDArray[np.float64], te_starts: NDArray[np.float64],
+                rates: NDArray[np.float64], te_initial: float, phi_final: float,
+                phi_initial: float, b: float, tau: float, volume: float, length: float,
+                width: float, noise: float, h_noise: np.uint64) -> None:
+    """Lid height [m] at samples first .. first + out.size - 1, plus sensor noise.
+
+    The same arithmetic as VibrationHistory.lid_height, one pass: effective time in the
+    drive segment in force (samples are in time order, so the segment only moves on),
+    packing fraction by the logarithmic law, height from the conserved grain volume.
+    """
+    k = -1
+    nseg = starts.size
+    for i in range(out.size):
+        n = first + i
+        t = n / rate
+        if k >= 0 and t < starts[k]:
+            k = -1  # cannot happen in time order; keeps the search correct anyway
+        while k + 1 < nseg and starts[k + 1] <= t:
+            k += 1
+        te = te_starts[k] + rates[k] * (t - starts[k]) if k >= 0 else te_initial
+        phi = phi_final - (phi_final - phi_initial) / (1.0 + b * math.log1p(te / tau))
+        h = volume / (phi * length * width)
+        if noise > 0.0:
+            h += noise * _normal(h_noise, n)
+        out[i] = h
