@@ -27,14 +27,16 @@ steps:
                  record: {force: auto, lid: auto}}
 """
 
-# About 0.4 s of wall time per unit on the simulated rig: long enough to pause between.
+# About 0.4 s of wall time per unit on the simulated rig: long enough to pause between;
+# the test aborts it before its end.
 LONG = """\
 protocol: long
 seed: 5
 steps:
   - home: {}
   - sweep:
-      over: {velocity: [20 um/s, 25 um/s, 30 um/s, 35 um/s, 40 um/s, 45 um/s]}
+      over: {velocity: [20 um/s, 25 um/s, 30 um/s, 35 um/s, 40 um/s, 45 um/s, 50 um/s,
+                        55 um/s, 60 um/s, 65 um/s, 70 um/s, 75 um/s]}
       each:
         - pull: {intruder: wire, distance: 1.5 mm, return: true, settle: 1 s,
                  vibration: 50 %, record: {force: raw, lid: auto}}
@@ -255,7 +257,7 @@ def test_pause_resume_then_abort(daemon):
     s = daemon.wait(lambda s: s["state"] == "paused" and s, what="paused")
     assert s["queue_state"] == "held"
     done_at_pause = s["progress"]["units_done"]
-    assert done_at_pause < 7
+    assert done_at_pause < 13
     # paused at a unit boundary: the unit count does not move while paused
     for _ in range(5):
         assert daemon.status()["progress"]["units_done"] == done_at_pause
@@ -306,3 +308,24 @@ def test_confirm_answers_the_operator_step(daemon):
                         json.dumps({"prompt": s["prompt"]["id"]}), token=t)
     assert status == 200 and "glue" in body["message"]
     assert daemon.wait_job(job["id"], ("done", "faulted"))["status"] == "done"
+
+
+def test_unix_socket_only(tmp_path, capsys):
+    from rig.daemon import client_cmd
+
+    sock = tmp_path / "rig.sock"
+    with DaemonProcess(tmp_path / "state", "--socket", str(sock), "--no-tcp") as d:
+        assert "url" not in d.info and d.info["socket"] == str(sock)
+        assert stat.S_IMODE(sock.stat().st_mode) == 0o600
+        assert d.status()["state"] == "idle"
+        assert "listening on " + str(sock) in d.log_text()
+        (tmp_path / "quick.yaml").write_text(QUICK)
+        job = d.client.post("/api/jobs", {"protocol": str(tmp_path / "quick.yaml")})
+        assert d.wait_job(job["id"], ("done", "faulted"))["status"] == "done"
+        d.client.token = "wrong"
+        with pytest.raises(Exception, match="wrong token"):
+            d.client.post("/api/pause")
+        ns = client_cmd.argparse.Namespace(command="status", state_dir=d.state_dir, json=False)
+        assert client_cmd.run(ns) == 0
+        assert f"daemon unix:{sock}" in capsys.readouterr().out
+    assert not sock.exists()

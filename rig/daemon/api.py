@@ -11,8 +11,10 @@ from __future__ import annotations
 import ipaddress
 import json
 import logging
+import os
 import re
 import socket
+import socketserver
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -62,6 +64,26 @@ class DaemonServer(ThreadingHTTPServer):
         self.stopping = threading.Event()
 
 
+class UnixDaemonServer(socketserver.ThreadingMixIn, socketserver.UnixStreamServer):
+    """The same API on a Unix socket, created 0600: only the daemon's user connects."""
+
+    daemon_threads = True
+    block_on_close = False
+
+    def __init__(self, path: Path, worker: Worker, bus: Broadcaster, token: str,
+                 info: dict[str, Any]) -> None:
+        path = Path(path)
+        if path.is_socket():
+            path.unlink()  # left by a killed daemon (the state dir's lock is ours)
+        old = os.umask(0o177)
+        try:
+            super().__init__(str(path), UnixHandler)
+        finally:
+            os.umask(old)
+        self.worker, self.bus, self.token, self.info = worker, bus, token, info
+        self.stopping = threading.Event()
+
+
 class Handler(BaseHTTPRequestHandler):
     server: DaemonServer
     protocol_version = "HTTP/1.1"
@@ -71,6 +93,9 @@ class Handler(BaseHTTPRequestHandler):
 
     def log_message(self, format: str, *args: Any) -> None:
         log.debug("%s %s", self.address_string(), format % args)
+
+    def address_string(self) -> str:
+        return self.client_address[0] if self.client_address else "unix"
 
     # ---- dispatch ------------------------------------------------------------------
     def do_GET(self) -> None:
@@ -290,6 +315,10 @@ class Handler(BaseHTTPRequestHandler):
     def post_clear(self) -> None:
         self._body()
         self._json(200, {"message": self._control(self.server.worker.clear)})
+
+
+class UnixHandler(Handler):
+    disable_nagle_algorithm = False  # no TCP on a Unix socket
 
 
 def _int(value: Any, name: str) -> int:

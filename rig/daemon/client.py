@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import http.client
 import json
+import socket
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -30,12 +31,34 @@ class ApiRefused(RigError):
         self.status, self.data = status, data
 
 
+class _UnixConnection(http.client.HTTPConnection):
+    """HTTP over a Unix socket (the daemon's ``--socket``)."""
+
+    def __init__(self, path: str, timeout: float) -> None:
+        super().__init__("localhost", timeout=timeout)
+        self.unix_path = path
+
+    def connect(self) -> None:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        sock.settimeout(self.timeout)
+        try:
+            sock.connect(self.unix_path)
+        except OSError:
+            sock.close()
+            raise
+        self.sock = sock
+
+
 class Client:
-    def __init__(self, url: str, token: str | None, state_dir: Path | None = None,
-                 timeout: float = 10.0) -> None:
+    """``url`` (http://host:port) or ``unix`` (a socket path, used when url is None)."""
+
+    def __init__(self, url: str | None, token: str | None, state_dir: Path | None = None,
+                 timeout: float = 10.0, unix: str | None = None) -> None:
         self.url, self.token, self.state_dir, self.timeout = url, token, state_dir, timeout
-        parts = urlsplit(url)
+        self.unix = unix
+        parts = urlsplit(url or "")
         self.host, self.port = parts.hostname or "127.0.0.1", parts.port or 80
+        self.where = url or f"unix:{unix}"
 
     @classmethod
     def find(cls, state_dir: Path | None = None) -> Client:
@@ -48,11 +71,12 @@ class Client:
                            "`rig daemon --sim` or `rig daemon --rig RIG.yaml`") from None
         except ValueError as exc:
             raise NoDaemon(f"{info_path} is unreadable ({exc}): is a daemon starting?") from None
-        return cls(info["url"], tokens.read(sd), sd)
+        return cls(info.get("url"), tokens.read(sd), sd, unix=info.get("socket"))
 
     def request(self, method: str, path: str, body: dict[str, Any] | None = None, *,
                 auth: bool = False) -> dict[str, Any]:
-        conn = http.client.HTTPConnection(self.host, self.port, timeout=self.timeout)
+        conn = (http.client.HTTPConnection(self.host, self.port, timeout=self.timeout)
+                if self.url or not self.unix else _UnixConnection(self.unix, self.timeout))
         headers = {"Accept": "application/json"}
         data = None
         if body is not None:
@@ -68,10 +92,10 @@ class Client:
             resp = conn.getresponse()
             raw = resp.read()
         except (ConnectionRefusedError, FileNotFoundError) as exc:
-            raise NoDaemon(f"no daemon answers at {self.url} (state dir {self.state_dir}): "
+            raise NoDaemon(f"no daemon answers at {self.where} (state dir {self.state_dir}): "
                            f"{exc.strerror or exc}; is it running?") from None
         except OSError as exc:
-            raise NoDaemon(f"the daemon at {self.url} did not answer: {exc}") from None
+            raise NoDaemon(f"the daemon at {self.where} did not answer: {exc}") from None
         finally:
             conn.close()
         try:

@@ -100,7 +100,8 @@ def _status(c: Client, args: argparse.Namespace) -> int:
         print(json.dumps(s, indent=1))
         return 0
     d = s.get("daemon", {})
-    print(f"daemon {d.get('url', c.url)}  {d.get('rig', '')}  up {_duration(d.get('uptime_s', 0))}")
+    where = d.get('url') or c.where
+    print(f"daemon {where}  {d.get('rig', '')}  up {_duration(d.get('uptime_s', 0))}")
     print(f"state {s['state']}  queue {s['queue_state']}  ({s['queued']} queued, "
           f"{s['waiting']} waiting)  on failure: {s['on_failure']}")
     if s.get("fault_job"):

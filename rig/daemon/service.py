@@ -53,6 +53,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "reachable from the network: the daemon warns)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT,
                    help=f"TCP port (default {DEFAULT_PORT}; 0 picks a free one)")
+    p.add_argument("--socket", type=Path, default=None,
+                   help="also serve the API on this Unix socket (mode 0600)")
+    p.add_argument("--no-tcp", action="store_true",
+                   help="serve on the Unix socket only (needs --socket)")
     p.add_argument("--on-failure", choices=("stop", "continue"), default="stop",
                    help="a faulted job stops the queue (default) or the next job starts")
     p.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
@@ -89,6 +93,9 @@ def serve(args: argparse.Namespace) -> int:
     if not args.sim and args.rig is None:
         print("rig daemon: give --rig RIG.yaml (the real rig) or --sim", file=sys.stderr)
         return 2
+    if args.no_tcp and args.socket is None:
+        print("rig daemon: --no-tcp needs --socket PATH", file=sys.stderr)
+        return 2
     state_dir = (args.state_dir or default_state_dir()).expanduser().resolve()
     state_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
     try:
@@ -107,7 +114,7 @@ def serve(args: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace, state_dir: Path) -> int:
     from rig.daemon import token as tokens
-    from rig.daemon.api import DaemonServer, is_loopback
+    from rig.daemon.api import DaemonServer, UnixDaemonServer, is_loopback
     from rig.daemon.rigs import RigHandle
     from rig.daemon.state import StateDB
     from rig.daemon.stream import Broadcaster
@@ -129,22 +136,31 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
     with RigHandle(sim=args.sim, rig_path=args.rig, sim_seed=args.sim_seed) as rig:
         worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure)
         worker.recover()  # safe state and the decisions about interrupted runs: first
-        if not is_loopback(args.host):
+        if not args.no_tcp and not is_loopback(args.host):
             log.warning("listening on %s: the API and dashboard are reachable from the "
                         "network (reads need the token from non-loopback clients)", args.host)
-        info = {"host": args.host, "pid": os.getpid(), "started": time.time(),
-                "state_dir": str(state_dir), "runs_dir": str(runs_dir),
-                "rig": rig.description, "sim": bool(args.sim)}
-        server = DaemonServer((args.host, args.port), worker, bus, token, info)
-        host, port = server.server_address[:2]
-        url_host = f"[{host}]" if ":" in str(host) else host
-        info.update(port=port, url=f"http://{url_host}:{port}")
+        info: dict[str, Any] = {"pid": os.getpid(), "started": time.time(),
+                                "state_dir": str(state_dir), "runs_dir": str(runs_dir),
+                                "rig": rig.description, "sim": bool(args.sim)}
+        servers: list[Any] = []
+        if not args.no_tcp:
+            tcp = DaemonServer((args.host, args.port), worker, bus, token, info)
+            host, port = tcp.server_address[:2]
+            url_host = f"[{host}]" if ":" in str(host) else host
+            info.update(host=args.host, port=port, url=f"http://{url_host}:{port}")
+            servers.append(tcp)
+        if args.socket is not None:
+            sock = args.socket.expanduser().resolve()
+            servers.append(UnixDaemonServer(sock, worker, bus, token, info))
+            info["socket"] = str(sock)
         _write_info(state_dir / INFO_FILE, info)
         worker.start()
-        threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
-                         name="rig-http", daemon=True).start()
-        log.info("daemon on %s (%s), state in %s", info["url"], rig.description, state_dir)
-        print(f"listening on {info['url']}", flush=True)
+        for server in servers:
+            threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
+                             name="rig-http", daemon=True).start()
+        where = " and ".join(x for x in (info.get("url"), info.get("socket")) if x)
+        log.info("daemon on %s (%s), state in %s", where, rig.description, state_dir)
+        print(f"listening on {where}", flush=True)
         try:
             while not stop.wait(1.0):
                 if not worker.alive:
@@ -154,11 +170,15 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
             reason = f"daemon stopping ({why[0] if why else 'worker ended'})"
             log.info("%s: the running job stops in the safe state", reason)
             worker.stop(reason)
-            server.stopping.set()
-            server.shutdown()
-            server.server_close()
+            for server in servers:
+                server.stopping.set()
+                server.shutdown()
+                server.server_close()
             with contextlib.suppress(FileNotFoundError):
                 (state_dir / INFO_FILE).unlink()
+            if "socket" in info:
+                with contextlib.suppress(FileNotFoundError):
+                    Path(info["socket"]).unlink()
             db.log("stop", reason)
             db.close()
     log.info("stopped")
