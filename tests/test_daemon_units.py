@@ -133,3 +133,66 @@ def test_recovery_decision(after_crash, attended, decision):
     ("192.168.1.10", False), ("::", False), ("example.org", False)])
 def test_is_loopback(host, loop):
     assert is_loopback(host) is loop
+
+
+def _worker(tmp_path):
+    from rig.daemon.worker import Worker
+
+    rig = SimpleNamespace(config=None, validation=None, mount=None, sim_flag=True,
+                          sim_seed=0, description="stub")
+    return Worker(StateDB(tmp_path / "w.sqlite"), rig, Broadcaster(), tmp_path / "runs")
+
+
+def test_faults_and_suspensions_reach_status_log_and_stream(tmp_path):
+    w = _worker(tmp_path)
+    sub = w.bus.subscribe()
+    w._listener("fault", "overload: 12 N; policy: skip_unit", {"t_s": 3.0, "kind": "overload"})
+    w._listener("suspended", "suspended on link_lost", {"t_s": 4.0})
+    w._listener("drive", "drive 5 Vpp", {"t_s": 4.5})
+    s = w.status()
+    assert [f["kind"] for f in s["recent_faults"]] == ["fault", "suspended"]
+    assert [e["kind"] for e in w.db.logs()] == ["fault", "suspended"]  # drive: stream only
+    frames = [sub.queue.get_nowait().decode() for _ in range(sub.queue.qsize())]
+    assert sum(f.startswith("event: event") and "overload: 12 N" in f for f in frames) == 1
+    assert any('"drive"' in f for f in frames)
+
+
+def test_operator_step_blocks_until_confirmed_or_aborted(tmp_path):
+    from rig.daemon.worker import Refused
+    from rig.engine.executor import Interrupted
+
+    w = _worker(tmp_path)
+    result: list[object] = []
+
+    def engine_thread() -> None:
+        try:
+            w._operator("glue the bead")
+            result.append("confirmed")
+        except Interrupted as exc:
+            result.append(exc)
+
+    th = threading.Thread(target=engine_thread)
+    th.start()
+    while w.prompt is None:  # bounded by the thread starting
+        time.sleep(0.001)
+    with pytest.raises(Refused):
+        w.confirm(w.prompt["id"] + 1)
+    assert th.is_alive()
+    assert "glue the bead" in w.confirm(w.prompt["id"])
+    th.join(5)
+    assert result == ["confirmed"] and w.prompt is None
+    # an abort while the operator is asked ends the step as an interruption
+    th = threading.Thread(target=engine_thread)
+    th.start()
+    while w.prompt is None:
+        time.sleep(0.001)
+    from rig.engine.runner import Progress
+    from rig.engine.states import State
+
+    w.engine = SimpleNamespace(request_abort=lambda reason: None, progress=Progress(),
+                               state=State.RUNNING)
+    w.job_id = 1
+    w.abort("operator walked away")
+    th.join(5)
+    assert isinstance(result[-1], Interrupted) and "walked away" in str(result[-1])
+    assert w.held

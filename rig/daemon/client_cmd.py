@@ -125,6 +125,9 @@ def _status(c: Client, args: argparse.Namespace) -> int:
             print("  last " + ", ".join(x for x in last if x))
         if p.get("suspended"):
             print(f"  SUSPENDED on {p['suspended']} (resumes by itself when it clears)")
+    for f in s.get("recent_faults") or []:
+        when = time.strftime("%H:%M:%S", time.localtime(f["wall"]))
+        print(f"  {when} {f['kind']}: {f['message']}")
     if s.get("prompt"):
         pr = s["prompt"]
         print(f"OPERATOR (prompt {pr['id']}): {pr['message']}  -> rig confirm")

@@ -16,6 +16,7 @@ to the daemon's log before the worker thread starts.
 
 from __future__ import annotations
 
+import collections
 import logging
 import threading
 import time
@@ -31,6 +32,8 @@ from rig.errors import ConfigError, RigError
 log = logging.getLogger("rig.daemon")
 
 ON_FAILURE = ("stop", "continue")
+#: engine events that `rig status` lists as the run's recent faults and suspensions
+FAULT_KINDS = frozenset({"fault", "suspended", "recovered", "skip", "retry"})
 
 
 class Refused(RigError):
@@ -81,6 +84,7 @@ class Worker:
         self._accel_rms: float | None = None
         self._unit: dict[str, Any] = {}
         self._cell: Any = None
+        self._faults: collections.deque[dict[str, Any]] = collections.deque(maxlen=5)
         self._queue_info: dict[str, Any] = {}
         self._refresh_queue_info()
 
@@ -319,6 +323,7 @@ class Worker:
             "prompt": self.prompt,
             "queued": info["queued"],
             "waiting": info["waiting"],
+            "recent_faults": list(self._faults),  # of the current run
         }
 
     # ---- the thread ----------------------------------------------------------------
@@ -353,6 +358,7 @@ class Worker:
         self._abort_reason = None
         self.db.update(jid, status="running", started=time.time(), reason="")
         self.bus.clear_run()
+        self._faults.clear()
         self._changed()
         resume = bool(job["resume"]) and bool(job.get("run_file"))
         opts = job["options"]
@@ -481,6 +487,8 @@ class Worker:
             self._unit = {"id": data.get("unit_id")}
         elif kind == "unit_end" and str(data.get("status")) == "done":
             self._point(data)
+        if kind in FAULT_KINDS:
+            self._faults.append({"kind": kind, "message": message, "wall": time.time()})
         if kind not in ("state", "drive"):
             self.db.log(kind, message, self.job_id)
         self.bus.publish("event", {"kind": kind, "message": message, "wall": time.time(),
