@@ -345,6 +345,7 @@ class Worker:
                 log.exception("job %s failed in the daemon", job["id"])
                 self.db.update(job["id"], status="faulted", ended=time.time(),
                                reason="daemon error (see its log)")
+                self._failed(job["id"])
             finally:
                 self.engine, self.job_id, self.prompt = None, None, None
                 self._changed()
