@@ -96,6 +96,18 @@ class SignalGenerator:
         self._force_args: dict[tuple[Pull, int], tuple] = {}
         self._incs: dict[tuple[float, float, int], tuple[NDArray[np.float64], ...]] = {}
 
+    def warm_up(self) -> None:
+        """Load the compiled sample kernels now: numba's first call in a process costs
+        ~0.3 s, which a server should pay at start rather than in a client's first read."""
+        out = np.empty(1)
+        _force_kernel(out, 0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+                      np.uint64(1), 1.0, 1.0, np.uint64(2), 1.0, 1.0, np.uint64(3))
+        _lid_kernel(out, 0, 1.0, np.zeros(1), np.zeros(1), np.zeros(1), 0.0, 0.6, 0.5, 1.0,
+                    1.0, 1.0, 1.0, 1.0, 1.0, np.uint64(4))
+        table = np.zeros((1, _BLOCK))
+        _harmonic_kernel(out, 0, 1.0, 1.0, 0.0, 0.0, np.ones(1), np.zeros(1), table, table)
+        Stream(self.seed, (0,)).add_normal_range(out, 0, 1.0)
+
     # --- force probe --------------------------------------------------------------------
     def pull_rms(self, pull: Pull) -> float:
         """Accelerometer rms delivered during the pull [m/s^2]."""

@@ -140,6 +140,7 @@ class RigPhysics:
         # time, bead diameter or None, depth); a pull uses the setting at its start.
         self._mounts: list[tuple[float, float | None, float]] = [
             (-math.inf, config.bead_diameter_m, config.depth_m)]
+        model.signals.warm_up()  # compiled kernels loaded before the first DAQ read
 
     def mount(self, t: float, bead_diameter_m: float | None, depth_m: float) -> None:
         """From time ``t`` on, pulls start with this intruder at this depth."""
