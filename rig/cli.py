@@ -1,8 +1,9 @@
 """The operator's command line: ``rig``.
 
-Until the engine lands, ``rig demo`` runs the physics core of the simulated rig: the
-reproduction of the paper's figure 4 (spring-block model) and the packing model's
-summary figures. ``rig sim serve`` runs the simulated instruments on loopback.
+``rig validate``, ``rig run``, ``rig resume`` and ``rig report`` work on run files and
+protocols; ``rig daemon`` and its client (``submit``, ``status``, ``queue`` ...) run
+protocols one after another in a long-running service; ``rig sim serve`` runs the
+simulated instruments on loopback; ``rig demo`` the physics core's figures.
 """
 
 from __future__ import annotations
@@ -35,12 +36,14 @@ def main(argv: list[str] | None = None) -> int:
     demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     from rig import runcmd
+    from rig.daemon import client_cmd
     from rig.protocol import validate_cmd
     from rig.report import cmd as report_cmd
 
     validate_cmd.add_parser(sub)
     runcmd.add_parsers(sub)
     report_cmd.add_parser(sub)
+    client_cmd.add_parsers(sub)
     sim = sub.add_parser("sim", help="the simulated rig")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
@@ -55,7 +58,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "run":
         return runcmd.cmd_run(args)
     if args.command == "resume":
+        if args.run is None:  # a bare `rig resume`: the daemon's paused queue
+            return client_cmd.resume_daemon(args)
         return runcmd.cmd_resume(args)
+    if args.command in client_cmd.COMMANDS:
+        return client_cmd.run(args)
     if args.command == "report":
         return report_cmd.run(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.

@@ -39,8 +39,12 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--sim-config", type=Path, default=None,
                      help="simulated rig YAML (physics and sensors; see `rig sim serve`)")
     res = sub.add_parser("resume", help="continue an interrupted run with its first unit "
-                                        "not done")
-    res.add_argument("run", type=Path, help="the run file (.h5) or its journal")
+                                        "not done (or, with no run, the daemon's queue)")
+    res.add_argument("run", type=Path, nargs="?", default=None,
+                     help="the run file (.h5) or its journal; without it, resume the "
+                          "daemon's paused queue")
+    res.add_argument("--state-dir", type=Path, default=None,
+                     help="the daemon's state dir (for a bare `rig resume`)")
 
 
 # ---- the simulated rig ---------------------------------------------------------------

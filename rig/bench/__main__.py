@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition,campaign} [options]``."""
+"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon} [options]``."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import sys
 BENCHMARKS = {
     "acquisition": "rig.bench.acquisition",
     "campaign": "rig.bench.campaign",
+    "daemon": "rig.bench.daemon",
 }
 
 

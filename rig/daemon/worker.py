@@ -428,33 +428,16 @@ class Worker:
         self._changed()
 
     def _tap(self, engine: Any) -> None:
-        # The engine reports only block means in its progress; the dashboard's accel rms
-        # and the pull's mean force come from the blocks the engine already hands on.
-        ex = getattr(engine, "executor", None)
-        inner = getattr(ex, "on_block", None)
-        if ex is None:
-            return
-
+        # The dashboard's accelerometer rms and each pull's mean force, from the blocks
+        # the engine hands on (snapshots included).
         def on_block(name: str, block: Any) -> None:
-            if inner is not None:
-                inner(name, block)
             acc = getattr(block, "accel", None)
             if acc is not None and getattr(acc.values, "size", 0):
                 self._accel_rms = float(acc.rms)
             if name == "pull" and block.force is not None and block.force.size:
                 self._pull_forces.append(float(block.force.mean()))
 
-        ex.on_block = on_block
-        snapshot = getattr(ex, "_snapshot", None)
-        if callable(snapshot):  # accelerometer snapshots do not pass through on_block
-            def tapped_snapshot(*args: Any, **kw: Any) -> Any:
-                block = snapshot(*args, **kw)
-                acc = getattr(block, "accel", None)
-                if acc is not None and getattr(acc.values, "size", 0):
-                    self._accel_rms = float(acc.rms)
-                return block
-
-            ex._snapshot = tapped_snapshot
+        engine.add_block_listener(on_block)
 
     def _operator(self, message: str) -> None:
         """Blocks the engine's thread until `confirm` (or abort, or the daemon stops)."""

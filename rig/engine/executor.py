@@ -106,6 +106,9 @@ class Executor:
         self.operator = operator
         self.mount = mount
         self.on_block = on_block
+        #: More callables(name, block) told of every block, snapshots (name
+        #: "<step>_snapshot") too: displays and the daemon; they must be quick.
+        self.block_listeners: list[Callable[[str, Block], None]] = []
         self.t_s = 0.0  # the run's clock: seconds of DAQ time
         self.unit: Any = None  # the storage UnitWriter of the unit running
         self.attrs: dict[str, float | str] = {}
@@ -116,6 +119,7 @@ class Executor:
         self._next_accel_check = 0.0
         self.samples_read = 0
         self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
+        self._pull_means: list[tuple[float, float, int]] = []
 
     # ---- dispatch -------------------------------------------------------------------
     def execute(self, cmd: Any) -> Any:
@@ -274,6 +278,7 @@ class Executor:
                         self._next_accel_check = self.t_s + ACCEL_CHECK_EVERY_S
                     elif snap_recorder is not None:
                         snap_recorder.feed(snap)
+                    self._tell(f"{name}_snapshot", snap)
                     self.interlocks.check_accel(rms, full_drive=self.drive.full)
                     next_snap += snap_every  # type: ignore[operator]
                 max_block = self._max_block_s(actual)
@@ -283,6 +288,10 @@ class Executor:
                 recorder.feed(block)
                 if self.on_block is not None:
                     self.on_block(name, block)
+                self._tell(name, block)
+                if name == "pull" and block.force is not None and block.force.size:
+                    self._pull_means.append((self.t_s, float(np.mean(block.force)),
+                                             block.force.size))
                 self.interlocks.check_force(block.force)
                 self.interlocks.check_lid(block.lid)
                 if block.accel is not None and block.accel.values.size:
@@ -299,6 +308,10 @@ class Executor:
             if snap_recorder is not None:
                 snap_recorder.close()
         return self.t_s - t_start
+
+    def _tell(self, name: str, block: Block) -> None:
+        for listener in self.block_listeners:
+            listener(name, block)
 
     def _plateaued(self, plateau: Any, ref: list[tuple[float, float]], lid: float) -> bool:
         ref.append((self.t_s, lid))
@@ -319,6 +332,7 @@ class Executor:
     def _measure_rms(self, length_s: float) -> float:
         block = self._snapshot(length_s)
         assert block.accel is not None
+        self._tell("measure_snapshot", block)
         return block.accel.rms
 
     def _do_acquire(self, cmd: c.Acquire) -> float:
@@ -377,6 +391,7 @@ class Executor:
             v = float(stage.move_velocity(cmd.velocity_m_s))
             planned = float(cmd.duration_s)  # type: ignore[arg-type]
         intruder = cmd.intruder
+        self._pull_means: list[tuple[float, float, int]] = []
         self.attrs.update(
             commanded_velocity=v, start_position=start,
             intruder=getattr(intruder, "name", "wire"),
@@ -405,6 +420,10 @@ class Executor:
         result = c.DragResult(v, start, end, self.t_s - t0)
         self.attrs.update(end_position=end, travel=end - start,
                           pull_duration=result.duration_s)
+        late = [(m, n) for t, m, n in self._pull_means if t > t0 + 0.5 * planned]
+        if late:  # a quick look for displays; the analysis finds the steady window itself
+            self.attrs["late_mean_force"] = (sum(m * n for m, n in late)
+                                             / sum(n for _, n in late))
         return result
 
     def _stop_stage(self) -> None:
@@ -436,4 +455,8 @@ class Executor:
         if self.mount is not None:
             self.mount(cmd.intruder)
         self.mounted = cmd.intruder
-        self.events("mount", f"intruder {cmd.intruder}", t_s=self.t_s)
+        name = getattr(cmd.intruder, "name", str(cmd.intruder))
+        d = getattr(cmd.intruder, "bead_diameter_m", None)
+        what = f"a {d * 1e3:g} mm bead on the wire" if d else "the wire alone"
+        self.events("mount", f"intruder: {what}", t_s=self.t_s, intruder=name,
+                    bead_diameter=d or 0.0)

@@ -59,6 +59,8 @@ class Progress:
     eta_wall_s: float | None = None
     last_force_n: float | None = None
     last_lid_m: float | None = None
+    last_accel_rms_m_s2: float | None = None
+    last_pull_force_n: float | None = None  # mean over the second half of the last pull
     suspended: str | None = None
 
 
@@ -94,6 +96,7 @@ class Engine:
                                  events=self.event, should_stop=lambda: self._abort,
                                  operator=operator, mount=mount, on_block=self._on_block,
                                  return_velocity_m_s=return_velocity_m_s)
+        self.executor.block_listeners.append(self._on_any_block)
         self._preface: list[Any] = []
         self._wall0 = time.monotonic()
         self._rig0 = 0.0
@@ -137,6 +140,15 @@ class Engine:
         if hasattr(self, "executor"):
             self.event("state", f"{old.value} -> {new.value} ({event})", old=old.value,
                        new=new.value)
+
+    def add_block_listener(self, listener: Callable[[str, Any], None]) -> None:
+        """``listener(step name, block)`` for every DAQ block and snapshot of the run (in
+        the engine's thread: it must be quick and must not raise)."""
+        self.executor.block_listeners.append(listener)
+
+    def _on_any_block(self, name: str, block: Any) -> None:
+        if block.accel is not None and block.accel.values.size:
+            self.progress.last_accel_rms_m_s2 = block.accel.rms
 
     def _on_block(self, name: str, block: Any) -> None:
         if block.force is not None and block.force.size:
@@ -285,7 +297,11 @@ class Engine:
             writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
         except Exception as exc:
             log.error("could not close the record of %s: %s", unit.id, exc)
-        self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status)
+        late = self.executor.attrs.get("late_mean_force")
+        if status == "done" and late is not None:
+            self.progress.last_pull_force_n = float(late)
+        self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status,
+                   **({"late_mean_force_n": float(late)} if late is not None else {}))
 
     def _journal_end(self, unit: Any, status: str, attempt: int, kind: str | None) -> None:
         self.journal.append({"event": f"unit_{status}", "unit": unit.id, "attempt": attempt,
