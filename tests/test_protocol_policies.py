@@ -93,3 +93,17 @@ def test_no_rig_is_a_warning_and_skips_the_rig_checks():
                           "duration: 1 min}\n", "p.yaml")
     assert any("no rig config" in w for w in plan.warnings)
     assert plan.rig_path is None
+
+
+def test_resume_after_crash_is_resume_or_wait_with_its_line():
+    from rig.protocol import ProtocolError, loads_protocol
+
+    base = (Path(__file__).resolve().parent.parent / "protocols" / "demo.yaml").read_text()
+    path = Path(__file__).resolve().parent.parent / "protocols" / "demo.yaml"
+    assert loads_protocol(base, path).resume.after_crash is None
+    plan = loads_protocol(base + "resume: {after_crash: wait}\n", path)
+    assert plan.resume.after_crash == "wait"
+    with pytest.raises(ProtocolError) as err:
+        loads_protocol(base + "resume: {after_crash: later}\n", path)
+    line = len(base.splitlines()) + 1
+    assert f"demo.yaml:{line} resume.after_crash" in str(err.value) and "later" in str(err.value)

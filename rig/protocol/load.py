@@ -104,10 +104,11 @@ def _resume(doc, units: list[Unit], problems: list[str]) -> ResumePolicy:
     for unit in units:
         for step in unit.steps:
             if isinstance(step, Prepare) and (want == "first" or step.name == want):
-                return ResumePolicy(doc.reprepare_after_idle_s, unit.id, step)
+                return ResumePolicy(doc.reprepare_after_idle_s, unit.id, step,
+                                    doc.resume_after_crash)
     if want != "first":
         problems.append(f"{doc.resume_where}: no prepare step is named {want!r}")
     elif doc.reprepare_after_idle_s is not None:
         problems.append(f"{doc.resume_where}: reprepare_after_idle is set but the protocol "
                         "has no prepare step to re-run")
-    return ResumePolicy(doc.reprepare_after_idle_s, None, None)
+    return ResumePolicy(doc.reprepare_after_idle_s, None, None, doc.resume_after_crash)

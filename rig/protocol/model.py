@@ -184,6 +184,9 @@ class ResumePolicy:
     reprepare_after_idle_s: float | None = None  # None: never re-prepare on resume
     prepare_unit: str | None = None  # id of the unit whose prepare step is re-run
     prepare: Prepare | None = None  # the step re-run before the first unit not done
+    #: After a crash of the daemon: "resume" the run by itself, or "wait" for an operator
+    #: (None: the daemon's rule, unattended runs resume and attended ones wait).
+    after_crash: str | None = None
 
 
 @dataclass(frozen=True)

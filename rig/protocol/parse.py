@@ -106,6 +106,7 @@ class Document:
     reprepare_after_idle_s: float | None
     resume_prepare: str  # 'first' or a step name
     resume_where: str
+    resume_after_crash: str | None = None
 
 
 class Problems:
@@ -251,7 +252,7 @@ class Parser:
             self.top_records(data["record"])
         on_fault = self.on_fault(data.get("on_fault"))
         interlocks = self.interlocks(data.get("interlocks"))
-        idle, prepare = self.resume(data.get("resume"))
+        idle, prepare, after_crash = self.resume(data.get("resume"))
         steps = data.get("steps")
         items: list[Step | Sweep] = []
         if not isinstance(steps, list) or not steps:
@@ -262,7 +263,7 @@ class Parser:
                 if item is not None:
                     items.append(item)
         return Document(name, rig, attended, seed, tuple(items), on_fault, interlocks, idle,
-                        prepare, self.where(("resume", "prepare")))
+                        prepare, self.where(("resume", "prepare")), after_crash)
 
     def top_records(self, raw: Any) -> None:
         raw = self.mapping(raw, ("record",), "record")
@@ -339,11 +340,16 @@ class Parser:
                 hysteresis = h
         return Interlocks(lo, hi, jump, settle, hysteresis)
 
-    def resume(self, raw: Any) -> tuple[float | None, str]:
+    def resume(self, raw: Any) -> tuple[float | None, str, str | None]:
         raw = self.mapping(raw, ("resume",), "resume")
         if not raw:
-            return None, "first"
-        self.keys(raw, ("reprepare_after_idle", "prepare"), ("resume",))
+            return None, "first", None
+        self.keys(raw, ("reprepare_after_idle", "prepare", "after_crash"), ("resume",))
+        after_crash = raw.get("after_crash")
+        if after_crash is not None and after_crash not in ("resume", "wait"):
+            self.p.add(("resume", "after_crash"), f"must be 'resume' or 'wait', got "
+                                                  f"{after_crash!r}")
+            after_crash = None
         idle = None
         if raw.get("reprepare_after_idle") is not None:
             idle = self.quantity(raw["reprepare_after_idle"], "s",
@@ -353,7 +359,7 @@ class Parser:
             self.p.add(("resume", "prepare"), f"must be 'first' or the name of a prepare "
                                               f"step, got {prepare!r}")
             prepare = "first"
-        return idle, prepare
+        return idle, prepare, after_crash
 
     # -- steps ---------------------------------------------------------------------
     def split(self, raw: Any, path: Path_) -> tuple[str, Any] | None:
