@@ -14,9 +14,11 @@ SHAKEN = """
 protocol: shaken
 rig: {rig}
 steps:
-  - prepare: {{vibration: 100 %, duration: 5 min, record: {{lid: {{stats: 10 s}}, accel: 1 s every 1 min}}}}
+  - prepare: {{vibration: 100 %, duration: 5 min,
+               record: {{lid: {{stats: 10 s}}, accel: 1 s every 1 min}}}}
   - tare: {{}}
-  - pull: {{vibration: 100 %, velocity: 1 mm/s, distance: 2 mm, return: true, record: {{force: auto}}}}
+  - pull: {{vibration: 100 %, velocity: 1 mm/s, distance: 2 mm, return: true,
+            record: {{force: auto}}}}
 interlocks:
   accel_rms: {{min: 0.25 g, max: 0.6 g}}
   lid_jump: 0.5 mm
@@ -78,10 +80,10 @@ steps:
   - frequency_response: {{frequencies: [300 Hz, 400 Hz, 500 Hz], vibration: 100 %, dwell: 2 s}}
   - operator: {{message: glue the 3 mm bead on the wire}}
   - tare: {{}}
-  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0 %, velocity: 2 mm/s, distance: 3 mm, return: true,
-           record: {{force: raw, lid: {{decimate: 10 Hz}}}}}}
-  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0.2 g, velocity: 2 mm/s, distance: 3 mm, return: true,
-           record: {{force: {{stats: 0.1 s}}, lid: off}}}}
+  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0 %, velocity: 2 mm/s, distance: 3 mm,
+           return: true, record: {{force: raw, lid: {{decimate: 10 Hz}}}}}}
+  - pull: {{intruder: {{bead: 3 mm}}, vibration: 0.2 g, velocity: 2 mm/s, distance: 3 mm,
+           return: true, record: {{force: {{stats: 0.1 s}}, lid: off}}}}
 """
 
 

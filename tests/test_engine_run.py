@@ -181,7 +181,8 @@ def test_an_invalid_protocol_never_starts_the_rig(tmp_path, bad, capsys):
 def test_a_resume_after_a_long_idle_prepares_again_first(tmp_path):
     import time
 
-    text = protocol(tmp_path).read_text() + "resume: {reprepare_after_idle: 30 min, prepare: first}\n"
+    text = (protocol(tmp_path).read_text()
+            + "resume: {reprepare_after_idle: 30 min, prepare: first}\n")
     path = protocol(tmp_path, text, name="idle.yaml")
 
     def stop(sim, engine, kind, message, data):
