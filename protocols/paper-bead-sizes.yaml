@@ -12,7 +12,7 @@ steps:
       name: bead 2 mm
       over:
         vibration: [0 %, 100 %]
-        velocity: [3.3 um/s, 33 um/s, 330 um/s, 3.3 mm/s]
+        velocity: [3.3 um/s, 33 um/s, 500 um/s, 3.3 mm/s]
       repeats: 3
       order: interleaved
       each:
@@ -24,7 +24,7 @@ steps:
       name: bead 3 mm
       over:
         vibration: [0 %, 100 %]
-        velocity: [3.3 um/s, 33 um/s, 330 um/s, 3.3 mm/s]
+        velocity: [3.3 um/s, 33 um/s, 500 um/s, 3.3 mm/s]
       repeats: 3
       order: interleaved
       each:
@@ -36,7 +36,7 @@ steps:
       name: bead 4 mm
       over:
         vibration: [0 %, 100 %]
-        velocity: [3.3 um/s, 33 um/s, 330 um/s, 3.3 mm/s]
+        velocity: [3.3 um/s, 33 um/s, 500 um/s, 3.3 mm/s]
       repeats: 3
       order: interleaved
       each:
@@ -48,7 +48,7 @@ steps:
       name: bead 6 mm
       over:
         vibration: [0 %, 100 %]
-        velocity: [3.3 um/s, 33 um/s, 330 um/s, 3.3 mm/s]
+        velocity: [3.3 um/s, 33 um/s, 500 um/s, 3.3 mm/s]
       repeats: 3
       order: interleaved
       each:

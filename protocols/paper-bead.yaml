@@ -12,7 +12,7 @@ steps:
       name: wire alone
       over:
         vibration: [0 %, 100 %]
-        velocity: [1 um/s, 3.3 um/s, 10 um/s, 33 um/s, 100 um/s, 330 um/s, 1 mm/s, 5 mm/s]
+        velocity: [1 um/s, 3.3 um/s, 10 um/s, 33 um/s, 100 um/s, 330 um/s, 500 um/s, 1 mm/s, 5 mm/s]
       repeats: 3
       order: interleaved        # passes alternately forward and backward over V
       each:
@@ -25,7 +25,7 @@ steps:
       name: bead 2 mm
       over:
         vibration: [0 %, 100 %]
-        velocity: [1 um/s, 3.3 um/s, 10 um/s, 33 um/s, 100 um/s, 330 um/s, 1 mm/s, 5 mm/s]
+        velocity: [1 um/s, 3.3 um/s, 10 um/s, 33 um/s, 100 um/s, 330 um/s, 500 um/s, 1 mm/s, 5 mm/s]
       repeats: 3
       order: interleaved
       each:

@@ -62,7 +62,7 @@ def test_a_pull_by_duration_and_snapshots_by_hand():
 
 
 def test_defaults_prepare_tare_wait_home_operator_by_hand():
-    # prepare 1 h: lid stats 1 s (3600 rows x 32 B), accel 1 s every 1 min (60 x 25600 x 8);
+    # prepare 1 h: lid stats 1 s (3600 rows x 32 B), accel 1 s every 10 min (6 x 25600 x 8);
     # tare 1 s, nothing stored; wait 10 min with lid stats 1 s; home: 50 mm at 5 mm/s = 10 s.
     plan = loads_protocol(
         "protocol: e\nattended: true\nsteps:\n"
@@ -72,7 +72,7 @@ def test_defaults_prepare_tare_wait_home_operator_by_hand():
     secs = [u.estimated_s for u in plan.units]
     assert secs == pytest.approx([3600, 1, 600, 10, 0])
     sizes = [u.estimated_bytes for u in plan.units]
-    assert sizes == [3600 * 32 + 60 * 25600 * 8, 0, 600 * 32, 0, 0]
+    assert sizes == [3600 * 32 + 6 * 25600 * 8, 0, 600 * 32, 0, 0]
     assert plan.estimated_s == pytest.approx(sum(secs))
     assert plan.estimated_bytes == sum(sizes)
 

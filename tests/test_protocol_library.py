@@ -80,7 +80,8 @@ def test_paper_bead_has_the_wire_reference_then_the_bead():
     assert plan.attended
     kinds = [type(u.steps[0]) for u in plan.units]
     op = kinds.index(Operator)
-    assert op == 8 * 2 * 3 and len(plan.units) == 2 * 48 + 1
+    # 9 velocities (the paper's 8 and 500 um/s, for beta_est) x 2 vibrations x 3 repeats
+    assert op == 9 * 2 * 3 and len(plan.units) == 2 * 54 + 1
     before = {s.intruder for u in plan.units[:op] for s in u.steps if isinstance(s, Pull)}
     after = {s.intruder for u in plan.units[op + 1:] for s in u.steps if isinstance(s, Pull)}
     assert [i.name for i in before] == ["wire"]

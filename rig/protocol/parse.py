@@ -62,10 +62,13 @@ SWEEP_VARIABLES = {"vibration": ("prepare", "pull", "wait", "frequency_response"
 CHANNEL_ALIASES = {"accelerometer": "accel"}
 _S = Record("stats", interval_s=1.0)
 _SNAP = Record("snapshot", interval_s=60.0, length_s=1.0)
+# A preparation lasts hours: one accelerometer second every 10 min shows the vibration
+# held (and feeds its interlock) at a tenth of the samples of one a minute.
+_SNAP_PREPARE = Record("snapshot", interval_s=600.0, length_s=1.0)
 AUTO = Record("auto")
 # What each step records unless the protocol says otherwise (docs/protocols.md).
 DEFAULT_RECORD: dict[str, dict[str, Record]] = {
-    "prepare": {"force": RECORD_OFF, "lid": _S, "accel": _SNAP},
+    "prepare": {"force": RECORD_OFF, "lid": _S, "accel": _SNAP_PREPARE},
     "pull": {"force": AUTO, "lid": AUTO, "accel": _SNAP},
     "frequency_response": {"force": RECORD_OFF, "lid": RECORD_OFF, "accel": _S},
     "wait": {"force": RECORD_OFF, "lid": _S, "accel": RECORD_OFF},
