@@ -13,6 +13,7 @@ fluctuation shapes in the pull's travel x: a stick-slip sawtooth and a smooth Ga
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -44,6 +45,7 @@ def _mix_py(z: int) -> int:
     return z ^ (z >> 31)
 
 
+@functools.lru_cache(maxsize=4096)  # a DAQ read builds its streams anew: hash them once
 def _key_hash(seed: int, key: tuple[int, ...], normal: bool) -> np.uint64:
     """64-bit hash of (seed, key, kind of values): each stream's counter offset."""
     h = 0x243F6A8885A308D3 ^ (1 if normal else 2)
