@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import h5py
+import pytest
 import numpy as np
 from enginekit import SIM_RIG, protocol, run
 
@@ -116,3 +117,28 @@ def test_every_other_step_and_recording_policy(tmp_path):
         assert np.allclose(np.diff(t), 0.1, rtol=0.02)
         # A level in g was reached through the accelerometer calibration.
         assert 0 < stats.attrs["summary_drive_fraction"] < 1
+
+
+CREEP = """
+protocol: creep
+rig: {rig}
+steps:
+  - tare: {{}}
+  - pull: {{vibration: 0 %, velocity: 2 mm/s, distance: 4 mm, return: true,
+           record: {{force: auto}}}}
+  - tare: {{}}
+"""
+
+
+def test_a_tare_waits_for_the_force_to_stop_creeping_after_a_pull(tmp_path):
+    res = run(protocol(tmp_path, CREEP.format(rig=SIM_RIG)))
+    assert res.outcome.status == "done"
+    tares = [d for k, _, d in res.events if k == "tare"]
+    assert len(tares) == 2
+    # At rest from the start: two windows agree at once. After the pull the held force
+    # creeps away (30 s in the simulator): the tare waits it out.
+    assert tares[0]["settle_s"] == pytest.approx(20.0, abs=0.1)
+    assert tares[1]["settle_s"] >= 60.0
+    # The second tare is the first one's zero, to a fraction of a millinewton (the
+    # driver accumulates: the second adds what is left of the held force).
+    assert abs(tares[1]["tare_n"] - tares[0]["tare_n"]) < 5e-4

@@ -32,6 +32,11 @@ MAX_BLOCK_S = 60.0
 #: grow to MAX_BLOCK_S.
 WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
+#: Before a tare the force must be at rest: windows of this length, a drift below this,
+#: and never longer than this (a probe that never settles is recorded, then tared).
+TARE_WINDOW_S = 10.0
+TARE_DRIFT_N = 1e-4
+TARE_SETTLE_MAX_S = 600.0
 #: Lid sampling that keeps the lid-jump interlock and the engine's clock going when no
 #: step records the lid (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
@@ -341,13 +346,44 @@ class Executor:
 
     def _do_tare(self, cmd: c.Tare) -> float:
         actual = self._start_daq({"force": self.rates["force"]})
-        n = max(1, round(cmd.duration_s * actual["force"]))
+        rate = actual["force"]
+        settled_after = self._settle_force(rate)
+        n = max(1, round(cmd.duration_s * rate))
         tare = float(self.inst.daq.tare(n))
-        self.t_s += n / actual["force"]
-        self.attrs.update(tare_n=tare, tare_duration=n / actual["force"])
-        self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s", t_s=self.t_s,
-                    tare_n=tare)
+        self.t_s += n / rate
+        self.attrs.update(tare_n=tare, tare_duration=n / rate, tare_settle=settled_after)
+        self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
+                    f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
+                    settle_s=settled_after)
         return tare
+
+    def _settle_force(self, rate: float) -> float:
+        """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
+        not take in what is left of the last pull's held force as it creeps away.
+
+        Settled: two consecutive windows' means differ by less than TARE_DRIFT_N or
+        three standard errors of that difference (1 s sub-means), whichever is larger;
+        at most TARE_SETTLE_MAX_S. Returns the seconds waited.
+        """
+        t0 = self.t_s
+        previous: tuple[float, float] | None = None
+        while self.t_s - t0 < TARE_SETTLE_MAX_S:
+            self._check_stop()
+            block = self._read(TARE_WINDOW_S, rate)
+            assert block.force is not None
+            per_s = max(1, round(rate))
+            k = block.force.size // per_s
+            subs = block.force[: k * per_s].reshape(k, per_s).mean(axis=1)
+            mean = float(np.mean(block.force))
+            se = float(np.std(subs, ddof=1) / math.sqrt(k)) if k > 1 else 0.0
+            if previous is not None:
+                drift = abs(mean - previous[0])
+                if drift < max(TARE_DRIFT_N, 3.0 * math.hypot(se, previous[1])):
+                    return self.t_s - t0
+            previous = (mean, se)
+        self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "
+                    "s at rest: tared anyway", t_s=self.t_s)
+        return self.t_s - t0
 
     def _do_position(self, cmd: c.Position) -> float:
         return float(self.inst.stage.position())
