@@ -40,8 +40,8 @@ def _wait_for(pattern: str, folder: Path, proc: subprocess.Popen, timeout: float
     raise AssertionError(f"no {pattern} in {folder} after {timeout} s")
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
+def _start_run(tmp_path: Path) -> tuple[set[str], subprocess.Popen, Path]:
+    """`rig run --sim` of LONGER in a child: the unit ids, the child, its run file."""
     proto = tmp_path / "p.yaml"
     proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort"))
     expected = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
@@ -49,6 +49,12 @@ def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
     proc = _rig("run", str(proto), "--sim", "--out", str(out))
     run_file = _wait_for("*.h5", out, proc)
     assert run_file is not None, proc.communicate()[0]
+    return expected, proc, run_file
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
+    expected, proc, run_file = _start_run(tmp_path)
     time.sleep(random.Random(seed).uniform(0.0, 2.5))  # a moment of the run, seeded
     if proc.poll() is None:
         os.kill(proc.pid, signal.SIGKILL)
@@ -78,13 +84,7 @@ def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
 
 
 def test_sigint_stops_in_the_safe_state_with_exit_130_and_resume_finishes(tmp_path):
-    proto = tmp_path / "p.yaml"
-    proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort"))
-    expected = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
-    out = tmp_path / "runs"
-    proc = _rig("run", str(proto), "--sim", "--out", str(out))
-    run_file = _wait_for("*.h5", out, proc)
-    assert run_file is not None
+    expected, proc, run_file = _start_run(tmp_path)
     journal = Journal(run_file.with_name(run_file.stem + ".journal.jsonl"))
     end = time.monotonic() + 60
     while not journal.done() and time.monotonic() < end:  # wait for a unit to finish
