@@ -15,21 +15,26 @@ server), and the rest, which is the drivers, `nidaqmx`, gRPC and the simulated s
 scaling. The rig serves from threads of this process, so client and server share one
 GIL.
 
-Measured (x86_64, 2 cores shared with other jobs, Python 3.11, 1 h at 1e-5 m/s, best
-of 3 interleaved runs; "run" = setup + pull + stop, each run in a fresh process):
-  before task reuse (0bbdd8a), 10 s blocks: run 2.7 s (snapshots 0.8-1.3 s)
-  10 s blocks: run 2.1 s: force+lid reads 1.2-1.4 s, snapshots 0.27-0.36 s
-  60 s blocks: run 1.6 s: force+lid reads 0.7-0.8 s, snapshots 0.27-0.40 s
-   1 s blocks: run 8.6 s
-so the 1 s goal is still missed, by about 1.6x at 60 s blocks. The physics is 1.0-1.1 s
-of every configuration (force 0.8-1.0 s for 5.8 M samples, mostly the packing model's
-per-block noise streams; lid 0.03-0.08 s; accelerometer 0.11 s for 1.5 M), the first
-steady drag and numba's cache load are ~0.5 s of the setup, and each DAQ read is one
-gRPC round trip of 0.3-0.8 ms on loopback (720 at 10 s blocks, 120 at 60 s). A snapshot
-costs ~5 ms: StartTask, one read, StopTask and 2 ms of accelerometer physics (it was
-~16 ms, mostly building a new `nidaqmx.Task`). The numbers vary by up to 2x with the
-machine's load. Closing the stage's pyserial socket costs 0.3 s more (a sleep inside
-pyserial), outside "run".
+Measured (x86_64, 2 cores shared with other jobs, Python 3.11, 1 h at 1e-5 m/s; "run" =
+setup + pull + stop, each block size in a fresh process, 3 interleaved runs, load
+average 1-2):
+  60 s blocks: run 0.74-0.75 s (one outlier 1.13 s): reads 0.37 s, snapshots 0.19 s
+  10 s blocks: run 1.42-1.54 s: reads 0.90 s, snapshots 0.22 s
+   1 s blocks: run 6.6-9.1 s
+(at a load average of 5: 1.16 s at 60 s blocks, 1.81 s at 10 s), so the 1 s goal is
+met at 60 s blocks on a quiet machine and still missed at 10 s. Before the numba
+kernels and blocking simulator links (611143e, same method): 60 s 1.6 s, 10 s 2.1 s,
+1 s 8.6 s. The physics is now 0.21 s at 60 s blocks and 0.37 s at 10 s (force
+0.15-0.27 s for 5.8 M samples: one numba pass per block with counter-based noise,
+~13 ns a sample alone; lid 0.02-0.05 s; accelerometer 0.04 s for 1.5 M); it was
+1.0-1.1 s. What is left is per read: one gRPC round trip through `nidaqmx` (its reply
+copy into numpy alone is ~6 ns a sample) and the drivers, ~1.5 ms at 10 s blocks on
+this machine, 720 reads at 10 s blocks, 120 at 60 s, plus 3 RPCs per snapshot. Rig
+start (excluded from run) now includes loading the compiled kernels, 0.36-0.6 s
+(numba's first call in a process), which the first read used to pay; setup is
+0.17-0.32 s (connect, SCPI configuration, tare, home). The numbers vary by up to 2x
+with the machine's load. Closing the stage's pyserial socket costs 0.3 s more (a sleep
+inside pyserial), outside "run".
 
 This module imports the drivers: benchmarks, like tests, sit above both layers.
 """
