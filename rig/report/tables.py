@@ -11,7 +11,10 @@
 
 Fit weights: the standard errors of the points from the scatter pooled over the curve
 (`pooled_stderr`, relative model), since the rms of 3-5 repeats is itself uncertain by
-35-50 %; a point's own error when no repeats exist.
+35-50 %; a point's own error when no repeats exist. That pool has few degrees of freedom
+(6 for 3 repeats at 3 velocities), so V* and V* (V -> 0) get `error_scale`: the scatter
+pooled with the fit's residuals and a Student-t 68.3 % interval (docs/report.md has the
+coverage measured over seeds).
 """
 
 from __future__ import annotations
@@ -166,21 +169,58 @@ def _errors(pts: Sequence[Point]) -> np.ndarray:
     return np.where(np.isfinite(pooled), pooled, own)
 
 
+ONE_SIGMA = float(stats.norm.cdf(1.0))  # 0.8413: the upper end of a 68.3 % interval
+
+
+def _pool_dof(pts: Sequence[Point]) -> int:
+    """Degrees of freedom of the scatter `_errors` pools: sum of (repeats - 1)."""
+    return sum(p.count - 1 for p in pts if p.count > 1 and math.isfinite(p.mu_rms)
+               and math.isfinite(p.mu_eff) and p.mu_eff != 0)
+
+
+def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> tuple[float, int]:
+    """Factor on the errors of a fit weighted with `_errors`, and its degrees of freedom.
+
+    The pooled scatter of 3 repeats at 3 velocities has 6 degrees of freedom: a fit that
+    takes it as exact states errors whose 1-sigma interval covers the truth 64 % of the
+    time, not 68 % (Student t), and ignores what the residuals about the fit say. So the
+    variance is pooled over both, the repeats about their means and the means about the
+    fit, (pool_dof + chi2) / (pool_dof + dof_fit) in units of the pooled one, and the
+    error is widened to the 68.3 % quantile of Student's t with that many degrees of
+    freedom (1.07 for 8, 1.02 for 32). Without a pool (single pulls, own errors) it is 1.
+    """
+    if pool_dof <= 0 or not math.isfinite(chi2):
+        return 1.0, max(dof_fit, 0)
+    dof = pool_dof + max(dof_fit, 0)
+    variance = (pool_dof + chi2) / dof
+    return math.sqrt(variance) * float(stats.t.ppf(ONE_SIGMA, dof)), dof
+
+
 def linear_points(pts: Sequence[Point]) -> int:
     """How many of the lowest velocities are in the linear regime mu = V / V*: the most
     (at least 2) that a line through the origin fits with neither a chi^2 p-value below
     LINEAR_P_MIN nor, from 3 points, a quadratic term (mu = a V + b V^2) beyond 3 sigma;
     0 when not even the 2 lowest fit. The thresholds are loose on purpose: a test at 5 %
-    would cut a truly linear curve every twentieth campaign."""
+    would cut a truly linear curve every twentieth campaign.
+
+    The errors are pooled from few repeats, so the chi^2 is judged against its F
+    distribution and the quadratic term against Student's t with the pool's degrees of
+    freedom: as plain chi^2 and normal tests they cut a truly linear short campaign
+    (3 repeats at 3 velocities) 1.4 % of the time instead of 0.1 %."""
     v = np.array([p.velocity_m_s for p in pts])
     m = np.array([p.mu_eff for p in pts])
     e = _errors(pts)
+    pool = _pool_dof(pts)
+    three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), pool)) if pool > 0 else 3.0
     for k in range(len(pts), 1, -1):
         try:
             lf = fit_linear(v[:k], m[:k], e[:k])
         except AnalysisError:
             continue
-        if not lf.goodness.p_value >= LINEAR_P_MIN:
+        g = lf.goodness
+        p_fit = (float(stats.f.sf(g.chi2 / g.dof, g.dof, pool)) if pool > 0 and g.dof > 0
+                 else g.p_value)
+        if not p_fit >= LINEAR_P_MIN:
             continue
         if k == 2:
             return k
@@ -188,7 +228,7 @@ def linear_points(pts: Sequence[Point]) -> int:
         design = np.column_stack([v[:k], v[:k] ** 2]) * w[:, None]
         coef, *_ = np.linalg.lstsq(design, m[:k] * w, rcond=None)
         cov = np.linalg.inv(design.T @ design)
-        if abs(coef[1]) <= 3.0 * math.sqrt(cov[1, 1]):
+        if abs(coef[1]) <= three_sigma * math.sqrt(cov[1, 1]):
             return k
     return 0
 
@@ -250,12 +290,17 @@ def fits(pts: Sequence[Point]) -> list[FitRow]:
                                  math.nan, "m/s", 0, note=f"no linear regime: {exc}"))
         if k >= 2 and lf is not None:
             g = lf.goodness
+            pool = _pool_dof(tp)
+            scale, dof = error_scale(g.chi2, g.dof, pool)
             rng = (f"the {k} lowest velocities, {v[0]:.3g} .. {v[-1]:.3g} m/s, of {len(tp)} "
                    "at the highest vibration")
+            err_note = (f"; error: 68.3 % interval (Student t, {dof} dof: scatter of the "
+                        "repeats and about the line)" if pool > 0 else "")
             rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
-                             lf.v_star_stderr, "m/s", lf.n, g.reduced_chi2, g.p_value, rng))
+                             lf.v_star_stderr * scale, "m/s", lf.n, g.reduced_chi2,
+                             g.p_value, rng + err_note))
             if k >= 3:
-                rows.append(_limit_row(v, m, e, top, rng))
+                rows.append(_limit_row(v, m, e, top, rng, pool))
         elif k < 2 and tp:
             rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
                              math.nan, "m/s", 0,
@@ -299,9 +344,11 @@ LOG_FIT = "log mu = mu0 + beta ln(V/V0)"
 LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
 
 
-def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str) -> FitRow:
+def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str,
+               pool_dof: int = 0) -> FitRow:
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
-    (weighted least squares; unbiased by a mild hardening, at the price of a larger error)."""
+    (weighted least squares; unbiased by a mild hardening, at the price of a larger error;
+    the error widened by `error_scale`)."""
     w = 1.0 / e
     design = np.column_stack([v, v**2]) * w[:, None]
     coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
@@ -312,8 +359,9 @@ def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str) 
     dof = v.size - 2
     p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
     vstar = 1.0 / a if a > 0 else math.nan
+    scale, _ = error_scale(chi2, dof, pool_dof)
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
-                sa / a**2 if a > 0 else math.nan, "m/s", v.size,
+                scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size,
                 chi2 / dof if dof > 0 else math.nan, p, rng + "; b = "
                 f"{float(coef[1]):.3g} ± {math.sqrt(float(cov[1, 1])):.2g} s^2/m^2")
 
