@@ -21,7 +21,7 @@ steps:
         # The vibration and the velocity come from the sweep. 'auto' stores the force at
         # one sample per micrometre of travel (1 S/s at 1 um/s, 1 kS/s from 1 mm/s up).
         - pull: {intruder: wire, distance: 20 mm, return: true, settle: 10 s,
-                 record: {force: auto, lid: auto, accel: 1 s every 1 min}}
+                 record: {force: auto, lid: auto, accel: 1 s every 10 min}}
 
 on_fault:
   link_lost: suspend            # wait for the link to come back, then go on

@@ -8,6 +8,12 @@ simulated instruments on loopback; ``rig demo`` the physics core's figures.
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: the rig's arrays are small per call, and BLAS worker threads spin on
+# the two cores the DAQ server and the engine share (set before numpy is imported).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import sys
 import time

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import h5py
-import pytest
 import numpy as np
+import pytest
 from enginekit import SIM_RIG, protocol, run
 
 from rig.storage import Journal

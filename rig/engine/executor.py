@@ -34,6 +34,7 @@ WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
 #: Before a tare the force must be at rest: windows of this length, a drift below this,
 #: and never longer than this (a probe that never settles is recorded, then tared).
+STAGE_CHECK_DAQ_S = 300.0
 TARE_WINDOW_S = 10.0
 TARE_DRIFT_N = 1e-4
 TARE_SETTLE_MAX_S = 600.0
@@ -124,6 +125,7 @@ class Executor:
         self._next_accel_check = 0.0
         self.samples_read = 0
         self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
+        self._stage_checked = (0.0, 0.0)  # (wall, DAQ time) of the last stage check
         self._pull_means: list[tuple[float, float, int]] = []
 
     # ---- dispatch -------------------------------------------------------------------
@@ -301,7 +303,7 @@ class Executor:
                 self.interlocks.check_lid(block.lid)
                 if block.accel is not None and block.accel.values.size:
                     self.interlocks.check_accel(block.accel.rms, full_drive=self.drive.full)
-                if stage_moving:
+                if stage_moving and self._stage_check_due():
                     self.inst.stage.is_busy()  # raises the typed error of a stage fault
                 if plateau is not None and block.lid is not None and block.lid.size:
                     if self._plateaued(plateau, plateau_ref, float(np.mean(block.lid))):
@@ -313,6 +315,17 @@ class Executor:
             if snap_recorder is not None:
                 snap_recorder.close()
         return self.t_s - t_start
+
+    def _stage_check_due(self) -> bool:
+        """Ask the moving stage for its faults every half wall second (hardware) or every
+        STAGE_CHECK_DAQ_S of DAQ time (the simulated rig, where a block takes
+        microseconds): a stall is seen within half a second on the rig."""
+        now = time.monotonic()
+        if (now - self._stage_checked[0] >= WALL_PER_READ_S
+                or self.t_s - self._stage_checked[1] >= STAGE_CHECK_DAQ_S):
+            self._stage_checked = (now, self.t_s)
+            return True
+        return False
 
     def _tell(self, name: str, block: Block) -> None:
         for listener in self.block_listeners:
@@ -428,6 +441,7 @@ class Executor:
             planned = float(cmd.duration_s)  # type: ignore[arg-type]
         intruder = cmd.intruder
         self._pull_means: list[tuple[float, float, int]] = []
+        self._stage_checked = (time.monotonic(), self.t_s)
         self.attrs.update(
             commanded_velocity=v, start_position=start,
             intruder=getattr(intruder, "name", "wire"),
