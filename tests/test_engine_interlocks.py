@@ -139,6 +139,7 @@ def test_a_tare_waits_for_the_force_to_stop_creeping_after_a_pull(tmp_path):
     # creeps away (30 s in the simulator): the tare waits it out.
     assert tares[0]["settle_s"] == pytest.approx(20.0, abs=0.1)
     assert tares[1]["settle_s"] >= 60.0
-    # The second tare is the first one's zero, to a fraction of a millinewton (the
-    # driver accumulates: the second adds what is left of the held force).
-    assert abs(tares[1]["tare_n"] - tares[0]["tare_n"]) < 5e-4
+    # The second tare is the first one's zero to 20 uN, below the drag of a slow pull
+    # (the driver accumulates: the second adds what is left of the held force, which
+    # was 70 mN when tared at once).
+    assert abs(tares[1]["tare_n"] - tares[0]["tare_n"]) < 2e-5

@@ -153,7 +153,6 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
             sock = args.socket.expanduser().resolve()
             servers.append(UnixDaemonServer(sock, worker, bus, token, info))
             info["socket"] = str(sock)
-        _write_info(state_dir / INFO_FILE, info)
         worker.start()
         for server in servers:
             threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
@@ -161,6 +160,9 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
         where = " and ".join(x for x in (info.get("url"), info.get("socket")) if x)
         log.info("daemon on %s (%s), state in %s", where, rig.description, state_dir)
         print(f"listening on {where}", flush=True)
+        # Last: a client (or a test) that finds this file finds the daemon serving and
+        # its log line written.
+        _write_info(state_dir / INFO_FILE, info)
         try:
             while not stop.wait(1.0):
                 if not worker.alive:

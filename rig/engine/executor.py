@@ -36,7 +36,7 @@ MIN_BLOCK_S = 0.1
 #: and never longer than this (a probe that never settles is recorded, then tared).
 STAGE_CHECK_DAQ_S = 300.0
 TARE_WINDOW_S = 10.0
-TARE_DRIFT_N = 1e-4
+TARE_DRIFT_N = 5e-6  # a tenth of the whole drag of a wire at 2 um/s
 TARE_SETTLE_MAX_S = 600.0
 #: Lid sampling that keeps the lid-jump interlock and the engine's clock going when no
 #: step records the lid (NI 9215: any rate; 1 S/s costs nothing).
@@ -374,8 +374,8 @@ class Executor:
         """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
         not take in what is left of the last pull's held force as it creeps away.
 
-        Settled: two consecutive windows' means differ by less than TARE_DRIFT_N or
-        three standard errors of that difference (1 s sub-means), whichever is larger;
+        Settled: two consecutive windows' means differ by less than three standard
+        errors of that difference (1 s sub-means), or TARE_DRIFT_N if that is larger;
         at most TARE_SETTLE_MAX_S. Returns the seconds waited.
         """
         t0 = self.t_s
