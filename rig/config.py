@@ -43,6 +43,10 @@ class CellConfig:
     mass_light: float = 0.2  # kg, M1
     mass_heavy: float = 0.5  # kg, M2, rests on the force probe
     probe_stiffness: float = 1e5  # N/m
+    cell_length: float = 0.19  # m, inner horizontal section L x W
+    cell_width: float = 0.023  # m
+    grain_mass: float | None = None  # kg of beads: with L, W gives phi from the lid height
+    lid_offset: float = 0.0  # m, lid height reading minus the bed's height
 
     @property
     def force_limit(self) -> float:
@@ -52,7 +56,8 @@ class CellConfig:
 
 _CELL_UNITS = {"wire_surface": "m**2", "wire_depth": "m", "grain_diameter": "m",
                "grain_density": "kg/m**3", "mass_light": "kg", "mass_heavy": "kg",
-               "probe_stiffness": "N/m"}
+               "probe_stiffness": "N/m", "cell_length": "m", "cell_width": "m",
+               "grain_mass": "kg", "lid_offset": "m"}
 
 
 @dataclass(frozen=True)
@@ -105,7 +110,7 @@ def _cell(raw: Any, src: Source) -> CellConfig:
         if key not in _CELL_UNITS:
             raise src.error(("cell", key), f"unknown key; known: {', '.join(_CELL_UNITS)}")
         number = to_si(value, _CELL_UNITS[key], where=src.where(("cell", key)))
-        if not number > 0:
+        if key != "lid_offset" and not number > 0:
             raise src.error(("cell", key), f"must be > 0, got {value!r}")
         values[key] = number
     cell = CellConfig(**values)

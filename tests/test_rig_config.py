@@ -138,6 +138,9 @@ def test_sim_rig_config_matches_the_simulator_and_reaches_it(tmp_path):
         cfg = load_rig_config(RIGS / "sim.yaml", endpoints=ports)
         assert cfg.daq.lid.curve.volts == pytest.approx(volts, abs=1e-6)
         assert cfg.daq.lid.curve.metres == pytest.approx(metres, abs=1e-9)
+        p = PackingParams()  # the cell the report computes phi from is the simulator's
+        assert (cfg.cell.cell_length, cfg.cell.cell_width, cfg.cell.grain_mass) == \
+            pytest.approx((p.cell_length, p.cell_width, p.grain_mass))
         with Generator33500(cfg.generator) as gen:
             assert "33522B" in gen.identity().model
         with ZaberStage(cfg.stage) as stage:

@@ -49,3 +49,7 @@ cell:
   mass_light: 0.2 kg            # REPLACE: M1 and M2 as hung on the wire
   mass_heavy: 0.5 kg
   probe_stiffness: 1e5 N/m
+  cell_length: 190 mm
+  cell_width: 23 mm
+  grain_mass: 0.5 kg            # REPLACE: the beads weighed into the cell (gives phi from the lid)
+  lid_offset: 0 mm              # REPLACE: lid reading minus the bed height (lid thickness)

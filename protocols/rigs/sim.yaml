@@ -75,3 +75,7 @@ cell:
   mass_light: 0.2 kg
   mass_heavy: 0.5 kg
   probe_stiffness: 1e5 N/m
+  cell_length: 190 mm
+  cell_width: 23 mm
+  grain_mass: 0.5 kg          # the simulator's (simulators.packing PackingParams.grain_mass)
+  lid_offset: 0 mm
