@@ -150,6 +150,26 @@ class Executor:
         """Stop acquiring between units; the generator keeps its drive."""
         self._stop_daq()
 
+    def forget_daq(self) -> None:
+        """The DAQ's tasks were closed behind our back (a safe state): start afresh."""
+        self._daq_roles = None
+        self._daq_rates = {}
+
+    def idle(self, seconds: float) -> float:
+        """Let ``seconds`` of DAQ time pass, recording nothing, checking nothing (a
+        suspension's wait); the seconds passed."""
+        return self._loop("suspended", seconds, {}, force=False, checks=False)
+
+    def accel_rms(self, length_s: float = 1.0) -> float:
+        """A snapshot's rms acceleration [m/s^2] at the drive now."""
+        return self._measure_rms(length_s)
+
+    def check_daq(self) -> None:
+        """Start and stop the pacing acquisition: raises if the DAQ is not reachable."""
+        self._start_daq({"lid": self.rates["lid"]} if "lid" in self.rates
+                        else {"force": self.rates["force"]})
+        self._stop_daq()
+
     # ---- acquisition plumbing -------------------------------------------------------
     def _start_daq(self, rates: Mapping[str, float]) -> dict[str, float]:
         roles = tuple(r for r in ("force", "lid", "accel") if r in rates)

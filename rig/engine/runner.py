@@ -317,12 +317,12 @@ class Engine:
         try:
             ex.end_unit()
         except Exception:
-            ex._daq_roles = None
+            ex.forget_daq()
             self.inst.daq.safe_state()
         if kind in ("link_lost", "daq_fault", "instrument_fault", "stage_fault"):
             for p in self.inst.safe_state():
                 self.event("contain", f"safe state not confirmed: {p}")
-            ex._daq_roles = None
+            ex.forget_daq()
             self.drive.forget()
 
     # ---- suspension ----------------------------------------------------------------
@@ -370,16 +370,12 @@ class Engine:
         if kind == "link_lost":
             self.inst.generator.configure()
             self.inst.stage.position()
-            ex._start_daq({"lid": ex.rates.get("lid", 1.0)} if "lid" in ex.rates
-                          else {"force": ex.rates["force"]})
-            ex.end_unit()
+            ex.check_daq()
             return True, 0.0
+        spent = ex.idle(SUSPEND_POLL_S)
         if kind == "accel_out_of_band":
-            spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False, checks=False)
-            rms = ex._measure_rms(1.0)
-            return ex.interlocks.accel_in_band(rms, full_drive=self.drive.full,
+            return ex.interlocks.accel_in_band(ex.accel_rms(), full_drive=self.drive.full,
                                                recovering=True), spent
-        spent = ex._loop("suspended", SUSPEND_POLL_S, {}, force=False, checks=False)
         return True, spent
 
     def _update_eta(self, unit: Any) -> None:
