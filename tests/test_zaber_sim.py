@@ -256,6 +256,7 @@ def test_garbled_and_delayed_replies(rig: Rig) -> None:
     rig.server.delay_replies(0.4)
     assert rig.ask("/1 1 get pos") == ""  # later than the client's 0.2 s timeout
     rig.server.delay_replies(0)
+    rig.port.timeout = 5.0  # a loaded machine may take longer than 0.4 s: wait for it
     assert rig.port.readline().startswith(b"@01 1 OK")  # the late reply arrives
 
 
