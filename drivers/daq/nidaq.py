@@ -199,27 +199,26 @@ class NiDaq:
         """Stop acquiring; the tasks stay configured for the next `start`. The first
         error is raised after every task was stopped."""
         active, self._active = self._active, []
-        first: BaseException | None = None
-        for g in active:
-            try:
-                with self._errors(g):
-                    g.task.stop()
-            except DaqError as exc:
-                first = first or exc
+        first = self._each(active, "stop")
         if first is not None:
             raise first
+
+    def _each(self, groups: list[_Group], method: str) -> DaqError | None:
+        """Call ``task.<method>()`` on every group's task; the first error, after all."""
+        first: DaqError | None = None
+        for g in groups:
+            try:
+                with self._errors(g):
+                    getattr(g.task, method)()
+            except DaqError as exc:
+                first = first or exc
+        return first
 
     def close(self) -> None:
         """Stop and release every task and the link; the first error is raised after all
         are closed."""
         groups, self._groups, self._active = list(self._groups.values()), {}, []
-        first: BaseException | None = None
-        for g in groups:
-            try:
-                with self._errors(g):
-                    g.task.close()
-            except DaqError as exc:
-                first = first or exc
+        first = self._each(groups, "close")
         if self._channel is not None:
             self._channel.close()
             self._channel = None

@@ -206,6 +206,22 @@ def _slip(h: np.uint64, cell: np.int64, spacing: float) -> float:
 
 
 @njit(cache=True, nogil=True)
+def saw_mid(h: np.uint64, x: float, spacing: float, cell: np.int64, p_prev: float,
+            p_here: float, p_next: float) -> tuple[np.int64, float, float, float, float]:
+    """The midpoint of the two slips around travel ``x``, for the sawtooth
+    (x - last) - (next - last) / 2 = x - mid; the slips of ``x``'s cell are recomputed
+    only when x leaves the cell given (the new cell and slips are returned)."""
+    c = np.int64(math.floor(x / spacing))
+    if c != cell:
+        cell = c
+        p_prev = _slip(h, c - 1, spacing)
+        p_here = _slip(h, c, spacing)
+        p_next = _slip(h, c + 1, spacing)
+    mid = 0.5 * (p_here + p_next) if x >= p_here else 0.5 * (p_prev + p_here)
+    return cell, p_prev, p_here, p_next, mid
+
+
+@njit(cache=True, nogil=True)
 def _sawtooth(h: np.uint64, x: NDArray[np.float64], spacing: float, scale: float,
               out: NDArray[np.float64]) -> None:
     """out += scale * sawtooth(x); the slips around the last sample are remembered."""
@@ -214,14 +230,8 @@ def _sawtooth(h: np.uint64, x: NDArray[np.float64], spacing: float, scale: float
     p_prev = p_here = p_next = 0.0
     for i in range(x.size):
         xi = x[i]
-        c = np.int64(math.floor(xi / spacing))
-        if c != cell:
-            cell = c
-            p_prev = _slip(h, c - 1, spacing)
-            p_here = _slip(h, c, spacing)
-            p_next = _slip(h, c + 1, spacing)
-        # (x - last) - (next - last) / 2 = x - mid of the two slips around x.
-        mid = 0.5 * (p_here + p_next) if xi >= p_here else 0.5 * (p_prev + p_here)
+        cell, p_prev, p_here, p_next, mid = saw_mid(h, xi, spacing, cell, p_prev, p_here,
+                                                    p_next)
         out[i] += scale * ((xi - mid) * inv)
 
 

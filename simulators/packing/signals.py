@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from .accelerometer import accel_rms, harmonics, vibration_level
 from .compaction import VibrationHistory
 from .drag import DragModel, SteadyDrag
-from .noise import Stream, _normal, _slip
+from .noise import Stream, _normal, saw_mid
 from .params import PackingModelError, PackingParams
 
 __all__ = ["Pull", "SignalGenerator", "sample_grid"]
@@ -332,14 +332,8 @@ def _force_kernel(out: NDArray[np.float64], first: int, rate: float, start: floa
                 if b_amp != 0.0 and x < 40.0 * b_len:
                     f += math.exp(x * (-1.0 / b_len)) * b_amp
                 if saw != 0.0:
-                    c = np.int64(math.floor(x / spacing))
-                    if c != cell:
-                        cell = c
-                        p_prev = _slip(h_slips, c - 1, spacing)
-                        p_here = _slip(h_slips, c, spacing)
-                        p_next = _slip(h_slips, c + 1, spacing)
-                    # (x - last) - (next - last) / 2 = x - mid of the slips around x.
-                    mid = 0.5 * (p_here + p_next) if x >= p_here else 0.5 * (p_prev + p_here)
+                    cell, p_prev, p_here, p_next, mid = saw_mid(
+                        h_slips, x, spacing, cell, p_prev, p_here, p_next)
                     f += (x - mid) * (1.0 / spacing) * saw
                 if fluct != 0.0:
                     pos = x / flen
