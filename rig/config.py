@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,10 +25,13 @@ from drivers.fgen33500.config import GeneratorConfig
 from drivers.zaber.config import StageConfig
 from rig.errors import ConfigError
 from rig.units import to_si
-from rig.yamlsource import Source, load
+from rig.yamlsource import Source, load, read_text
 
 STANDARD_GRAVITY = 9.80665
 _PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.]*)\}")
+#: A value still to be entered in a rig template: ``"REPLACE: what to put here"``.
+_REPLACE = re.compile(r"\s*REPLACE\b\s*:?(.*)\Z", re.S)
+_SECTION_LIKE = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,31}")  # safe to quote back
 SECTIONS = ("rig", "endpoints", "generator", "stage", "daq", "cell")
 
 
@@ -74,17 +77,23 @@ def load_rig_config(path: str | Path, *, endpoints: str | Path | None = None) ->
     """Read and validate a rig config; nothing is contacted."""
     path = Path(path)
     data, src = load(path)
-    if not isinstance(data, Mapping):
-        raise src.error((), "a rig config must be a mapping of sections "
-                            f"({', '.join(SECTIONS)})")
-    for key in data:
-        if key not in SECTIONS:
-            raise src.error((key,), f"unknown section {key!r}; known: {', '.join(SECTIONS)}")
-    name = data.get("rig")
-    if not isinstance(name, str) or not name:
-        raise src.error(("rig",), "the rig needs a name, e.g. 'rig: lab-1'")
-    ports = _endpoints(data, src, path, endpoints)
-    data = _fill(data, (), src, ports)
+    _check_shape(data, src)
+    return rig_config_from(data, src, path, _endpoints(data, src, path, endpoints))
+
+
+def rig_config_from(data: Any, src: Source, path: Path,
+                    ports: Mapping[str, Any] | None = None) -> RigConfig:
+    """Validate a parsed rig config, its ``${...}`` filled from ``ports``.
+
+    A document that is not shaped like a rig config is refused without quoting any of
+    it (a ``rig:`` can point at any file); every ``REPLACE: ...`` value still in it is
+    reported, all at once, one per line of the ConfigError.
+    """
+    _check_shape(data, src)
+    unfilled = list(_unfilled(data, (), src))
+    if unfilled:
+        raise ConfigError("\n".join(unfilled))
+    data = _fill(data, (), src, ports or {})
     generator = _section(data, src, "generator", GeneratorConfig.from_dict)
     stage = _section(data, src, "stage", StageConfig.from_dict)
     daq = _section(data, src, "daq", DaqConfig.from_dict)
@@ -93,7 +102,48 @@ def load_rig_config(path: str | Path, *, endpoints: str | Path | None = None) ->
         raise src.error(("daq", "force", "range_n"),
                         f"the force channel's range {daq.force.range_n:g} N is below the "
                         f"tension limit (M2 - M1) g = {cell.force_limit:g} N")
-    return RigConfig(name, path, generator, stage, daq, cell)
+    return RigConfig(data["rig"], path, generator, stage, daq, cell)
+
+
+def _check_shape(data: Any, src: Source) -> None:
+    """A mapping of known sections with a ``rig:`` name; else say so, quoting nothing."""
+    known = ", ".join(SECTIONS)
+    top = src.location(()) if src.lines else f"{src.name}:1"
+    if not isinstance(data, Mapping):
+        what = {type(None): "is empty", str: "holds a text", list: "holds a list"}.get(
+            type(data), "holds a single value")
+        raise ConfigError(f"{top}: not a rig config: the file {what}, not a mapping of the "
+                          f"sections {known}")
+    if "rig" not in data:
+        looks = (" (it looks like a protocol: give it to 'rig validate', and a rig config "
+                 "to --rig)") if "protocol" in data and "steps" in data else ""
+        raise ConfigError(f"{top}: not a rig config: it has no 'rig:' key naming the rig (a "
+                          f"rig config is a mapping of the sections {known}){looks}")
+    for key in data:
+        if key not in SECTIONS:
+            if isinstance(key, str) and _SECTION_LIKE.fullmatch(key):
+                raise src.error((key,), f"unknown section {key!r}; known: {known}")
+            raise ConfigError(f"{src.location((key,))}: not a rig config: a key that is no "
+                              f"section name (known: {known})")
+    name = data.get("rig")
+    if not isinstance(name, str) or not name:
+        raise src.error(("rig",), "the rig needs a name, e.g. 'rig: lab-1'")
+
+
+def _unfilled(value: Any, path: tuple, src: Source) -> Iterator[str]:
+    """``file:line key: not filled in (hint)`` for every ``REPLACE: hint`` value."""
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            yield from _unfilled(v, (*path, k), src)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _unfilled(v, (*path, i), src)
+    elif isinstance(value, str):
+        m = _REPLACE.match(value)
+        if m:
+            hint = m.group(1).strip() or "the lab's own value"
+            hint = hint if len(hint) <= 200 else hint[:197] + "..."
+            yield f"{src.where(path)}: not filled in ({hint})"
 
 
 def _section(data: Mapping[str, Any], src: Source, key: str, build):
@@ -133,13 +183,16 @@ def _endpoints(data: Mapping[str, Any], src: Source, path: Path,
     if file is None:
         return {}
     try:
-        ports = json.loads(file.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{where}: cannot read the endpoints file {file}: "
-                          f"{exc.strerror or exc} (is 'rig sim serve --ports-file {file}' "
-                          "running?)") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{where}: {file} is not valid JSON: {exc}") from None
+        text = read_text(file)
+    except ConfigError as exc:
+        reason = str(exc).removeprefix(f"{file}: ").removeprefix("cannot read: ")
+        raise ConfigError(f"{where}: cannot read the endpoints file {file}: {reason} (is "
+                          f"'rig sim serve --ports-file {file}' running?)") from None
+    try:
+        ports = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # RecursionError: nested too deep
+        reason = exc if isinstance(exc, json.JSONDecodeError) else "nested too deep"
+        raise ConfigError(f"{where}: {file} is not valid JSON: {reason}") from None
     if not isinstance(ports, Mapping):
         raise ConfigError(f"{where}: {file} must hold a JSON object")
     return dict(ports)
@@ -165,7 +218,8 @@ def _fill(value: Any, path: tuple, src: Source, ports: Mapping[str, Any]) -> Any
             try:
                 return str(_lookup(ports, match.group(1)))
             except KeyError:
-                known = ", ".join(sorted(ports)) or "none: no endpoints file given"
+                names = [k for k in ports if isinstance(k, str) and _SECTION_LIKE.fullmatch(k)]
+                known = ", ".join(sorted(names)[:20]) or "none: no endpoints file given"
                 raise src.error(path, f"placeholder ${{{match.group(1)}}} is not in the "
                                       f"endpoints ({known})") from None
         whole = _PLACEHOLDER.fullmatch(value)

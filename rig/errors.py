@@ -1,7 +1,18 @@
 """The project's one exception hierarchy: every error a user can meet derives from RigError.
 
-Messages say what happened and what to do, in the physicist's terms.
+Messages say what happened and what to do, in the physicist's terms. The exit codes of
+every ``rig`` command are here too, so that each face (run, resume, report, validate,
+the daemon's client) answers the same failure with the same code.
 """
+
+#: Exit codes of every ``rig`` command (README, "Exit codes").
+EXIT_OK = 0  # done, valid, served
+EXIT_FAULTED = 1  # the run stopped on a fault; the daemon refused the request
+EXIT_INVALID = 2  # bad input: protocol, config, arguments, a missing or damaged file
+EXIT_ENVIRONMENT = 3  # the world: no daemon, an instrument that does not answer, disk
+#                       full, permission denied, read-only, another writer holds the run
+EXIT_INTERNAL = 70  # a bug in sonorig (sysexits' EX_SOFTWARE): the message says where
+EXIT_INTERRUPTED = 130  # SIGINT / SIGTERM: the rig is safe and the run resumable
 
 
 class RigError(Exception):
@@ -67,3 +78,20 @@ class ForceOverload(DaqError):
     def __init__(self, message: str, block: object | None = None) -> None:
         super().__init__(message)
         self.block = block
+
+
+class StorageError(RigError):
+    """The run file or its journal cannot be created, reopened, read or written as asked."""
+
+
+class DiskFull(StorageError):
+    """No space is left (or a file-size limit was reached) where the run is written. What
+    was flushed before stays readable; free space, then ``rig resume``."""
+
+
+class RunLocked(StorageError):
+    """Another process writes this run (or has reserved this run's name)."""
+
+
+class DamagedFile(StorageError):
+    """A run file or journal is damaged: truncated, garbled, or not of this run."""

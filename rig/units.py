@@ -1,6 +1,12 @@
 """Quantities as people write them ("4 h", "33 um/s", "13 mm", "60 %", "0.2 g"), in SI.
 
 Everything inside the code is SI; units live only at the edges (YAML, CLI, plots).
+
+A quantity is a number and a unit, nothing else: "1e-5 m/s", "-30 s", "kg/m**3" as a
+unit. The text is read by a small grammar of its own (a signed decimal number, then unit
+names joined by ``*``, ``/``, ``·`` or spaces, each with an optional small integer power
+``**2`` or ``^-1``), and pint only looks up the names and converts. pint's own parser
+evaluates arithmetic ("9**9**9 m" never finishes), so no text reaches it whole.
 """
 
 from __future__ import annotations
@@ -13,7 +19,11 @@ import pint
 
 from rig.errors import ConfigError
 
-_BARE_G = re.compile(r"(?<![A-Za-z_])g(?![A-Za-z_0-9])")
+MAX_QUANTITY_CHARS = 64  # "0.000033 m/s" is 12; nothing longer than a line of a table
+_NUMBER = re.compile(r"\s*([-+]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?)\s*")
+_NAME = re.compile(r"%|[A-Za-z_µμΩ]+")  # um, µm, g_n, Vpp, ohm, Ω; or %
+_POWER = re.compile(r"\s*(?:\*\*|\^)\s*([-+]?\d)")  # one digit: m**2, s^-1
+_OPERATOR = re.compile(r"\s*([*/·])\s*|\s+")
 
 
 @lru_cache(maxsize=1)
@@ -24,6 +34,62 @@ def registry() -> pint.UnitRegistry:
     return reg
 
 
+def parse_quantity(text: str) -> tuple[float, tuple[tuple[str, int], ...]]:
+    """``"33 um/s"`` -> ``(33.0, (("um", 1), ("s", -1)))``; ValueError when ``text`` is
+    not a number followed by an optional unit."""
+    if len(text) > MAX_QUANTITY_CHARS:
+        raise ValueError(f"longer than the {MAX_QUANTITY_CHARS} characters a quantity may be")
+    m = _NUMBER.match(text)
+    if m is None:
+        raise ValueError("expected a number, then a unit (e.g. '33 um/s')")
+    return float(m.group(1)), parse_unit(text[m.end():])
+
+
+def parse_unit(text: str) -> tuple[tuple[str, int], ...]:
+    """``"kg/m**3"`` -> ``(("kg", 1), ("m", -3))``; ``""`` -> ``()`` (no unit)."""
+    if len(text) > MAX_QUANTITY_CHARS:
+        raise ValueError(f"longer than the {MAX_QUANTITY_CHARS} characters a unit may be")
+    text = text.strip()
+    terms: list[tuple[str, int]] = []
+    pos, sign = 0, 1
+    if text.startswith("/"):  # "1/s"
+        pos, sign = len(text) - len(text[1:].lstrip()), -1
+    while pos < len(text):
+        name = _NAME.match(text, pos)
+        if name is None:
+            raise ValueError(f"unexpected {text[pos:pos + 10]!r}: a quantity is a number and "
+                             "a unit, names joined by '*', '/' or spaces with powers like "
+                             "'**2', without arithmetic")
+        pos = name.end()
+        power = _POWER.match(text, pos)
+        exponent = 1
+        if power is not None:
+            exponent, pos = int(power.group(1)), power.end()
+        terms.append((name.group(), sign * exponent))
+        if pos == len(text):
+            break
+        op = _OPERATOR.match(text, pos)
+        if op is None or op.end() == len(text):
+            raise ValueError(f"unexpected {text[pos:pos + 10]!r} in the unit")
+        sign = -1 if op.group(1) == "/" else 1
+        pos = op.end()
+    return tuple(terms)
+
+
+@lru_cache(maxsize=512)
+def _unit(terms: tuple[tuple[str, int], ...]) -> pint.Unit:
+    reg = registry()
+    unit = reg.dimensionless
+    for name, exponent in terms:
+        unit = unit * reg.Unit(name) ** exponent  # a bare name: nothing to evaluate
+    return unit
+
+
+@lru_cache(maxsize=64)
+def _target(unit: str) -> pint.Unit:
+    return _unit(parse_unit(unit))
+
+
 def to_si(value: object, unit: str, *, where: str = "value") -> float:
     """``value`` (a number already in ``unit``, or a string with its own unit) in ``unit``.
 
@@ -31,35 +97,64 @@ def to_si(value: object, unit: str, *, where: str = "value") -> float:
     pure number (so "60 %" is 0.6). A bare "g" means standard gravity where an
     acceleration is expected (in the lab "0.2 g" is never 0.2 gram).
     """
-    reg = registry()
-    target = reg.Unit(unit) if unit else reg.dimensionless
+    target = _target(unit)
     if isinstance(value, bool) or value is None:
         raise ConfigError(f"{where}: expected a quantity in {unit or 'no unit'}, got {value!r}")
     if isinstance(value, int | float):
-        number = float(value)
+        number = _unitless(float(value))
     elif isinstance(value, str):
-        text = value.strip()
-        if target.dimensionality == reg.Unit("m/s**2").dimensionality:
-            text = _BARE_G.sub("g_n", text)
-        try:
-            q = reg.Quantity(text)
-        except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError,
-                ValueError, TypeError, AttributeError, AssertionError) as exc:
-            raise ConfigError(f"{where}: cannot read {value!r} as a quantity ({exc})") from None
-        if not isinstance(q, pint.Quantity):  # a bare number in a string
-            q = reg.Quantity(float(q), target)
-        if q.dimensionless and not target.dimensionless and q.units == reg.dimensionless:
-            q = reg.Quantity(q.magnitude, target)  # "400" where Hz is expected: take as Hz
-        try:
-            number = float(q.to(target).magnitude)
-        except pint.errors.DimensionalityError:
-            raise ConfigError(f"{where}: {value!r} is not in units of {unit or 'a pure number'}"
-                              f" (e.g. {_example(unit)!r})") from None
+        number = _from_text(value, unit, target, where)
     else:
-        raise ConfigError(f"{where}: expected a quantity in {unit or 'no unit'}, got {value!r}")
+        raise ConfigError(f"{where}: expected a quantity in {unit or 'no unit'}, got "
+                          f"{_shown(value)}")
     if not math.isfinite(number):
-        raise ConfigError(f"{where}: {value!r} is not a finite number")
+        raise ConfigError(f"{where}: {_shown(value)} is not a finite number")
     return number
+
+
+def _unitless(number: float) -> float:
+    """What a number written without a unit means: SI. (The one place to change when
+    dimensional quantities must carry their unit.)"""
+    return number
+
+
+def _from_text(value: str, unit: str, target: pint.Unit, where: str) -> float:
+    try:
+        number, terms = parse_quantity(value)
+    except ValueError as exc:
+        raise ConfigError(f"{where}: cannot read {_shown(value)} as a quantity ({exc})") from None
+    if not terms:
+        return _unitless(number)
+    if target.dimensionality == _target("m/s**2").dimensionality:
+        terms = tuple(("g_n" if n == "g" else n, e) for n, e in terms)
+    try:
+        written = _unit(terms)
+    except (pint.errors.PintError, AttributeError, ValueError, TypeError) as exc:
+        raise ConfigError(f"{where}: cannot read {_shown(value)} as a quantity "
+                          f"({exc})") from None
+    try:
+        scale, offset = _conversion(written, target)
+    except pint.errors.DimensionalityError:
+        raise ConfigError(f"{where}: {_shown(value)} is not in units of "
+                          f"{unit or 'a pure number'} (e.g. {_example(unit)!r})") from None
+    except (pint.errors.PintError, OverflowError, ValueError, TypeError) as exc:
+        raise ConfigError(f"{where}: cannot convert {_shown(value)} to {unit or 'a pure number'}"
+                          f" ({exc})") from None
+    return number * scale + offset
+
+
+@lru_cache(maxsize=512)
+def _conversion(written: pint.Unit, target: pint.Unit) -> tuple[float, float]:
+    """(scale, offset) from ``written`` to ``target``: pint converts 0 and 1 once, and a
+    protocol's thousand values of one unit cost a multiplication each."""
+    reg = registry()
+    zero = float(reg.Quantity(0.0, written).to(target).magnitude)
+    return float(reg.Quantity(1.0, written).to(target).magnitude) - zero, zero
+
+
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _example(unit: str) -> str:

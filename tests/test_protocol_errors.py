@@ -5,11 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from labrig import filled_lab_path
 
 from rig.protocol import ProtocolError, load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = ROOT / "protocols" / "rigs" / "lab.yaml"  # travel 50 mm, 10 Vpp, force 1 kHz, lid 100 Hz
+LAB = filled_lab_path()  # the template filled in: travel 50 mm, 10 Vpp, force 1 kHz, lid 100 Hz
 HEAD = "protocol: bad\nrig: lab.yaml\nsteps:\n"  # the first step is on line 4
 PULL = "{vibration: 0 %, velocity: 10 um/s, distance: 5 mm"
 

@@ -7,12 +7,13 @@ from pathlib import Path
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.protocol import auto_rate, load_protocol, loads_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = load_rig_config(ROOT / "protocols" / "rigs" / "lab.yaml")  # 5 mm/s, 50 mm, 1 kS/s force
+LAB = load_rig_config(filled_lab_path())  # 5 mm/s, 50 mm, 1 kS/s force
 
 
 def _plan(steps: str):

@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.protocol import loads_protocol
 from rig.protocol.expand import sweep_order
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = load_rig_config(ROOT / "protocols" / "rigs" / "lab.yaml")
+LAB = load_rig_config(filled_lab_path())
 VELOCITIES = ["1 um/s", "3.3 um/s", "10 um/s", "33 um/s", "1 mm/s"]
 VIBRATIONS = ["0 %", "50 %", "100 %", "3 Vpp"]
 FAST = settings(derandomize=True, max_examples=40, deadline=None)

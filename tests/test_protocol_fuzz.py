@@ -7,13 +7,14 @@ from pathlib import Path
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.protocol import ProtocolError, loads_protocol
 from rig.protocol.parse import STEP_KEYS, TOP_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = load_rig_config(ROOT / "protocols" / "rigs" / "lab.yaml")
+LAB = load_rig_config(filled_lab_path())
 WORDS = sorted({*TOP_KEYS, *STEP_KEYS, *(k for ks in STEP_KEYS.values() for k in ks),
                 "over", "each", "bead", "from", "to", "step", "points", "force", "lid",
                 "accel", "stats", "decimate", "velocity", "wire", "link_lost", "default"})

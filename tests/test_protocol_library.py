@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.protocol import Operator, Prepare, ProtocolError, Pull, load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARY = sorted((ROOT / "protocols").glob("*.yaml"))
-RIGS = {"sim": None, "lab": ROOT / "protocols" / "rigs" / "lab.yaml"}
+RIGS = {"sim": None, "lab": filled_lab_path()}  # the template, filled in
 PAPER_V = [1e-6, 3.3e-6, 1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3, 5e-3]
 
 

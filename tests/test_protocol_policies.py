@@ -6,13 +6,14 @@ import hashlib
 from pathlib import Path
 
 import pytest
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.protocol import Record, Wait, loads_protocol
 from rig.protocol.model import FAULT_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
-LAB = load_rig_config(ROOT / "protocols" / "rigs" / "lab.yaml")
+LAB = load_rig_config(filled_lab_path())
 
 
 def _plan(text: str):
@@ -89,7 +90,8 @@ def test_plan_records_text_and_hash():
 
 
 def test_no_rig_is_a_warning_and_skips_the_rig_checks():
-    plan = loads_protocol("protocol: p\nsteps:\n  - prepare: {vibration: 30 Vpp, "
+    # 15 Vpp: beyond the lab generator's 10 Vpp (a rig check), within any 33522B's 20
+    plan = loads_protocol("protocol: p\nsteps:\n  - prepare: {vibration: 15 Vpp, "
                           "duration: 1 min}\n", "p.yaml")
     assert any("no rig config" in w for w in plan.warnings)
     assert plan.rig_path is None

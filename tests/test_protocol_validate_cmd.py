@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
+from labrig import filled_lab_path
 
 from rig.protocol import load_protocol, validate_cmd
 
@@ -42,7 +43,7 @@ def test_valid_protocol_prints_the_plan(capsys):
 
 
 def test_rig_option_overrides_the_protocols_rig(capsys):
-    lab = ROOT / "protocols" / "rigs" / "lab.yaml"
+    lab = filled_lab_path()  # the template, filled in
     assert _run(["validate", str(ROOT / "protocols" / "demo.yaml"), "--rig", str(lab)]) == 0
     out = capsys.readouterr().out
     assert f"rig        {lab}" in out and "warning" not in out

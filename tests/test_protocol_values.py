@@ -51,7 +51,7 @@ def test_record_round_trips(mode, a, b):
 
 
 @FAST
-@given(st.one_of(st.none(), positive))
+@given(st.one_of(st.none(), st.floats(1e-3, 1e3)))  # mm, up to the 1 m bound on lengths
 def test_intruder_round_trips(d_mm):
     i = Intruder("wire") if d_mm is None else Intruder("bead", d_mm * 1e-3)
     text = format_intruder(i)

@@ -7,6 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
+from labrig import filled_lab_path
 
 from rig.config import load_rig_config
 from rig.errors import ConfigError
@@ -44,7 +45,7 @@ def _write(tmp_path: Path, text: str, ports: dict | None = PORTS) -> Path:
 
 
 def test_the_lab_rig_config_validates():
-    cfg = load_rig_config(RIGS / "lab.yaml")
+    cfg = load_rig_config(filled_lab_path())  # the template, filled in as a lab would
     assert cfg.name == "lab-1"
     assert cfg.generator.voltage_limit_high == 5.0
     assert cfg.stage.port == "/dev/ttyUSB0"

@@ -112,7 +112,7 @@ def test_load_config_reads_yaml_and_reports_bad_files(tmp_path) -> None:
     assert load_config(str(good)).force.preload_n == 2.5
     bad = tmp_path / "bad.yaml"
     bad.write_text("force: [\n")
-    with pytest.raises(SimConfigError, match=r"bad\.yaml: not valid YAML"):
+    with pytest.raises(SimConfigError, match=r"bad\.yaml:\d+: not valid YAML"):  # its line
         load_config(str(bad))
     with pytest.raises(SimConfigError, match="cannot read"):
         load_config(str(tmp_path / "missing.yaml"))

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rig.config import RigConfig
+from rig.protocol.limits import MAX_ACCEL_M_S2, MAX_DRIVE_VPP
 from rig.protocol.model import (
     Home,
     Interlocks,
@@ -75,11 +76,17 @@ def check_vibration(v: Vibration, limits: Limits) -> str | None:
     if v.kind == "volts":
         if v.value < 0:
             return f"vibration {v.value:g} Vpp is negative"
+        if v.value > MAX_DRIVE_VPP:
+            return (f"vibration {v.value:g} Vpp is above the {MAX_DRIVE_VPP:g} Vpp a 33522B "
+                    "generator can give")
         if limits.known and v.value > limits.max_drive_vpp:
             return (f"vibration {v.value:g} Vpp is above the generator's max_drive_vpp "
                     f"{limits.max_drive_vpp:g} Vpp")
     if v.kind == "rms" and v.value < 0:
         return f"vibration {v.value:g} m/s^2 rms is negative"
+    if v.kind == "rms" and v.value > MAX_ACCEL_M_S2:
+        return (f"vibration {v.value:g} m/s^2 rms is above {MAX_ACCEL_M_S2:g} m/s^2 (about "
+                "100 g), beyond any accelerometer of the rig")
     return None
 
 

@@ -12,10 +12,11 @@ from rig.errors import ConfigError
 from rig.protocol.check import Limits, check_units
 from rig.protocol.estimate import steps_estimate
 from rig.protocol.expand import expand
+from rig.protocol.limits import MAX_SEED
 from rig.protocol.model import Plan, Prepare, ProtocolError, ResumePolicy, Unit
 from rig.protocol.parse import Sweep, parse_document
 from rig.protocol.rigload import load_rig_for_validation
-from rig.yamlsource import loads
+from rig.yamlsource import loads, read_text
 
 
 def load_protocol(path: str | Path, *, rig: RigConfig | None = None,
@@ -28,9 +29,9 @@ def load_protocol(path: str | Path, *, rig: RigConfig | None = None,
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProtocolError([f"{path}: cannot read: {exc.strerror or exc}"]) from None
+        text = read_text(path)  # bounded: a regular file of at most 1 MiB of UTF-8
+    except ConfigError as exc:
+        raise ProtocolError([str(exc)]) from None
     return loads_protocol(text, path, rig=rig, seed=seed)
 
 
@@ -39,11 +40,13 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
     """As :func:`load_protocol`, from the text of a protocol said to live at ``path``
     (its ``rig:`` is relative to that path's folder)."""
     path = Path(path)
+    _check_seed(seed)
     try:
         data, src = loads(text, str(path))
     except ConfigError as exc:
         raise ProtocolError([str(exc)]) from None
     problems: list[str] = []
+    rig_problems: list[str] = []  # listed together, after the protocol's 'rig:' line
     warnings: list[str] = []
     rig_path: Path | None = None
     raw_rig = data.get("rig") if isinstance(data, dict) else None
@@ -53,12 +56,17 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
             rig, found = load_rig_for_validation(rig_path)
             warnings += found
         except ConfigError as exc:
-            problems.append(f"{src.where(('rig',))}: the rig config {raw_rig!r} is not "
-                            f"valid: {exc}")
+            found = str(exc).splitlines()
+            if len(found) == 1:
+                rig_problems.append(f"{src.where(('rig',))}: the rig config {raw_rig!r} is "
+                                    f"not valid: {found[0]}")
+            else:
+                rig_problems += [f"{src.where(('rig',))}: the rig config {raw_rig!r} is not "
+                                 f"valid ({len(found)} problems):", *found]
     elif rig is not None:
         rig_path = rig.path
     limits = Limits.from_rig(rig)
-    if rig is None and not problems:
+    if rig is None and not rig_problems:
         warnings.append(f"{path}: no rig config ('rig: rigs/sim.yaml'): the values were not "
                         "checked against any instrument; estimates assume a 5 mm/s, 100 mm "
                         "stage and 1 kS/s force, 100 S/s lid, 25.6 kS/s accelerometer")
@@ -76,8 +84,13 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
         units.append(Unit(d.id, index, d.label, d.params, d.steps, seconds, size))
     problems += check_units(tuple(units), limits, doc.attended, doc.interlocks)
     resume = _resume(doc, units, problems)
-    if problems:
-        raise ProtocolError(sorted(problems, key=_line))
+    if problems or rig_problems:
+        listed = rig_problems + sorted(problems, key=_line)
+        total = len(listed)
+        if total > MAX_LISTED_PROBLEMS:  # a generated list of 50,000 bad values
+            listed = [*listed[:MAX_LISTED_PROBLEMS],
+                      f"{path}: ... and {total - MAX_LISTED_PROBLEMS} more problems"]
+        raise ProtocolError(listed, total)
     return Plan(
         name=doc.name, path=path, text=text,
         sha256=hashlib.sha256(text.encode("utf-8")).hexdigest(),
@@ -88,6 +101,19 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
         estimated_s=sum(u.estimated_s for u in units),
         estimated_bytes=sum(u.estimated_bytes for u in units),
         warnings=tuple(warnings))
+
+
+MAX_LISTED_PROBLEMS = 100
+
+
+def _check_seed(seed: object) -> None:
+    """A seed given by the caller (``--seed``) must fit the run file's int64."""
+    if seed is None:
+        return
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        shown = repr(seed) if len(repr(seed)) <= 40 else repr(seed)[:37] + "..."
+        raise ProtocolError([f"--seed {shown}: a seed is an integer in 0 .. {MAX_SEED} (the "
+                             "run file stores it as a 64-bit integer)"])
 
 
 _LOCATION = re.compile(r"^.*?:(\d+)(?: |:)")

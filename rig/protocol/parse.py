@@ -6,8 +6,10 @@ can read, so that ``rig validate`` lists them all at once.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import itertools
+import math
 from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -15,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from rig.errors import ConfigError
+from rig.protocol import limits as bounds
 from rig.protocol.check import Limits, check_record, check_velocity, check_vibration
 from rig.protocol.model import (
     CHANNELS,
@@ -37,6 +40,7 @@ from rig.protocol.model import (
     Vibration,
     Wait,
 )
+from rig.protocol.names import protocol_name_problem, step_name_problem
 from rig.protocol.values import parse_intruder, parse_record, parse_vibration
 from rig.units import to_si
 from rig.yamlsource import Source
@@ -75,8 +79,11 @@ DEFAULT_RECORD: dict[str, dict[str, Record]] = {
 }
 _STAND_IN: dict[str, Any] = {"vibration": Vibration("fraction", 0.0), "velocity": 1e-5,
                              "intruder": WIRE}
+_KINDS = {Prepare: "prepare", Tare: "tare", Pull: "pull", FrequencyResponse: "frequency_response",
+          Wait: "wait", Home: "home", Operator: "operator"}
 DEFAULT_DWELL_S = 2.0
 DEFAULT_TARE_S = 1.0
+MAX_PROBLEM_CHARS = 400  # a problem quoting a huge value stays one readable line
 
 
 @dataclass(frozen=True)
@@ -123,6 +130,8 @@ class Problems:
         self.raw(f"{self.src.where(path)}: {message}")
 
     def raw(self, text: str) -> None:
+        if len(text) > MAX_PROBLEM_CHARS:
+            text = text[:MAX_PROBLEM_CHARS - 3] + "..."
         if text not in self.items:
             self.items.append(text)
 
@@ -134,6 +143,12 @@ class Problems:
             for line in str(exc).splitlines():
                 self.raw(line)
             return default
+
+
+def shown(value: object) -> str:
+    """``repr`` of a value for a message, cut to a line (a value can be 1 MiB of YAML)."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def suggest(key: object, known: Sequence[str]) -> str:
@@ -150,6 +165,7 @@ class Parser:
         self.limits = limits
         self.record_defaults = {k: dict(v) for k, v in DEFAULT_RECORD.items()}
         self.sweeps = 0
+        self.units = 0  # units so far, to refuse a plan too large before it is built
 
     # -- helpers -------------------------------------------------------------------
     def where(self, path: Path_) -> str:
@@ -164,26 +180,39 @@ class Parser:
         if raw is None:
             return {}
         if not isinstance(raw, Mapping):
-            self.p.add(path, f"{what} must be a mapping, got {raw!r}")
+            self.p.add(path, f"{what} must be a mapping, got {shown(raw)}")
             return None
         return raw
 
     def quantity(self, raw: Any, unit: str, path: Path_, *, positive: bool = True,
-                 what: str = "value") -> float | None:
+                 what: str = "value", maximum: float | None = None) -> float | None:
         number = self.p.attempt(lambda: to_si(raw, unit, where=self.where(path)))
         if number is None:
             return None
         if positive and not number > 0:
-            self.p.add(path, f"the {what} must be > 0, got {raw!r}")
+            self.p.add(path, f"the {what} must be > 0, got {shown(raw)}")
+            return None
+        if maximum is not None and abs(number) > maximum:
+            self.p.add(path, f"the {what} must be at most {maximum:g} {unit}, got "
+                             f"{shown(raw)}")
             return None
         return number
+
+    def duration_value(self, raw: Any, path: Path_, what: str, *,
+                       positive: bool = True) -> float | None:
+        """A duration: > 0 (or >= 0), at most a year."""
+        return self.quantity(raw, "s", path, positive=positive, what=what,
+                             maximum=bounds.MAX_DURATION_S)
+
+    def length_value(self, raw: Any, path: Path_, what: str) -> float | None:
+        return self.quantity(raw, "m", path, what=what, maximum=bounds.MAX_LENGTH_M)
 
     def vibration(self, raw: Any, path: Path_) -> Vibration | None:
         v = self.p.attempt(lambda: parse_vibration(raw, self.where(path)))
         if v is not None:
             problem = check_vibration(v, self.limits)
             if problem:
-                self.p.add(path, f"{problem} (value {raw!r})")
+                self.p.add(path, f"{problem} (value {shown(raw)})")
                 return None
         return v
 
@@ -192,19 +221,35 @@ class Parser:
         if v is not None:
             problem = check_velocity(v, self.limits)
             if problem:
-                self.p.add(path, f"{problem} (value {raw!r})")
+                self.p.add(path, f"{problem} (value {shown(raw)})")
                 return None
         return v
 
     def boolean(self, raw: Any, path: Path_) -> bool | None:
         if not isinstance(raw, bool):
-            self.p.add(path, f"must be true or false, got {raw!r}")
+            self.p.add(path, f"must be true or false, got {shown(raw)}")
             return None
         return raw
 
-    def integer(self, raw: Any, path: Path_, minimum: int) -> int | None:
+    def integer(self, raw: Any, path: Path_, minimum: int, maximum: int) -> int | None:
         if isinstance(raw, bool) or not isinstance(raw, int) or raw < minimum:
-            self.p.add(path, f"must be an integer >= {minimum}, got {raw!r}")
+            self.p.add(path, f"must be an integer >= {minimum}, got {shown(raw)}")
+            return None
+        if raw > maximum:
+            self.p.add(path, f"must be an integer <= {maximum}, got {shown(raw)}")
+            return None
+        return raw
+
+    def name(self, raw: Any, path: Path_) -> str | None:
+        """A step's or a sweep's ``name``, checked (it goes into ids and HDF5 groups)."""
+        if raw is None:
+            return None
+        if not isinstance(raw, str):
+            self.p.add(path, f"must be a text, got {shown(raw)}")
+            return None
+        problem = step_name_problem(raw)
+        if problem:
+            self.p.add(path, f"{problem}; got {shown(raw)}")
             return None
         return raw
 
@@ -224,7 +269,7 @@ class Parser:
                 continue
             problem = check_record(channel, r, self.limits)
             if problem:
-                self.p.add((*path, key), f"{problem} (value {value!r})")
+                self.p.add((*path, key), f"{problem} (value {shown(value)})")
                 continue
             out[channel] = r
         return out
@@ -239,18 +284,21 @@ class Parser:
         name = data.get("protocol")
         if not isinstance(name, str) or not name.strip():
             self.p.add(("protocol",), f"the protocol needs a name, e.g. 'protocol: demo', "
-                                      f"got {name!r}")
+                                      f"got {shown(name)}")
+            name = "unnamed"
+        elif protocol_name_problem(name):
+            self.p.add(("protocol",), f"{protocol_name_problem(name)}; got {shown(name)}")
             name = "unnamed"
         rig = data.get("rig")
         if rig is not None and not isinstance(rig, str):
-            self.p.add(("rig",), f"must be a path to a rig config, got {rig!r}")
+            self.p.add(("rig",), f"must be a path to a rig config, got {shown(rig)}")
             rig = None
         attended = False
         if "attended" in data:
             attended = bool(self.boolean(data["attended"], ("attended",)))
         seed = None
         if data.get("seed") is not None:
-            seed = self.integer(data["seed"], ("seed",), 0)
+            seed = self.integer(data["seed"], ("seed",), 0, bounds.MAX_SEED)
         if "record" in data:
             self.top_records(data["record"])
         on_fault = self.on_fault(data.get("on_fault"))
@@ -259,9 +307,14 @@ class Parser:
         steps = data.get("steps")
         items: list[Step | Sweep] = []
         if not isinstance(steps, list) or not steps:
-            self.p.add(("steps",), f"steps must be a non-empty list, got {steps!r}")
+            self.p.add(("steps",), f"steps must be a non-empty list, got {shown(steps)}")
         else:
             for i, raw in enumerate(steps):
+                if not _is_sweep(raw):
+                    self.units += 1
+                    if self.units == bounds.MAX_UNITS + 1:
+                        self.p.add(("steps", i), f"more than the {bounds.MAX_UNITS} units a "
+                                                 "protocol may have")
                 item = self.step(raw, ("steps", i), top=True)
                 if item is not None:
                     items.append(item)
@@ -287,7 +340,7 @@ class Parser:
         for key, value in (raw or {}).items():
             path = ("on_fault", key)
             if key == "retries":
-                retries = self.integer(value, path, 1) or 1
+                retries = self.integer(value, path, 1, bounds.MAX_RETRIES) or 1
                 continue
             if key not in (*FAULT_KINDS, "default"):
                 self.p.add(path, suggest(key, [*FAULT_KINDS, "default", "retries"]))
@@ -318,17 +371,18 @@ class Parser:
             if band is not None:
                 self.keys(band, ("min", "max"), path)
                 if "min" in band:
-                    lo = self.quantity(band["min"], "m/s**2", (*path, "min"), positive=False)
+                    lo = self.quantity(band["min"], "m/s**2", (*path, "min"), positive=False,
+                                       what="min", maximum=bounds.MAX_ACCEL_M_S2)
                 if "max" in band:
-                    hi = self.quantity(band["max"], "m/s**2", (*path, "max"), what="max")
+                    hi = self.quantity(band["max"], "m/s**2", (*path, "max"), what="max",
+                                       maximum=bounds.MAX_ACCEL_M_S2)
                 if lo is not None and hi is not None and not lo < hi:
                     self.p.add(path, f"min must be below max, got {dict(band)!r}")
         if "lid_jump" in raw:
-            jump = self.quantity(raw["lid_jump"], "m", ("interlocks", "lid_jump"),
-                                 what="lid jump")
+            jump = self.length_value(raw["lid_jump"], ("interlocks", "lid_jump"), "lid jump")
         if "settle" in raw:
-            settle = self.quantity(raw["settle"], "s", ("interlocks", "settle"),
-                                   positive=False, what="settle time")
+            settle = self.duration_value(raw["settle"], ("interlocks", "settle"),
+                                         "settle time", positive=False)
             if settle is not None and settle < 0:
                 self.p.add(("interlocks", "settle"), f"must be >= 0, got {raw['settle']!r}")
                 settle = None
@@ -355,8 +409,8 @@ class Parser:
             after_crash = None
         idle = None
         if raw.get("reprepare_after_idle") is not None:
-            idle = self.quantity(raw["reprepare_after_idle"], "s",
-                                 ("resume", "reprepare_after_idle"), what="idle time")
+            idle = self.duration_value(raw["reprepare_after_idle"],
+                                       ("resume", "reprepare_after_idle"), "idle time")
         prepare = raw.get("prepare", "first")
         if not isinstance(prepare, str) or not prepare:
             self.p.add(("resume", "prepare"), f"must be 'first' or the name of a prepare "
@@ -373,7 +427,7 @@ class Parser:
             (kind, body), = raw.items()
         else:
             self.p.add(path, "a step is a mapping with one key, the step's kind "
-                             f"({', '.join(STEP_KEYS)}), e.g. '- tare: {{}}'; got {raw!r}")
+                             f"({', '.join(STEP_KEYS)}), e.g. '- tare: {{}}'; got {shown(raw)}")
             return None
         if kind not in STEP_KEYS:
             close = difflib.get_close_matches(str(kind), list(STEP_KEYS), n=1, cutoff=0.5)
@@ -405,10 +459,7 @@ class Parser:
         """One step; ``fill`` holds sweep values for the parameters the step leaves out."""
         ok = [True]
         where = self.where(path)
-        name = body.get("name")
-        if name is not None and not isinstance(name, str):
-            self.p.add((*path, "name"), f"must be a text, got {name!r}")
-            name = None
+        name = self.name(body.get("name"), (*path, "name"))
 
         def need(key: str, value: Any) -> Any:
             if value is None:
@@ -422,8 +473,7 @@ class Parser:
         def duration(key: str, *, default: float | None = None, allow_zero: bool = False):
             if key not in body:
                 return default
-            v = self.quantity(body[key], "s", (*path, key), positive=not allow_zero,
-                              what=key)
+            v = self.duration_value(body[key], (*path, key), key, positive=not allow_zero)
             if v is not None and v < 0:
                 self.p.add((*path, key), f"the {key} must be >= 0, got {body[key]!r}")
                 v = None
@@ -471,6 +521,11 @@ class Parser:
             vib = vibration(False)
             vib = Vibration("fraction", 1.0) if vib is None and ok[0] else vib
             dwell = duration("dwell", default=DEFAULT_DWELL_S)
+            if freqs is not None and dwell is not None \
+                    and len(freqs) * dwell > bounds.MAX_DURATION_S:
+                self.p.add((*path, "dwell"), f"{len(freqs)} frequencies x {dwell:g} s take "
+                           f"longer than a year ({bounds.MAX_DURATION_S:g} s)")
+                ok[0] = False
             rec = record()
             if ok[0]:
                 return FrequencyResponse(freqs, vib, dwell, rec, where, name)
@@ -486,7 +541,8 @@ class Parser:
             return Home(where, name)
         message = body.get("message")
         if not isinstance(message, str) or not message.strip():
-            self.p.add((*path, "message"), f"an operator step needs a message, got {message!r}")
+            self.p.add((*path, "message"), f"an operator step needs a message, got "
+                                           f"{shown(message)}")
             return None
         return Operator(message.strip(), where, name)
 
@@ -511,8 +567,7 @@ class Parser:
                              "'duration' (e.g. 10 min)")
             ok[0] = False
         elif "distance" in body:
-            distance = self.quantity(body["distance"], "m", (*path, "distance"),
-                                     what="distance")
+            distance = self.length_value(body["distance"], (*path, "distance"), "distance")
             ok[0] = ok[0] and distance is not None
         else:
             pull_duration = duration("duration")
@@ -541,10 +596,9 @@ class Parser:
                 self.p.add(path, f"until_plateau needs '{key}' (e.g. window: 10 min, "
                                  "tolerance: 5 um)")
         if "window" in raw:
-            window = self.quantity(raw["window"], "s", (*path, "window"), what="window")
+            window = self.duration_value(raw["window"], (*path, "window"), "window")
         if "tolerance" in raw:
-            tolerance = self.quantity(raw["tolerance"], "m", (*path, "tolerance"),
-                                      what="tolerance")
+            tolerance = self.length_value(raw["tolerance"], (*path, "tolerance"), "tolerance")
         if window is None or tolerance is None:
             ok[0] = False
             return None
@@ -560,8 +614,12 @@ class Parser:
             if not raw:
                 self.p.add(path, "the list of frequencies is empty")
                 return None
-            out = [self.quantity(f, "Hz", (*path, i), what="frequency")
-                   for i, f in enumerate(raw)]
+            if len(raw) > bounds.MAX_FREQUENCIES:
+                self.p.add(path, f"{len(raw)} frequencies, more than the "
+                                 f"{bounds.MAX_FREQUENCIES} a frequency_response may step "
+                                 "through")
+                return None
+            out = [self.frequency(f, (*path, i)) for i, f in enumerate(raw)]
             freqs = None if None in out else tuple(out)
         else:
             freqs = self.frequency_range(raw, path)
@@ -574,13 +632,16 @@ class Parser:
             return None
         return freqs
 
+    def frequency(self, raw: Any, path: Path_, what: str = "frequency") -> float | None:
+        return self.quantity(raw, "Hz", path, what=what, maximum=bounds.MAX_RATE_HZ)
+
     def frequency_range(self, raw: Any, path: Path_) -> tuple[float, ...] | None:
         raw = self.mapping(raw, path, "frequencies")
         if raw is None:
             return None
         self.keys(raw, ("from", "to", "step", "points", "log"), path)
-        lo = self.quantity(raw.get("from"), "Hz", (*path, "from"), what="from")
-        hi = self.quantity(raw.get("to"), "Hz", (*path, "to"), what="to")
+        lo = self.frequency(raw.get("from"), (*path, "from"), "from")
+        hi = self.frequency(raw.get("to"), (*path, "to"), "to")
         log = bool(self.boolean(raw["log"], (*path, "log"))) if "log" in raw else False
         if ("step" in raw) == ("points" in raw):
             self.p.add(path, "give exactly one of 'step' (e.g. 10 Hz) and 'points' (e.g. 40)")
@@ -591,7 +652,7 @@ class Parser:
             self.p.add(path, f"'from' ({raw['from']!r}) must be below 'to' ({raw['to']!r})")
             return None
         if "points" in raw:
-            n = self.integer(raw["points"], (*path, "points"), 2)
+            n = self.integer(raw["points"], (*path, "points"), 2, bounds.MAX_FREQUENCIES)
             if n is None:
                 return None
             grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
@@ -599,10 +660,16 @@ class Parser:
         if log:
             self.p.add((*path, "log"), "log needs 'points', not 'step'")
             return None
-        step = self.quantity(raw["step"], "Hz", (*path, "step"), what="step")
+        step = self.frequency(raw["step"], (*path, "step"), "step")
         if step is None:
             return None
-        n = int(np.floor((hi - lo) / step * (1 + 1e-12))) + 1
+        intervals = (hi - lo) / step * (1 + 1e-12)  # counted before any list is made
+        if not intervals < bounds.MAX_FREQUENCIES:
+            self.p.add(path, f"{lo:g} Hz to {hi:g} Hz in steps of {step:g} Hz makes "
+                             f"{intervals + 1:.4g} frequencies, more than the "
+                             f"{bounds.MAX_FREQUENCIES} a frequency_response may step through")
+            return None
+        n = int(np.floor(intervals)) + 1
         return tuple(float(lo + k * step) for k in range(n))
 
     # -- sweeps --------------------------------------------------------------------
@@ -617,6 +684,7 @@ class Parser:
             self.p.add((*path, "over"), "a sweep needs 'over', e.g. {velocity: [1 um/s, "
                                         "10 um/s], vibration: [0 %, 100 %]}")
             ok = False
+        raw_lists: list[tuple[str, Path_, list[Any]]] = []
         for var, values in (over or {}).items():
             vpath = (*path, "over", var)
             if var not in SWEEP_VARIABLES:
@@ -624,17 +692,29 @@ class Parser:
                 ok = False
                 continue
             if not isinstance(values, list) or not values:
-                self.p.add(vpath, f"must be a non-empty list, got {values!r}")
+                self.p.add(vpath, f"must be a non-empty list, got {shown(values)}")
                 ok = False
                 continue
+            raw_lists.append((var, vpath, values))
+        repeats = 1
+        if "repeats" in body:
+            repeats = self.integer(body["repeats"], (*path, "repeats"), 1,
+                                   bounds.MAX_REPEATS) or 1
+        # Counted from the lists' lengths, before one value is read or one point built.
+        n_points = math.prod(len(values) for _, _, values in raw_lists)
+        if self.units + n_points * repeats > bounds.MAX_UNITS:
+            before = f" ({self.units} before this sweep)" if self.units else ""
+            self.p.add(path, f"{n_points} points x {repeats} repeats = "
+                             f"{n_points * repeats} units{before}: more than the "
+                             f"{bounds.MAX_UNITS} units a protocol may have")
+            return None
+        self.units += n_points * repeats
+        for var, vpath, values in raw_lists:
             parsed = [self.sweep_value(var, v, (*vpath, i)) for i, v in enumerate(values)]
             if any(v is None for v in parsed):
                 ok = False
             variables.append(var)
             lists.append(parsed)
-        repeats = 1
-        if "repeats" in body:
-            repeats = self.integer(body["repeats"], (*path, "repeats"), 1) or 1
         order = body.get("order", "sequential")
         if order not in ORDERS:
             close = difflib.get_close_matches(str(order), ORDERS, n=1)
@@ -644,11 +724,12 @@ class Parser:
             order = "sequential"
         seed = None
         if body.get("seed") is not None:
-            seed = self.integer(body["seed"], (*path, "seed"), 0)
+            seed = self.integer(body["seed"], (*path, "seed"), 0, bounds.MAX_SEED)
         each = body.get("each")
         templates: list[tuple[str, Mapping[str, Any], Path_]] = []
         if not isinstance(each, list) or not each:
-            self.p.add((*path, "each"), f"each must be a non-empty list of steps, got {each!r}")
+            self.p.add((*path, "each"), f"each must be a non-empty list of steps, got "
+                                        f"{shown(each)}")
             ok = False
         else:
             for i, raw in enumerate(each):
@@ -668,21 +749,18 @@ class Parser:
                            f"'each' (a {'/'.join(SWEEP_VARIABLES[var])} step without its "
                            f"own '{var}')")
                 ok = False
-        if not ok:
-            # Still report the steps' own problems, with stand-ins for the sweep's values
-            # so that no step is said to miss what the sweep would give it.
-            stand_in = {var: _STAND_IN[var] for var in (over or {}) if var in _STAND_IN}
-            for kind, b, spath in templates:
-                self.build(kind, b, spath, stand_in)
+        # Each step of 'each' is read once, with stand-ins for the sweep's values (so that
+        # no step is said to miss what the sweep gives it); each point then only sets them.
+        stand_in = {var: _STAND_IN[var] for var in (over or {}) if var in _STAND_IN}
+        built = [(self.build(kind, b, spath, stand_in), b) for kind, b, spath in templates]
+        if not ok or any(step is None for step, _ in built):
             return None
         points = []
         for combo in itertools.product(*lists):
             fill = dict(zip(variables, combo, strict=True))
-            steps = [self.build(kind, b, spath, fill) for kind, b, spath in templates]
-            if any(s is None for s in steps):
-                return None
-            points.append(SweepPoint(fill, tuple(steps)))  # type: ignore[arg-type]
-        name = body.get("name") if isinstance(body.get("name"), str) else None
+            steps = tuple(_filled(step, b, fill) for step, b in built)
+            points.append(SweepPoint(fill, steps))  # type: ignore[arg-type]
+        name = self.name(body.get("name"), (*path, "name"))
         return Sweep(number, tuple(variables), tuple(points), repeats, order, seed,
                      self.where(path), name)
 
@@ -692,6 +770,21 @@ class Parser:
         if var == "velocity":
             return self.velocity(raw, path)
         return self.p.attempt(lambda: parse_intruder(raw, self.where(path)))
+
+
+_FILLED_FIELDS = {"vibration": "vibration", "velocity": "velocity_m_s", "intruder": "intruder"}
+
+
+def _filled(step: Step, body: Mapping[str, Any], fill: Mapping[str, Any]) -> Step:
+    """``step`` (read with stand-ins) with the sweep's values where its body has none."""
+    kind = _KINDS[type(step)]
+    changes = {_FILLED_FIELDS[var]: value for var, value in fill.items()
+               if kind in SWEEP_VARIABLES[var] and var not in body}
+    return dataclasses.replace(step, **changes) if changes else step
+
+
+def _is_sweep(raw: Any) -> bool:
+    return isinstance(raw, Mapping) and len(raw) == 1 and "sweep" in raw
 
 
 def parse_document(data: Any, src: Source, limits: Limits) -> tuple[Document, list[str]]:

@@ -8,14 +8,12 @@ dummy address of the right shape, for validation only, and a warning says so.
 
 from __future__ import annotations
 
-import json
 import re
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rig.config import RigConfig, load_rig_config
+from rig.config import RigConfig, load_rig_config, rig_config_from
 from rig.yamlsource import load
 
 _PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.]*)\}")
@@ -31,29 +29,45 @@ def dummy_endpoints(text: str) -> dict[str, Any]:
         *parents, leaf = name.split(".")
         node = out
         for part in parents:
-            node = node.setdefault(part, {})
-        if name in _DUMMY:
-            node[leaf] = _DUMMY[name]
-        elif "channel" in name:
-            channel += 1  # distinct, since the DAQ config refuses a shared channel
-            node[leaf] = f"cDAQ1Mod{channel}/ai0"
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):  # both ${a} and ${a.b}: the config is wrong
+                break
+            node = child
         else:
-            node[leaf] = "placeholder"
+            if name in _DUMMY:
+                node[leaf] = _DUMMY[name]
+            elif "channel" in name:
+                channel += 1  # distinct, since the DAQ config refuses a shared channel
+                node[leaf] = f"cDAQ1Mod{channel}/ai0"
+            else:
+                node.setdefault(leaf, "placeholder")
     return out
 
 
 def load_rig_for_validation(path: Path) -> tuple[RigConfig, list[str]]:
     """The rig config at ``path`` and warnings; raises ConfigError when it is invalid."""
-    data, _ = load(path)
+    data, src = load(path)
     endpoints = data.get("endpoints") if isinstance(data, Mapping) else None
     if isinstance(endpoints, str):
         file = Path(endpoints) if Path(endpoints).is_absolute() else path.parent / endpoints
         if not file.exists():
-            text = path.read_text(encoding="utf-8")
-            with tempfile.TemporaryDirectory() as tmp:
-                dummy = Path(tmp) / "endpoints.json"
-                dummy.write_text(json.dumps(dummy_endpoints(text)), encoding="utf-8")
-                rig = load_rig_config(path, endpoints=dummy)
+            ports = dummy_endpoints("\n".join(_strings(data)))
+            rig = rig_config_from(data, src, path, ports)
             return rig, [f"{path}: the endpoints file {file} does not exist (no simulator "
                          "running): addresses were not checked, limits and rates were"]
     return load_rig_config(path), []
+
+
+def _strings(value: Any) -> list[str]:
+    """Every text value of a parsed document (the places a ``${...}`` can be)."""
+    out: list[str] = []
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, Mapping):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, str):
+            out.append(v)
+    return out

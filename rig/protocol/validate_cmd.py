@@ -1,4 +1,4 @@
-"""``rig validate PROTOCOL [--rig RIG.yaml]``: check a protocol, print its expanded plan.
+"""``rig validate PROTOCOL [--rig RIG.yaml | --sim]``: check a protocol, print its plan.
 
 Exit 0 when valid, 2 when not (every problem printed, one a line, ``file:line key: message``).
 """
@@ -6,10 +6,10 @@ Exit 0 when valid, 2 when not (every problem printed, one a line, ``file:line ke
 from __future__ import annotations
 
 import argparse
-import sys
+from collections.abc import Callable
 from pathlib import Path
 
-from rig.config import load_rig_config
+from rig.config import RigConfig, load_rig_config
 from rig.errors import ConfigError
 from rig.protocol.load import load_protocol
 from rig.protocol.model import Plan, ProtocolError
@@ -22,32 +22,52 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("validate", help="check a protocol and print its expanded plan",
                               description=__doc__.splitlines()[0])
     p.add_argument("protocol", type=Path, help="protocol YAML, e.g. protocols/demo.yaml")
-    p.add_argument("--rig", type=Path, default=None,
-                   help="rig config to check against instead of the protocol's own 'rig:'")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--rig", type=Path, default=None,
+                       help="rig config to check against instead of the protocol's own 'rig:'")
+    which.add_argument("--sim", action="store_true",
+                       help="check against the simulated rig's config, as 'rig run --sim' runs")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of shuffled sweeps (default: the protocol's, or one drawn)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    rig = None
-    if getattr(args, "rig", None) is not None:
-        try:
-            rig = load_rig_config(args.rig)
-        except ConfigError as exc:
-            print(f"{exc}", file=sys.stdout)
-            print(f"invalid: the rig config {args.rig} (1 problem)")
-            return EXIT_INVALID
+    rig, what = None, ""
+    if getattr(args, "sim", False):
+        from rig.runcmd import _sim_rig  # the very config `rig run --sim` validates with
+
+        rig, what = _rig_or_problems(_sim_rig, "the simulated rig's config")
+    elif getattr(args, "rig", None) is not None:
+        rig, what = _rig_or_problems(lambda: load_rig_config(args.rig),
+                                     f"the rig config {args.rig}")
+    if rig is None and what:
+        return EXIT_INVALID
     try:
         plan = load_protocol(args.protocol, rig=rig, seed=getattr(args, "seed", None))
     except ProtocolError as exc:
         for problem in exc.problems:
             print(problem)
-        n = len(exc.problems)
-        print(f"invalid: {args.protocol} ({n} problem{'s' if n != 1 else ''})")
+        print(f"invalid: {args.protocol} ({_count(exc.total)})")
         return EXIT_INVALID
     print(render_plan(plan))
     return EXIT_OK
+
+
+def _rig_or_problems(load: Callable[[], RigConfig], what: str) -> tuple[RigConfig | None, str]:
+    """(the rig config, "") or, after printing its problems, (None, what)."""
+    try:
+        return load(), ""
+    except ConfigError as exc:
+        problems = str(exc).splitlines()
+        for problem in problems:
+            print(problem)
+        print(f"invalid: {what} ({_count(len(problems))})")
+        return None, what
+
+
+def _count(n: int) -> str:
+    return f"{n} problem{'s' if n != 1 else ''}"
 
 
 def render_plan(plan: Plan) -> str:

@@ -10,6 +10,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from rig.errors import ConfigError
+from rig.protocol import limits as bounds
 from rig.protocol.model import RECORD_OFF, WIRE, Intruder, Record, Vibration
 from rig.units import to_si
 
@@ -57,10 +58,9 @@ def parse_record(value: Any, where: str) -> Record:
                               f"got {dict(value)!r}")
         (key, arg), = value.items()
         if key == "decimate":
-            rate = _positive(arg, "Hz", where, "decimate rate")
-            return Record("decimate", rate_hz=rate)
+            return Record("decimate", rate_hz=_rate(arg, where, "decimate rate"))
         if key == "stats":
-            return Record("stats", interval_s=_positive(arg, "s", where, "stats interval"))
+            return Record("stats", interval_s=_interval(arg, where, "stats interval"))
         raise ConfigError(f"{where}: unknown record form {key!r}; known: decimate, stats")
     if not isinstance(value, str):
         raise ConfigError(f"{where}: cannot read record policy {value!r}: expected off, raw, "
@@ -71,12 +71,12 @@ def parse_record(value: Any, where: str) -> Record:
         return Record(text.lower())  # type: ignore[arg-type]
     snap = _SNAPSHOT.match(text)
     if snap:
-        length = _positive(snap["length"], "s", where, "snapshot length")
-        interval = _positive(snap["interval"], "s", where, "snapshot interval")
+        length = _interval(snap["length"], where, "snapshot length")
+        interval = _interval(snap["interval"], where, "snapshot interval")
         if length > interval:
             raise ConfigError(f"{where}: snapshot {value!r}: the length exceeds the interval")
         return Record("snapshot", interval_s=interval, length_s=length)
-    return Record("raw", rate_hz=_positive(text, "Hz", where, "record rate"))
+    return Record("raw", rate_hz=_rate(text, where, "record rate"))
 
 
 def format_record(r: Record) -> str | dict[str, str]:
@@ -96,8 +96,13 @@ def parse_intruder(value: Any, where: str) -> Intruder:
     if value == "wire":
         return WIRE
     if isinstance(value, Mapping) and set(value) == {"bead"}:
-        return Intruder("bead", _positive(value["bead"], "m", where, "bead diameter"))
-    raise ConfigError(f"{where}: intruder {value!r}: expected 'wire' or {{bead: 2 mm}}")
+        diameter = _positive(value["bead"], "m", where, "bead diameter")
+        if diameter > bounds.MAX_LENGTH_M:
+            raise ConfigError(f"{where}: the bead diameter must be at most "
+                              f"{bounds.MAX_LENGTH_M:g} m, got {value['bead']!r}")
+        return Intruder("bead", diameter)
+    shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+    raise ConfigError(f"{where}: intruder {shown}: expected 'wire' or {{bead: 2 mm}}")
 
 
 def format_intruder(i: Intruder) -> str:
@@ -111,3 +116,17 @@ def _positive(value: Any, unit: str, where: str, what: str) -> float:
     return number
 
 
+def _rate(value: Any, where: str, what: str) -> float:
+    rate = _positive(value, "Hz", where, what)
+    if rate > bounds.MAX_RATE_HZ:
+        raise ConfigError(f"{where}: the {what} must be at most {bounds.MAX_RATE_HZ:g} Hz, "
+                          f"got {value!r}")
+    return rate
+
+
+def _interval(value: Any, where: str, what: str) -> float:
+    span = _positive(value, "s", where, what)
+    if not bounds.MIN_INTERVAL_S <= span <= bounds.MAX_DURATION_S:
+        raise ConfigError(f"{where}: the {what} must be in {bounds.MIN_INTERVAL_S:g} .. "
+                          f"{bounds.MAX_DURATION_S:g} s, got {value!r}")
+    return span

@@ -28,7 +28,16 @@ from simulators.packing import PackingModelError, PackingParams
 
 
 class SimConfigError(ValueError):
-    """A simulated-rig configuration value is malformed; the message names the key."""
+    """A simulated-rig configuration value is malformed; the message names the key, and
+    ``key`` holds it dotted ("force.mode", None for the whole document), so a reader that
+    knows the lines of the document can point at the line."""
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+MAX_TABLE_POINTS = 10_001  # the lid table: 201 points err by < 1e-7 m already
 
 
 @dataclass(frozen=True)
@@ -139,15 +148,21 @@ class SimRigConfig:
                       {"microstep_m": float, "start_position_m": float})
         intr = _flat(sections.get("intruder"), source, "intruder",
                      {"bead_diameter_m": (float, None), "depth_m": float})
-        pack = _mapping(sections.get("packing") or {}, source, "packing")
+        pack = _mapping(sections.get("packing") or {}, source, "packing", "packing")
         _known(pack, source, "packing", ("preparation", "params"))
         params = PackingParams()
-        raw_params = _mapping(pack.get("params") or {}, source, "packing.params")
+        raw_params = _mapping(pack.get("params") or {}, source, "packing.params",
+                              "packing.params")
         _known(raw_params, source, "packing.params", tuple(f.name for f in fields(params)))
+        for name, value in raw_params.items():
+            if isinstance(value, int) and not _fits(value):
+                key = f"packing.params.{name}"
+                raise SimConfigError(f"{source}: {_fail(key, value, 'too large a number')}", key)
         try:
             params = replace(params, **raw_params)
         except PackingModelError as exc:
-            raise SimConfigError(f"{source}: packing.params: {exc}") from None
+            raise SimConfigError(f"{source}: packing.params: {exc}",
+                                 _param_key(str(exc), raw_params)) from None
         kwargs: dict[str, Any] = dict(force=force, lid=lid, drive=drive, packing=params)
         if "sensitivity_mv_per_g" in acc:
             kwargs["accel_sensitivity_mv_per_g"] = acc["sensitivity_mv_per_g"]
@@ -161,7 +176,7 @@ class SimRigConfig:
         try:
             return cls(**kwargs)
         except SimConfigError as exc:
-            raise SimConfigError(f"{source}: {exc}") from None
+            raise SimConfigError(f"{source}: {exc}", exc.key) from None
 
 
 def lid_table(lid: LidSensor) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -178,57 +193,75 @@ def lid_table(lid: LidSensor) -> tuple[tuple[float, ...], tuple[float, ...]]:
 
 
 # ---- validation ----------------------------------------------------------------------
+def _fail(key: str, value: Any, why: str) -> SimConfigError:
+    shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
+    return SimConfigError(f"{key} = {shown}: {why}", key)
+
+
 def _validate(c: SimRigConfig) -> None:
     f = c.force
     if f.mode not in ("bridge", "voltage"):
-        raise SimConfigError(f"force.mode = {f.mode!r}: must be 'bridge' or 'voltage'")
+        raise _fail("force.mode", f.mode, "must be 'bridge' or 'voltage'")
     for name in ("full_scale_n", "mv_per_v_at_full_scale", "volts_per_newton"):
         _positive(getattr(f, name), f"force.{name}")
+    _finite(f.overload_fraction, "force.overload_fraction")
     if not f.overload_fraction >= 1.0:
-        raise SimConfigError(f"force.overload_fraction = {f.overload_fraction!r}: must be >= 1")
+        raise _fail("force.overload_fraction", f.overload_fraction, "must be >= 1")
     _finite(f.preload_n, "force.preload_n")
     lid = c.lid
     for name in ("mount_height_m", "gap_scale_m", "volts_at_gap_max"):
         _positive(getattr(lid, name), f"lid.{name}")
+    _finite(lid.gap_min_m, "lid.gap_min_m")
+    _finite(lid.gap_max_m, "lid.gap_max_m")
     if not 0 <= lid.gap_min_m < lid.gap_max_m < lid.mount_height_m:
         raise SimConfigError(f"lid.gap_min_m, gap_max_m = {lid.gap_min_m!r}, "
-                             f"{lid.gap_max_m!r}: need 0 <= min < max < mount_height_m")
-    if not (isinstance(lid.table_points, int) and lid.table_points >= 2):
-        raise SimConfigError(f"lid.table_points = {lid.table_points!r}: an integer >= 2")
+                             f"{lid.gap_max_m!r}: need 0 <= min < max < mount_height_m",
+                             "lid")
+    if not (isinstance(lid.table_points, int) and 2 <= lid.table_points <= MAX_TABLE_POINTS):
+        raise _fail("lid.table_points", lid.table_points,
+                    f"an integer in 2 .. {MAX_TABLE_POINTS}")
     if lid.volts_at_gap_max > 10.0:
-        raise SimConfigError(f"lid.volts_at_gap_max = {lid.volts_at_gap_max!r}: the NI 9215 "
-                             "reads +/-10 V")
+        raise _fail("lid.volts_at_gap_max", lid.volts_at_gap_max, "the NI 9215 reads +/-10 V")
     _positive(c.accel_sensitivity_mv_per_g, "accelerometer.sensitivity_mv_per_g")
     if c.drive.channel not in (1, 2):
-        raise SimConfigError(f"drive.channel = {c.drive.channel!r}: the 33522B has 1 and 2")
+        raise _fail("drive.channel", c.drive.channel, "the 33522B has 1 and 2")
     _positive(c.drive.amplifier_gain, "drive.amplifier_gain")
     _positive(c.drive.piezo_vpp_at_max_drive, "drive.piezo_vpp_at_max_drive")
     _positive(c.microstep_m, "stage.microstep_m")
-    if not (math.isfinite(c.start_position_m) and 0 <= c.start_position_m <= 0.1):
-        raise SimConfigError(f"stage.start_position_m = {c.start_position_m!r}: "
-                             "must be within the 0..0.1 m travel")
+    _finite(c.start_position_m, "stage.start_position_m")
+    if not 0 <= c.start_position_m <= 0.1:
+        raise _fail("stage.start_position_m", c.start_position_m,
+                    "must be within the 0..0.1 m travel")
     if c.preparation not in ("prepared", "fresh"):
-        raise SimConfigError(f"packing.preparation = {c.preparation!r}: "
-                             "must be 'prepared' or 'fresh'")
+        raise _fail("packing.preparation", c.preparation, "must be 'prepared' or 'fresh'")
     if c.bead_diameter_m is not None:
         _positive(c.bead_diameter_m, "intruder.bead_diameter_m")
     _positive(c.depth_m, "intruder.depth_m")
 
 
 def _finite(value: Any, key: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise SimConfigError(f"{key} = {value!r}: must be a finite number")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _fits(value) \
+            or not math.isfinite(value):
+        raise _fail(key, value, "must be a finite number")
+
+
+def _fits(value: int | float) -> bool:
+    """An int a float can hold (math.isfinite(10**400) raises instead of answering)."""
+    return not isinstance(value, int) or abs(value) < 2**1000
 
 
 def _positive(value: Any, key: str) -> None:
     _finite(value, key)
     if value <= 0:
-        raise SimConfigError(f"{key} = {value!r}: must be positive")
+        raise _fail(key, value, "must be positive")
 
 
-def _mapping(data: Any, source: str, what: str) -> Mapping[str, Any]:
+def _mapping(data: Any, source: str, what: str, key: str | None = None) -> Mapping[str, Any]:
     if not isinstance(data, Mapping):
-        raise SimConfigError(f"{source}: {what} must be a mapping, got {data!r}")
+        # The whole document is not quoted: the file may be anything but a config.
+        shown = repr(data) if len(repr(data)) <= 80 else repr(data)[:77] + "..."
+        got = f"a {type(data).__name__}" if key is None else shown
+        raise SimConfigError(f"{source}: {what} must be a mapping, got {got}", key)
     return data
 
 
@@ -236,14 +269,27 @@ def _known(data: Mapping[str, Any], source: str, path: str, known: tuple[str, ..
     for key in data:
         if key not in known:
             where = f"{path}.{key}" if path else str(key)
-            raise SimConfigError(f"{source}: unknown key {where!r}; known: {', '.join(known)}")
+            raise SimConfigError(f"{source}: unknown key {where[:80]!r}; known: "
+                                 f"{', '.join(known)}", where)
+
+
+def _number(source: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _fits(value):
+        raise SimConfigError(f"{source}: {_fail(key, value, 'must be a number')}", key)
+    return float(value)
+
+
+def _param_key(message: str, params: Mapping[str, Any]) -> str:
+    """The packing parameter a PackingModelError names first, else the section."""
+    named = [name for name in params if str(name) in message]
+    return f"packing.params.{named[0]}" if named else "packing.params"
 
 
 def _flat(data: Any, source: str, path: str, types: dict[str, Any]) -> dict[str, Any]:
     """Numbers (or None where allowed) of one section, type-checked by key."""
     if data is None:
         return {}
-    m = _mapping(data, source, path)
+    m = _mapping(data, source, path, path)
     _known(m, source, path, tuple(types))
     out: dict[str, Any] = {}
     for key, value in m.items():
@@ -251,9 +297,7 @@ def _flat(data: Any, source: str, path: str, types: dict[str, Any]) -> dict[str,
         if value is None and isinstance(allowed, tuple) and None in allowed:
             out[key] = None
             continue
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise SimConfigError(f"{source}: {path}.{key} = {value!r}: must be a number")
-        out[key] = float(value)
+        out[key] = _number(source, f"{path}.{key}", value)
     return out
 
 
@@ -261,21 +305,21 @@ def _section(cls: type, data: Any, source: str, path: str) -> Any:
     """One dataclass section from a mapping; numbers as floats, ints and strings as typed."""
     if data is None:
         return cls()
-    m = _mapping(data, source, path)
+    m = _mapping(data, source, path, path)
     defaults = {f.name: f.default for f in fields(cls)}
     _known(m, source, path, tuple(defaults))
     kwargs: dict[str, Any] = {}
     for key, value in m.items():
-        default = defaults[key]
+        default, dotted = defaults[key], f"{path}.{key}"
         if isinstance(default, str):
             if not isinstance(value, str):
-                raise SimConfigError(f"{source}: {path}.{key} = {value!r}: must be a string")
+                raise SimConfigError(f"{source}: {_fail(dotted, value, 'must be a string')}",
+                                     dotted)
         elif isinstance(default, int):
             if isinstance(value, bool) or not isinstance(value, int):
-                raise SimConfigError(f"{source}: {path}.{key} = {value!r}: must be an integer")
+                raise SimConfigError(f"{source}: {_fail(dotted, value, 'must be an integer')}",
+                                     dotted)
         else:
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise SimConfigError(f"{source}: {path}.{key} = {value!r}: must be a number")
-            value = float(value)
+            value = _number(source, dotted, value)
         kwargs[key] = value
     return cls(**kwargs)
