@@ -1,18 +1,22 @@
 """``rig report RUN... [--out DIR]``: run files -> CSV tables, figures and one HTML page.
 
 Works on finished, interrupted and still-running runs: what is there is reported, the
-planned units that gave nothing are listed as gaps. Exits 0, or 2 with one line per
-problem when an input cannot be read as a run file.
+planned units that gave nothing are listed as gaps. A damaged run file (cut short,
+overwritten) is reported as far as it can be read, with the damage named. Exits 0; 2
+with one ``rig: <what> <where> <what to do>`` line per problem when an input is missing
+or cannot be read as a run file; 3 when the report cannot be written (disk full,
+permission); never with a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 from pathlib import Path
 from typing import Any
 
-from rig.errors import RigError
+from rig.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INVALID, RigError
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -44,17 +48,33 @@ def _expand(paths: list[Path]) -> tuple[list[Path], list[str]]:
         if p.is_dir():
             found = sorted(p.glob("*.h5"))
             if not found:
-                problems.append(f"{p}: a directory with no run file (*.h5)")
+                problems.append(f"{p}: a directory with no run file (*.h5); give run "
+                                "files or the directory that holds them")
             files.extend(found)
         elif p.exists():
             files.append(p)
         else:
-            problems.append(f"{p}: no such file")
+            problems.append(f"{p}: no such file; give the path of a run file (.h5) or "
+                            "of a directory of them")
     return files, problems
 
 
 def run(args: argparse.Namespace) -> int:
-    """Make the report; 0, or 2 with a message on stderr for unreadable input."""
+    """Make the report; 0, or 2 / 3 / 70 with one message on stderr (see the module)."""
+    try:
+        return _run(args)
+    except RigError as exc:  # a run file damaged where the analysis reads it
+        print(f"rig: {exc}", file=sys.stderr)
+        return EXIT_INVALID
+    except Exception as exc:  # a bug: say where, without a traceback
+        frame = traceback.extract_tb(exc.__traceback__)[-1]
+        print(f"rig: internal error in rig report ({type(exc).__name__}: {exc}) at "
+              f"{frame.filename}:{frame.lineno}; please report it with the run file",
+              file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def _run(args: argparse.Namespace) -> int:
     from rig.report.figures import write_figures
     from rig.report.page import write_page
     from rig.report.runs import Geometry, Options, ReportError, load_campaign
@@ -66,28 +86,34 @@ def run(args: argparse.Namespace) -> int:
         problems.append("--grain-mass, --cell-length and --cell-width go together")
     if problems:
         for msg in problems:
-            print(f"rig report: {msg}", file=sys.stderr)
-        return 2
+            print(f"rig: {msg}", file=sys.stderr)
+        return EXIT_INVALID
     geometry = (Geometry(args.grain_mass, args.cell_length, args.cell_width, args.lid_offset)
                 if args.grain_mass is not None else None)
     options = Options(geometry, args.wire_scale, args.bead_scale)
     try:
         campaign = load_campaign(files, options)
-    except ReportError as exc:
-        print(f"rig report: {exc}", file=sys.stderr)
-        return 2
-    except RigError as exc:  # a storage error the reader did not wrap
-        print(f"rig report: {exc}", file=sys.stderr)
-        return 2
+    except (ReportError, RigError) as exc:  # missing, not a run file, damaged beyond use
+        print(f"rig: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     out: Path = args.out
     pts = points(campaign)
     fit_rows = fits(pts)
-    written = write_tables(out, campaign, pts, fit_rows)
-    figs = write_figures(out, campaign, pts, fit_rows)
-    page = write_page(out / "report.html", campaign, pts, fit_rows, figs)
+    try:
+        written = write_tables(out, campaign, pts, fit_rows)
+        figs = write_figures(out, campaign, pts, fit_rows)
+        page = write_page(out / "report.html", campaign, pts, fit_rows, figs)
+    except OSError as exc:  # the output directory: permission, read-only, disk full
+        where = getattr(exc, "filename", None) or out
+        print(f"rig: cannot write the report in {where}: {exc.strerror or exc}; choose "
+              "another --out or free space", file=sys.stderr)
+        return EXIT_ENVIRONMENT
     for path in [*written, *figs.values(), page]:
         print(path)
     for r in campaign.runs:
+        if r.damage:
+            print(f"rig report: {r.path} is damaged: {r.damage}; what could be read is "
+                  "reported, the rest is listed as gaps", file=sys.stderr)
         if r.status != "done":
             print(f"rig report: {r.run_id} is {r.status} ({r.reason})", file=sys.stderr)
     if campaign.gaps:

@@ -13,17 +13,22 @@ config does not hold are taken from elsewhere and named in ``Campaign.notes``:
   mass and the cell's section are known (`Geometry`), else the paper's phi = 0.6;
 - the overshoot length of the steady-window rule: the paper's "a few mm" for the wire
   (1 mm, a third of 3 mm) and one grain diameter d for a bead (d / 3).
+
+A damaged run file (cut short, overwritten) is read as far as it can be: the damage is
+named in ``Campaign.notes`` and ``RunInfo.damage``, and each unit that cannot be read
+whole is a `Gap` saying so; a file whose root cannot be read raises `ReportError`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
@@ -33,6 +38,9 @@ from rig.analysis import AnalysisError, Cell, analyse_pull, packing_fraction, wi
 from rig.analysis.derived import pressure
 from rig.errors import ConfigError, RigError
 from rig.units import to_si
+
+if TYPE_CHECKING:
+    from rig.storage.reader import FileState
 
 
 class ReportError(RigError):
@@ -83,10 +91,11 @@ class RunInfo:
     sim_config: str
     sim_seed: str
     n_planned: int
-    n_done: int
+    n_done: int  # planned units with a done attempt, over every session of the run
     order: str
     seed: str
     events: tuple[tuple[str, str, float, str], ...]  # kind, message, t_s, unit_id
+    damage: str = ""  # what could not be read ("" for a sound file)
 
 
 @dataclass(frozen=True)
@@ -221,11 +230,21 @@ def _times(ds: h5py.Dataset) -> np.ndarray:
     raise ReportError(f"{ds.name}: neither rate_hz nor a time dataset")
 
 
-def _table(group: h5py.Group, name: str) -> dict[str, np.ndarray] | None:
+def _table(group: h5py.Group, name: str,
+           truncated_at: int | None = None) -> dict[str, np.ndarray] | None:
+    """A table's columns, cut to the shortest (and, in a file truncated at
+    ``truncated_at`` bytes, to the rows whose chunks are whole)."""
     if name not in group or not isinstance(group[name], h5py.Group):
         return None
     g = group[name]
-    cols = {k: np.asarray(g[k][()]) for k in g if isinstance(g[k], h5py.Dataset)}
+    sets = {k: g[k] for k in g if isinstance(g[k], h5py.Dataset)}
+    if truncated_at is not None:
+        from rig.storage.reader import readable_length
+
+        keep = min((readable_length(d, truncated_at) for d in sets.values()), default=0)
+        cols = {k: np.asarray(d[:keep]) for k, d in sets.items()}
+    else:
+        cols = {k: np.asarray(d[()]) for k, d in sets.items()}
     n = min((c.shape[0] for c in cols.values()), default=0)  # a torn row: shortest wins
     return {k: v[:n] for k, v in cols.items()}
 
@@ -276,23 +295,45 @@ def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geom
 
 
 # ---- one run file -----------------------------------------------------------------------
-def _run_info(path: Path, f: h5py.File) -> RunInfo:
-    e = f["entry"]
-    plan = e.get("plan")
-    n_planned = int(_attr(plan, "n_units", 0)) if plan is not None else 0
-    prot = e.get("protocol")
-    inst = e.get("instrument")
-    rigc = inst.get("rig_config") if inst is not None else None
-    soft = e.get("software")
+def _guarded(what: str, damage: list[str], read: Any, default: Any) -> Any:
+    """``read()``, or ``default`` with the damage noted when the file is damaged there."""
+    from rig.storage.reader import damage_of
+
+    try:
+        return read()
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        why = damage_of(exc)
+        if why is None:
+            raise
+        damage.append(f"{what} unreadable ({why})")
+        return default
+
+
+def _events(e: h5py.Group, truncated_at: int | None) -> list[tuple[str, str, float, str]]:
     events: list[tuple[str, str, float, str]] = []
-    ev = _table(e, "events")
+    ev = _table(e, "events", truncated_at)
     if ev is not None and "kind" in ev:
         for i in range(ev["kind"].shape[0]):
             events.append((_text(ev["kind"][i]), _text(ev.get("message", ev["kind"])[i]),
                            _float(ev["t_s"][i]) if "t_s" in ev else math.nan,
                            _text(ev["unit_id"][i]) if "unit_id" in ev else ""))
-    exit_g = e.get("exit")
-    n_done = int(_attr(exit_g, "count_done", -1)) if exit_g is not None else -1
+    return events
+
+
+def _run_info(path: Path, f: h5py.File, damage: list[str],
+              truncated_at: int | None) -> RunInfo:
+    from rig.storage.reader import units_done
+
+    e = f["entry"]
+    plan = _guarded("the plan", damage, lambda: e.get("plan"), None)
+    n_planned = int(_attr(plan, "n_units", 0)) if plan is not None else 0
+    prot = _guarded("the protocol", damage, lambda: e.get("protocol"), None)
+    inst = _guarded("the instrument group", damage, lambda: e.get("instrument"), None)
+    rigc = inst.get("rig_config") if inst is not None else None
+    soft = _guarded("the software group", damage, lambda: e.get("software"), None)
+    events = _guarded("the events table", damage, lambda: _events(e, truncated_at), [])
+    planned = [uid for uid, _, _ in _guarded("the plan", damage, lambda: _planned(f), [])]
+    n_done = _guarded("the units", damage, lambda: units_done(f, planned or None), -1)
     return RunInfo(
         path=str(path), run_id=_text(_attr(e, "run_id", path.stem)),
         title=_text(_attr(e, "title", "")), status=_text(_attr(e, "status", "unknown")),
@@ -308,7 +349,7 @@ def _run_info(path: Path, f: h5py.File) -> RunInfo:
         sim_seed=_text(_attr(e, "sim_seed", "")), n_planned=n_planned, n_done=n_done,
         order=_text(_attr(plan, "order", "")) if plan is not None else "",
         seed=_text(_attr(plan, "seed", "")) if plan is not None else "",
-        events=tuple(events),
+        events=tuple(events), damage="; ".join(dict.fromkeys(damage)),
     )
 
 
@@ -464,47 +505,113 @@ def _prepare(run_id: str, uid: str, att: h5py.Group, cell: Cell,
 def read_run(path: str | os.PathLike[str], campaign: Campaign, options: Options) -> None:
     """Add one run file's records, gaps and metadata to ``campaign``."""
     from rig.storage import open_run
+    from rig.storage.reader import file_state
 
     p = Path(path)
     try:
+        state = file_state(p)
         ctx = open_run(p)
         f = ctx.__enter__()
     except (OSError, RigError) as exc:
         raise ReportError(f"{p}: cannot be read as a run file: {exc}") from exc
     try:
-        if "entry" not in f or "units" not in f["entry"]:
-            raise ReportError(f"{p}: not a sonorig run file (no /entry/units)")
-        info = _run_info(p, f)
-        campaign.runs.append(info)
-        rig_text = ""
-        inst = f["entry"].get("instrument")
-        if inst is not None and "rig_config" in inst:
-            rig_text = _dataset_text(inst["rig_config"], "data")
-        cell, geometry, notes = cell_from_rig_text(rig_text, where=f"{info.run_id} rig config")
-        if len(campaign.runs) == 1:
-            campaign.cell = cell
-        elif cell != campaign.cell:
-            notes.append(f"{info.run_id}: its cell differs from the first run's; each run's "
-                         "own cell is used for its pulls")
-        if options.geometry is not None:
-            geometry = options.geometry
-        if geometry is None:
-            notes.append(f"{info.run_id}: the grain mass and cell section are not in the rig "
-                         f"config: phi = {PAPER_PHI} (the paper's) in P(h), no packing "
-                         "fraction curve (pass --grain-mass, --cell-length, --cell-width)")
-        campaign.notes.extend(n for n in notes if n not in campaign.notes)
-        opts = Options(geometry, options.wire_scale_m, options.bead_scale_m)
-        units = f["entry"]["units"]
-        planned = _planned(f)
-        seen: set[str] = set()
-        for uid, label, _params in planned or [(k, "", {}) for k in units]:
-            seen.add(uid)
-            _unit(info.run_id, uid, label, units.get(uid), cell, opts, campaign)
-        for uid in units:  # units in the file but not in the plan (should not happen)
-            if uid not in seen:
-                _unit(info.run_id, uid, "", units[uid], cell, opts, campaign)
+        _read_open_run(p, f, state, campaign, options)
+    except (OSError, RuntimeError, KeyError) as exc:  # damaged where nothing was expected
+        from rig.storage.reader import damage_of
+
+        why = damage_of(exc)
+        if why is None:
+            raise
+        raise ReportError(f"{p}: cannot be read as a run file: damaged "
+                          f"({'; '.join(filter(None, [state.damage, why]))})") from exc
     finally:
         ctx.__exit__(None, None, None)
+
+
+def _read_open_run(p: Path, f: h5py.File, state: FileState, campaign: Campaign,
+                   options: Options) -> None:
+    try:
+        sound = "entry" in f and "units" in f["entry"]
+    except (OSError, RuntimeError, KeyError) as exc:
+        raise ReportError(f"{p}: cannot be read as a run file: damaged, "
+                          f"{state.damage or 'its metadata'}: /entry/units cannot be "
+                          f"read ({exc})") from exc
+    if not sound:
+        raise ReportError(f"{p}: not a sonorig run file (no /entry/units)")
+    damage = [state.damage] if state.damage else []
+    size = state.size if state.missing_bytes else None
+    info = _run_info(p, f, damage, size)
+    campaign.runs.append(info)
+    if info.damage:
+        campaign.notes.append(f"{info.run_id}: {p} is damaged: {info.damage}. Units "
+                              "that cannot be read whole are listed as gaps")
+    rig_text = ""
+    inst = _guarded("the instrument group", [], lambda: f["entry"].get("instrument"),
+                    None)
+    if inst is not None and "rig_config" in inst:
+        rig_text = _guarded("the rig config", [],
+                            lambda: _dataset_text(inst["rig_config"], "data"), "")
+    cell, geometry, notes = cell_from_rig_text(rig_text, where=f"{info.run_id} rig config")
+    if len(campaign.runs) == 1:
+        campaign.cell = cell
+    elif cell != campaign.cell:
+        notes.append(f"{info.run_id}: its cell differs from the first run's; each run's "
+                     "own cell is used for its pulls")
+    if options.geometry is not None:
+        geometry = options.geometry
+    if geometry is None:
+        notes.append(f"{info.run_id}: the grain mass and cell section are not in the rig "
+                     f"config: phi = {PAPER_PHI} (the paper's) in P(h), no packing "
+                     "fraction curve (pass --grain-mass, --cell-length, --cell-width)")
+    campaign.notes.extend(n for n in notes if n not in campaign.notes)
+    opts = Options(geometry, options.wire_scale_m, options.bead_scale_m)
+    listing: list[str] = []
+    units = _guarded("/entry/units", listing, lambda: f["entry"]["units"], None)
+    planned = _guarded("the plan", listing, lambda: _planned(f), [])
+    names = (_guarded("the list of units", listing, lambda: list(units), [])
+             if units is not None else [])
+    if listing:
+        campaign.notes.append(f"{info.run_id}: {p} is damaged: {'; '.join(listing)}. "
+                              "Units that cannot be read are listed as gaps")
+        campaign.runs[-1] = dataclasses.replace(
+            info, damage="; ".join([*filter(None, [info.damage]), *listing]))
+    if units is None:
+        campaign.gaps.extend(Gap(info.run_id, uid, label, f"damaged: {listing[0]}")
+                             for uid, label, _ in planned)
+        return
+    seen: set[str] = set()
+    for uid, label, _params in planned or [(k, "", {}) for k in names]:
+        seen.add(uid)
+        _safe_unit(info.run_id, uid, label, units, cell, opts, campaign, size)
+    for uid in names:  # units in the file but not in the plan (should not happen)
+        if uid not in seen:
+            _safe_unit(info.run_id, uid, "", units, cell, opts, campaign, size)
+
+
+def _safe_unit(run_id: str, uid: str, label: str, units: h5py.Group, cell: Cell,
+               options: Options, campaign: Campaign, truncated_at: int | None) -> None:
+    """`_unit`, or a gap naming the damage when the unit cannot be read whole."""
+    from rig.storage.reader import cut_datasets, damage_of
+
+    n_pulls, n_gaps, n_prep, n_resp = (len(campaign.pulls), len(campaign.gaps),
+                                       len(campaign.prepares), len(campaign.responses))
+    try:
+        group = units.get(uid)
+        if group is not None and truncated_at is not None:
+            cut = cut_datasets(group, truncated_at)
+            if cut:
+                campaign.gaps.append(Gap(run_id, uid, label, "damaged: the file is "
+                                         "truncated inside this unit (" + cut + ")"))
+                return
+        _unit(run_id, uid, label, group, cell, options, campaign)
+    except (OSError, RuntimeError, KeyError, ValueError) as exc:
+        why = damage_of(exc)
+        if why is None:
+            raise
+        # forget what the unit half-added, then say why it is missing
+        del campaign.pulls[n_pulls:], campaign.gaps[n_gaps:]
+        del campaign.prepares[n_prep:], campaign.responses[n_resp:]
+        campaign.gaps.append(Gap(run_id, uid, label, f"damaged: unreadable ({why})"))
 
 
 def _unit(run_id: str, uid: str, label: str, group: h5py.Group | None, cell: Cell,
@@ -561,14 +668,14 @@ def read_trace(campaign: Campaign, rec: PullRecord) -> tuple[np.ndarray, np.ndar
     path = next((r.path for r in campaign.runs if r.run_id == rec.run_id), None)
     if path is None:
         return None
-    with open_run(path) as f:
-        try:
+    try:
+        with open_run(path) as f:
             att = f["entry"]["units"][rec.unit_id][f"attempt{rec.attempt}"]
             ds = att["pull_force"]
-        except KeyError:
-            return None
-        force = np.asarray(ds[()], dtype=float)
-        t = _times(ds)
-        x = np.minimum(rec.velocity_m_s * (t - _float(_attr(ds, "t0_s", 0.0), 0.0)),
-                       rec.travel_m)
+            force = np.asarray(ds[()], dtype=float)
+            t = _times(ds)
+            x = np.minimum(rec.velocity_m_s * (t - _float(_attr(ds, "t0_s", 0.0), 0.0)),
+                           rec.travel_m)
+    except (KeyError, OSError, RuntimeError, RigError):  # gone or damaged since
+        return None
     return x, force

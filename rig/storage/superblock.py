@@ -15,16 +15,21 @@ from __future__ import annotations
 
 import os
 import struct
+from dataclasses import dataclass
 from pathlib import Path
 
-from rig.errors import RigError
+from rig.errors import DamagedFile
 
 SIGNATURE = b"\x89HDF\r\n\x1a\n"
 _MASK = 0xFFFFFFFF
+#: status flag bits (HDF5 file format, superblock versions 2 and 3)
+WRITE_ACCESS = 0x1
+SWMR_WRITE_ACCESS = 0x4
 
 
-class SuperblockError(RigError):
-    """The run file's superblock is not the HDF5 layout this module can repair."""
+class SuperblockError(DamagedFile):
+    """The run file's superblock is not the HDF5 layout this module can repair: not an
+    HDF5 file, another layout, or its first bytes are damaged."""
 
 
 def _rot(x: int, k: int) -> int:
@@ -64,17 +69,53 @@ def lookup3(data: bytes, initval: int = 0) -> int:
 def _read(path: Path) -> tuple[bytearray, int]:
     with open(path, "rb") as fh:
         head = bytearray(fh.read(12))
-        if head[:8] != SIGNATURE or head[8] not in (2, 3):
-            raise SuperblockError(f"{path}: not an HDF5 file with a version 2/3 superblock "
-                                  "at offset 0 (was it written by rig.storage?)")
+        if head[:8] != SIGNATURE:
+            raise SuperblockError(f"{path}: not an HDF5 file (its first bytes are not the "
+                                  "HDF5 signature): is it a run file, or is its start "
+                                  "damaged?")
+        if len(head) < 12 or head[8] not in (2, 3):
+            raise SuperblockError(f"{path}: an HDF5 file without the version 2/3 "
+                                  "superblock rig.storage writes (was it written by "
+                                  "rig.storage?)")
         size_o = head[9]
         n = 12 + 4 * size_o
         fh.seek(0)
         block = bytearray(fh.read(n + 4))
+    if size_o not in (4, 8) or len(block) < n + 4:
+        raise SuperblockError(f"{path}: the HDF5 superblock is cut short or damaged "
+                              "(its first bytes)")
     (stored,) = struct.unpack_from("<I", block, n)
     if lookup3(bytes(block[:n])) != stored:
-        raise SuperblockError(f"{path}: superblock checksum mismatch; not repaired")
+        raise SuperblockError(f"{path}: superblock checksum mismatch (its first "
+                              f"{n + 4} bytes are damaged, or it is another layout)")
     return block, size_o
+
+
+@dataclass(frozen=True)
+class Superblock:
+    """What a version 2/3 superblock says about its file."""
+
+    version: int
+    flags: int  # 0 after a clean close; WRITE_ACCESS, SWMR_WRITE_ACCESS while written
+    base_addr: int
+    eof_addr: int  # the end-of-file address HDF5 recorded: the file's size, or more
+
+    @property
+    def open_for_write(self) -> bool:
+        return bool(self.flags & WRITE_ACCESS)
+
+    @property
+    def swmr(self) -> bool:
+        return bool(self.flags & SWMR_WRITE_ACCESS)
+
+
+def read_superblock(path: str | os.PathLike[str]) -> Superblock:
+    """The superblock of the file at ``path`` (checksum verified)."""
+    block, size_o = _read(Path(path))
+    fmt = "<Q" if size_o == 8 else "<I"
+    (base,) = struct.unpack_from(fmt, block, 12)
+    (eof,) = struct.unpack_from(fmt, block, 12 + 2 * size_o)
+    return Superblock(version=block[8], flags=block[11], base_addr=base, eof_addr=eof)
 
 
 def status_flags(path: str | os.PathLike[str]) -> int:
