@@ -5,12 +5,19 @@ task. A start acquires some or all of the configured sensors; the first of them 
 the reads, the others read the same span of time at their own rates, counted from the
 start so they never drift. Stopped tasks stay configured: starting the same sensors at
 the same rates again is a DAQmx Start, not a new task (about 15 ms less per start).
+
+Through an NI gRPC Device Server the tasks live in the server, not here: they outlive a
+lost link and a crashed process. So every RPC has a deadline, a channel that found the
+server unreachable fails at once until the next `start` rebuilds it, and a start clears
+whatever the server still holds under this driver's own task names before creating.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
+import threading
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -31,7 +38,7 @@ from nidaqmx.constants import (
     TerminalConfiguration,
     VoltageUnits,
 )
-from nidaqmx.grpc_session_options import GrpcSessionOptions
+from nidaqmx.grpc_session_options import GrpcSessionOptions, SessionInitializationBehavior
 from nidaqmx.stream_readers import AnalogMultiChannelReader
 
 from drivers.daq.calibration import STANDARD_GRAVITY
@@ -44,13 +51,128 @@ from rig.errors import (
     DaqError,
     DaqTimeout,
     ForceOverload,
+    InstrumentError,
     LinkDown,
+    RigError,
 )
+
+log = logging.getLogger(__name__)
 
 BUFFER_OVERFLOW = -200279
 TIMEOUT = -200284
 UNKNOWN_PHYSICAL_CHANNEL = -200170
-_UNLIMITED = [("grpc.max_send_message_length", -1), ("grpc.max_receive_message_length", -1)]
+INVALID_TASK = -200088  # the server holds no task of that name (it was restarted)
+DUPLICATE_TASK = -200089  # DAQmx's own "a task of that name exists"
+
+# Without a deadline, a call to a server behind a dead network (a pulled cable, a hung
+# host) waits as long as TCP retries: many minutes, the safe state included.
+CALL_DEADLINE_S = 5.0  # create, configure, start, stop, clear: milliseconds when healthy
+PROBE_DEADLINE_S = 1.0  # the driver-version queries, the first contact of a new task
+READ_MARGIN_S = 5.0  # on top of DAQmx's own read time-out: the block's transfer
+SAFE_DEADLINE_S = 0.5  # each call of a safe state
+
+_CHANNEL_OPTIONS = [
+    ("grpc.max_send_message_length", -1), ("grpc.max_receive_message_length", -1),
+    # Subchannels of our own: by default gRPC shares them between channels to one
+    # address, so a rebuilt channel would inherit the dead one's reconnect back-off.
+    ("grpc.use_local_subchannel_pool", 1),
+]
+_UNREACHABLE = (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.DEADLINE_EXCEEDED)
+_NEW = SessionInitializationBehavior.INITIALIZE_SERVER_SESSION
+_ATTACH = SessionInitializationBehavior.ATTACH_TO_SERVER_SESSION
+
+
+class _NotTried(grpc.RpcError):
+    """A call not sent: this channel already found the server unreachable."""
+
+    def __init__(self, why: str) -> None:
+        super().__init__(why)
+        self._why = why
+
+    def code(self) -> grpc.StatusCode:
+        return grpc.StatusCode.UNAVAILABLE
+
+    def details(self) -> str:
+        return self._why
+
+    def trailing_metadata(self) -> tuple:
+        return ()
+
+
+class _Link(grpc.Channel):
+    """The channel nidaqmx is given: every unary call gets a deadline, and once one finds
+    the server unreachable (`lost`) every later call fails at once instead of waiting
+    out its own deadline, so stopping three tasks of a dead server costs one deadline.
+    A thin wrapper rather than a gRPC interceptor: that costs ~0.15 ms a read."""
+
+    def __init__(self, raw: grpc.Channel, caps: threading.local) -> None:
+        self.raw = raw
+        self.lost: str | None = None
+        self.caps = caps  # the driver's per-thread caps (see NiDaq._capped)
+
+    def deadline(self, kind: str, request: Any) -> float | None:
+        if kind == "read":  # the server may wait DAQmx's read time-out itself
+            wait = float(getattr(request, "timeout", -1.0))
+            deadline: float | None = wait + READ_MARGIN_S if wait >= 0 else None
+        else:
+            deadline = PROBE_DEADLINE_S if kind == "probe" else CALL_DEADLINE_S
+        cap = getattr(self.caps, "cap", None)
+        return deadline if cap is None else min(cap, deadline or cap)
+
+    def unary_unary(self, method: str, *args: Any, **kwargs: Any) -> _Call:
+        return _Call(self, method, self.raw.unary_unary(method, *args, **kwargs))
+
+    # nidaqmx's stubs build the streaming calls too (events, unused here): as they are.
+    def unary_stream(self, *args: Any, **kwargs: Any) -> Any:
+        return self.raw.unary_stream(*args, **kwargs)
+
+    def stream_unary(self, *args: Any, **kwargs: Any) -> Any:
+        return self.raw.stream_unary(*args, **kwargs)
+
+    def stream_stream(self, *args: Any, **kwargs: Any) -> Any:
+        return self.raw.stream_stream(*args, **kwargs)
+
+    def subscribe(self, callback: Any, try_to_connect: bool = False) -> None:
+        self.raw.subscribe(callback, try_to_connect)
+
+    def unsubscribe(self, callback: Any) -> None:
+        self.raw.unsubscribe(callback)
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def __enter__(self) -> _Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class _Call:
+    """One RPC of a `_Link`, called as nidaqmx calls a stub's method."""
+
+    __slots__ = ("_inner", "_kind", "_link")
+
+    def __init__(self, link: _Link, method: str, inner: Any) -> None:
+        name = method.rsplit("/", 1)[-1]
+        self._kind = ("read" if name == "ReadAnalogF64" else
+                      "probe" if name.startswith("GetSystemInfo") else "call")
+        self._link, self._inner = link, inner
+
+    def __call__(self, request: Any, timeout: float | None = None, **kwargs: Any) -> Any:
+        link = self._link
+        if link.lost is not None:
+            raise _NotTried(link.lost)
+        if timeout is None:
+            timeout = link.deadline(self._kind, request)
+        try:
+            return self._inner(request, timeout=timeout, **kwargs)
+        except grpc.RpcError as exc:
+            code = exc.code() if callable(getattr(exc, "code", None)) else None
+            if code in _UNREACHABLE:
+                link.lost = ("no answer in time" if code == grpc.StatusCode.DEADLINE_EXCEEDED
+                             else exc.details() or "unavailable")  # type: ignore[attr-defined]
+            raise
 
 
 @dataclass
@@ -58,6 +180,7 @@ class _Group:
     """One DAQmx task: the sensors of one module, read together."""
 
     device: str
+    name: str  # the DAQmx task's name, also its session name on a device server
     roles: tuple[str, ...]
     requested: float  # S/s asked for; with `roles` it decides whether the task is reused
     task: Any = None
@@ -79,7 +202,10 @@ class NiDaq:
         self.config = config
         self.sensors = config.roles()
         self.tare_n = 0.0  # N
-        self._channel: grpc.Channel | None = None
+        self._link: _Link | None = None  # the channel to a device server, wrapped
+        # Our task names the server may still hold (a close that did not get through).
+        self._stale: set[str] = set()
+        self._caps = threading.local()  # a safe state in another thread has its own
         self._groups: dict[str, _Group] = {}  # configured tasks by device, running or not
         self._active: list[_Group] = []  # the tasks of the current acquisition
         self._pacer = next(iter(self.sensors))
@@ -90,7 +216,7 @@ class NiDaq:
               roles: Iterable[str] | None = None) -> dict[str, float]:
         """Acquire `roles` (default: every configured sensor), paced by the first listed;
         returns the actual rates of the roles acquired."""
-        if self._active:
+        if self._active and not self._lost:  # a lost link ended the acquisition
             raise DaqError("the DAQ is already acquiring: stop it before starting again")
         unknown = set(rates or {}) - set(self.sensors)
         if unknown:
@@ -111,28 +237,29 @@ class NiDaq:
             if len(wanted) > 1:
                 raise ConfigError(f"sensors {members} share module {dev}, so they share "
                                   f"one sample clock; give them one rate, not {sorted(wanted)}")
-        active = []
+        active: list[tuple[_Group, bool]] = []  # (group, reused)
         try:
+            self._connect()
             for dev, members in by_device.items():
                 g = self._groups.get(dev)
-                if g is None or g.roles != tuple(members) or g.requested != requested[
-                        members[0]]:
+                reused = g is not None and g.roles == tuple(members) and \
+                    g.requested == requested[members[0]]
+                if not reused:
                     if g is not None:  # what differs is rebuilt
                         del self._groups[dev]
-                        with self._errors(g):
-                            g.task.close()
-                    g = _Group(dev, tuple(members), requested[members[0]])
+                        self._release(g)
+                    g = _Group(dev, self._task_name(dev), tuple(members),
+                               requested[members[0]])
                     self._groups[dev] = g
                     self._open(g)
-                active.append(g)
-            for g in active:
-                with self._errors(g):
-                    g.task.start()
-                g.read_total = 0
+                assert g is not None
+                active.append((g, reused))
+            for g, reused in active:
+                self._start_task(g, reused)
         except BaseException:
-            self.safe_state()
+            self._safe(reconnect=False)  # a server that just failed us is not asked again
             raise
-        self._active = active
+        self._active = [g for g, _ in active]
         self._pacer = chosen[0]
         self._ref_total = 0
         return self.actual_rates
@@ -140,18 +267,108 @@ class NiDaq:
     def _device(self, role: str) -> str:
         return self.sensors[role].physical_channel.split("/")[0]
 
+    def _task_name(self, device: str) -> str:
+        return f"{self.config.task_prefix}-{device}"
+
+    def _start_task(self, g: _Group, reused: bool) -> None:
+        lost = False
+        with self._errors(g):
+            try:
+                g.task.start()
+            except nidaqmx.errors.DaqError as exc:
+                if not (reused and exc.error_code == INVALID_TASK):
+                    raise
+                lost = True  # the server was restarted since: it holds no such task
+        if lost:
+            log.warning("%s: the device server no longer holds task %s; building it "
+                        "again", self.config.grpc_address, g.name)
+            self._open(g)
+            with self._errors(g):
+                g.task.start()
+        g.read_total = 0
+
+    # -- the device server's link and sessions ----------------------------------------
+    @property
+    def _lost(self) -> bool:
+        """This channel found the device server unreachable (until `_connect` rebuilds)."""
+        return self._link is not None and self._link.lost is not None
+
+    def _connect(self) -> None:
+        """A live channel to the device server, with no stale task of ours left on it."""
+        if self.config.grpc_address is None:
+            return
+        if self._lost:
+            # Its tasks are in an unknown state now, and a new call on this channel
+            # could wait out gRPC's reconnect back-off: start afresh.
+            self._forget_tasks()
+            self._close_channel()
+        if self._link is None:
+            try:
+                self._link = _Link(grpc.insecure_channel(self.config.grpc_address,
+                                                         options=_CHANNEL_OPTIONS), self._caps)
+            except Exception as exc:
+                self._close_channel()
+                raise LinkDown(f"cannot open a gRPC channel to the NI device server at "
+                               f"{self.config.grpc_address} ({type(exc).__name__}: {exc}): "
+                               "check the address in the rig config") from exc
+        for name in sorted(self._stale):
+            self._clear_session(name)
+            self._stale.discard(name)
+
+    def _forget_tasks(self) -> None:
+        """Drop our handles of every task; the server may still hold them (stale)."""
+        self._stale.update(g.name for g in self._groups.values() if g.task is not None)
+        self._groups, self._active = {}, []
+
+    def _close_channel(self) -> None:
+        link, self._link = self._link, None
+        if link is not None:
+            with contextlib.suppress(Exception):  # closing a dead channel cannot fail us
+                link.close()
+
+    def _create(self, name: str, g: _Group) -> Any:
+        """A new task named ``name`` on the device server.
+
+        We ask for a new session (not AUTO, which would attach us to a task of that name
+        the server still holds, configured we know not how). If the server holds one, it
+        is ours: the same prefix and module, left by a lost link or a crashed run. We
+        clear it rather than attach to it and reuse it: its channels, rates and buffer
+        may be another config's, it may be running with an overflowed buffer, and a
+        rebuilt task costs milliseconds once per recovery.
+        """
+        for attempt in (1, 2):
+            with self._errors(g):
+                try:
+                    return nidaqmx.Task(name, grpc_options=GrpcSessionOptions(
+                        self._link, name, initialization_behavior=_NEW))
+                except (nidaqmx.errors.RpcError, nidaqmx.errors.DaqError) as exc:
+                    if not _name_held(exc) or attempt == 2:
+                        raise
+            self._clear_session(name)
+        raise AssertionError("unreachable")
+
+    def _clear_session(self, name: str) -> bool:
+        """Clear the task the server holds as ``name`` (stopping it); False if none."""
+        with self._errors(None, name=name):
+            try:
+                task = nidaqmx.Task(name, grpc_options=GrpcSessionOptions(
+                    self._link, name, initialization_behavior=_ATTACH))
+            except nidaqmx.errors.RpcError as exc:
+                if exc.rpc_code == grpc.StatusCode.FAILED_PRECONDITION:
+                    return False  # the server holds no such task
+                raise
+            task.close()  # DAQmx ClearTask: stops and releases it
+        log.warning("%s: cleared task %s, which the device server still held from before a "
+                    "lost link or a crashed run", self.config.grpc_address, name)
+        return True
+
     def _open(self, g: _Group) -> None:
-        name = f"{self.config.task_prefix}-{g.device}"
         with self._errors(g):
             if self.config.grpc_address is None:
-                g.task = nidaqmx.Task(name)
-            else:
-                if self._channel is None:
-                    self._channel = grpc.insecure_channel(self.config.grpc_address,
-                                                          options=_UNLIMITED)
-                # The device server requires the session name to equal the task name.
-                g.task = nidaqmx.Task(name, grpc_options=GrpcSessionOptions(
-                    self._channel, name))
+                g.task = nidaqmx.Task(g.name)
+        if self.config.grpc_address is not None:
+            # The device server requires the session name to equal the task name.
+            g.task = self._create(g.name, g)
         for role in g.roles:
             with self._errors(g, role):
                 self._add_channel(g.task, role, self.sensors[role])
@@ -203,32 +420,89 @@ class NiDaq:
         if first is not None:
             raise first
 
-    def _each(self, groups: list[_Group], method: str) -> DaqError | None:
-        """Call ``task.<method>()`` on every group's task; the first error, after all."""
-        first: DaqError | None = None
+    def _each(self, groups: list[_Group], method: str) -> InstrumentError | None:
+        """Call ``task.<method>()`` on every group's task; the first error (a DaqError or
+        LinkDown), after all. A task whose close fails is stale: the server may still
+        hold it."""
+        first: InstrumentError | None = None
         for g in groups:
+            if g.task is None:  # its creation failed: nothing to stop or close
+                continue
             try:
                 with self._errors(g):
-                    getattr(g.task, method)()
-            except DaqError as exc:
+                    try:
+                        getattr(g.task, method)()
+                    except nidaqmx.errors.DaqError as exc:
+                        if exc.error_code != INVALID_TASK:
+                            raise  # else gone with a restarted server: nothing to do
+            except InstrumentError as exc:
                 first = first or exc
+                if method == "close" and self.config.grpc_address is not None:
+                    self._stale.add(g.name)
         return first
 
-    def close(self) -> None:
-        """Stop and release every task and the link; the first error is raised after all
-        are closed."""
-        groups, self._groups, self._active = list(self._groups.values()), {}, []
-        first = self._each(groups, "close")
-        if self._channel is not None:
-            self._channel.close()
-            self._channel = None
+    def _release(self, g: _Group) -> None:
+        first = self._each([g], "close")
         if first is not None:
             raise first
 
-    def safe_state(self) -> None:
-        with contextlib.suppress(Exception):
-            self.close()
-        self._groups, self._active = {}, []
+    def close(self) -> None:
+        """Stop and release every task and the link; the first error is raised after all
+        are closed. Tasks of ours the server still holds from before a lost link are
+        cleared through a fresh channel if it answers again."""
+        self._close(reconnect=True)
+
+    def _close(self, *, reconnect: bool) -> None:
+        first: InstrumentError | None = None
+        if self._lost:
+            assert self._link is not None and self._link.lost is not None
+            # Nothing gets through this channel any more: the tasks become stale, for a
+            # fresh channel to clear.
+            self._forget_tasks()
+            if not reconnect:
+                first = self._link_down(self._link.lost)
+        else:
+            groups, self._groups, self._active = list(self._groups.values()), {}, []
+            first = self._each(groups, "close")
+            if self._lost:
+                reconnect = False  # found unreachable just now: not asked again
+        if reconnect and self._stale and self.config.grpc_address is not None:
+            try:
+                self._connect()
+            except InstrumentError as exc:
+                first = first or exc
+        self._close_channel()
+        if first is not None:
+            raise first
+
+    def safe_state(self) -> str | None:
+        """Stop and release every task; never raises. Each call to the device server is
+        cut short after SAFE_DEADLINE_S, and once one finds the server unreachable the
+        others are not tried, so a dead server costs at most about that. None when every
+        task was released, else why not (the server may still run them: the next
+        `start` clears them)."""
+        return self._safe(reconnect=True)
+
+    def _safe(self, *, reconnect: bool) -> str | None:
+        try:
+            with self._capped(SAFE_DEADLINE_S):
+                self._close(reconnect=reconnect)
+        except Exception as exc:
+            self._groups, self._active = {}, []
+            self._close_channel()
+            log.error("DAQ safe state not confirmed: %s", exc)
+            return f"acquisition stop not confirmed: {exc}"
+        return None
+
+    @contextlib.contextmanager
+    def _capped(self, seconds: float) -> Iterator[None]:
+        """Every call of this thread to the device server waits at most ``seconds``."""
+        before = getattr(self._caps, "cap", None)
+        self._caps.cap = seconds
+        try:
+            yield
+        finally:
+            self._caps.cap = before
 
     def __enter__(self) -> NiDaq:
         return self
@@ -302,7 +576,9 @@ class NiDaq:
         view = g.buffer[:nchan * k].reshape(nchan, k)
         if k > 0:
             with self._errors(g):
-                got = g.reader.read_many_sample(view, k, self.config.timeout_s)
+                # DAQmx waits for the last sample: a block takes k / rate to be taken
+                # on hardware, so the time-out counts from then, not from the call.
+                got = g.reader.read_many_sample(view, k, self.config.timeout_s + k / g.rate)
             g.read_total += got
         return view  # every calibration below makes a new array, so no copy here
 
@@ -326,35 +602,69 @@ class NiDaq:
 
     # -- errors -----------------------------------------------------------------------
     @contextlib.contextmanager
-    def _errors(self, g: _Group, role: str | None = None) -> Iterator[None]:
-        """Turn nidaqmx failures into the rig's typed errors, in the rig's terms."""
+    def _errors(self, g: _Group | None, role: str | None = None, *,
+                name: str = "") -> Iterator[None]:
+        """Turn nidaqmx, gRPC and any other client failure into the rig's typed errors,
+        in the rig's terms (`g` None: a task known by ``name`` only)."""
+        where = (f"DAQ task of module {g.device} ({', '.join(g.roles)})" if g is not None
+                 else f"DAQ task {name}")
         try:
             yield
+        except RigError:
+            raise
         except nidaqmx.errors.DaqError as exc:
-            raise self._translate(exc, g, role) from exc
+            raise self._translate(exc, where, g, role) from exc
         except nidaqmx.errors.RpcError as exc:
-            if exc.rpc_code == grpc.StatusCode.UNAVAILABLE:
-                raise LinkDown(f"the NI gRPC device server at {self.config.grpc_address} "
-                               f"cannot be reached ({exc.description}): check that it runs "
-                               "and the address is right") from exc
-            raise DaqError(f"DAQ task of {g.device}: {exc}") from exc
+            raise self._rpc_error(exc.rpc_code, exc.description, where) from exc
+        except grpc.RpcError as exc:  # not through nidaqmx's own handling
+            code = exc.code() if callable(getattr(exc, "code", None)) else None
+            raise self._rpc_error(code, str(exc), where) from exc
+        except Exception as exc:  # e.g. a call on a channel closed under it
+            raise DaqError(f"{where}: the DAQ client failed ({type(exc).__name__}: "
+                           f"{exc})") from exc
 
-    def _translate(self, exc: nidaqmx.errors.DaqError, g: _Group,
-                   role: str | None) -> DaqError:
+    def _rpc_error(self, code: grpc.StatusCode | None, text: str,
+                   where: str) -> InstrumentError:
+        if code in _UNREACHABLE:
+            why = "no answer in time" if code == grpc.StatusCode.DEADLINE_EXCEEDED else text
+            if self._link is not None and self._link.lost is None:
+                self._link.lost = why
+            return self._link_down(why)
+        if code == grpc.StatusCode.ALREADY_EXISTS:
+            return DaqError(f"{where}: another client holds this task name on the device "
+                            f"server at {self.config.grpc_address} and keeps recreating "
+                            "it: is a second sonorig using the same task_prefix?")
+        return DaqError(f"{where}: the device server at {self.config.grpc_address} "
+                        f"answered {code.name if code else 'an error'}: {text}")
+
+    def _link_down(self, why: str) -> LinkDown:
+        return LinkDown(f"the NI gRPC device server at {self.config.grpc_address} cannot be "
+                        f"reached ({why}): check that it runs, the network to it and the "
+                        "address; the tasks it holds are cleared when it answers again")
+
+    def _translate(self, exc: nidaqmx.errors.DaqError, where: str, g: _Group | None,
+                   role: str | None) -> InstrumentError:
         code = exc.error_code
-        where = f"DAQ task of module {g.device} ({', '.join(g.roles)})"
+        if code == INVALID_TASK and self.config.grpc_address is not None:
+            # Our task vanished: the device server's process was restarted.
+            return LinkDown(f"{where}: the NI gRPC device server at "
+                            f"{self.config.grpc_address} no longer holds this task (DAQmx "
+                            f"{code}): it was restarted; the next start builds the tasks "
+                            "again")
+        rate = f" ({g.rate:g} S/s)" if g is not None else ""
         if code == BUFFER_OVERFLOW:
             return DaqBufferOverflow(
                 f"{where}: samples were lost (DAQmx {code}): the software did not read fast "
-                f"enough: raise the block size or lower the rate ({g.rate:g} S/s)")
+                f"enough: raise the block size or lower the rate{rate}")
         if code == TIMEOUT:
             partial = getattr(exc, "samps_per_chan_read", 0) or 0
-            err = DaqTimeout(f"{where}: the read timed out after {self.config.timeout_s} s "
+            err = DaqTimeout(f"{where}: the read timed out {self.config.timeout_s} s after "
+                             "the block's last sample was due, "
                              f"with {partial} samples per channel (DAQmx {code}): is the "
                              "sample clock running?")
             err.samples_read = partial  # type: ignore[attr-defined]
             return err
-        if code == UNKNOWN_PHYSICAL_CHANNEL:
+        if code == UNKNOWN_PHYSICAL_CHANNEL and g is not None:
             chans = ", ".join(self.sensors[r].physical_channel for r in ([role] if role else
                                                                           g.roles))
             return DaqChannelError(f"{where}: physical channel {chans} does not exist "
@@ -365,3 +675,10 @@ class NiDaq:
                                    f"{self.sensors[role].physical_channel} cannot be set up "
                                    f"as configured (DAQmx {code}): {exc}")
         return DaqError(f"{where}: DAQmx error {code}: {exc}")
+
+
+def _name_held(exc: Exception) -> bool:
+    """The server refused a new task because one of that name exists."""
+    if isinstance(exc, nidaqmx.errors.RpcError):
+        return exc.rpc_code == grpc.StatusCode.ALREADY_EXISTS
+    return isinstance(exc, nidaqmx.errors.DaqError) and exc.error_code == DUPLICATE_TASK

@@ -48,8 +48,9 @@ class Block:
 
 
 class SafeState(Protocol):
-    def safe_state(self) -> None:
-        """Stop acquiring; never raises (called on every exit path)."""
+    def safe_state(self) -> str | None:
+        """Stop acquiring; None when confirmed, else why not. Never raises (called on
+        every exit path)."""
         ...
 
 
@@ -81,6 +82,10 @@ class BlockSource(Protocol):
 
 
 class Tareable(Protocol):
+    #: The offset subtracted from every force reading [N]: set by `tare`, and restored
+    #: by the engine when a run resumes (the tare outlives the process that took it).
+    tare_n: float
+
     def tare(self, n: int) -> float:
         """Average n force samples, subtract that from now on; returns the tare in N."""
         ...

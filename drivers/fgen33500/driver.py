@@ -7,9 +7,10 @@ read-back that differs from what was sent is a refusal, never a quiet change.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
@@ -29,6 +30,9 @@ T = TypeVar("T")
 LINK_ERRORS = (OSError, pyvisa.errors.VisaIOError)
 ERROR_QUEUE_SIZE = 20
 ALL_CHANNELS = (1, 2)
+# Each reply of a safe state: a healthy 33522B answers in milliseconds, and a hung one
+# must not hold up the rest of the rig's safe state (two tries: about 1 s at most).
+SAFE_REPLY_TIMEOUT_S = 0.5
 
 
 class GeneratorRefused(InstrumentRefused):
@@ -79,6 +83,7 @@ class Generator33500:
         self.config = config
         self._rm = resource_manager
         self._res: Any = None
+        self._timeout_s = config.timeout  # of every reply; shorter in a safe state
         self._intended: dict[int, dict[str, Any]] = {}
         self._readback: dict[int, dict[str, Any]] = {}
         self.last_fault: InstrumentError | None = None
@@ -173,7 +178,8 @@ class Generator33500:
         """Both outputs off. Never raises: a failure is logged and kept in ``last_fault``."""
         commands = [f"OUTP{n} OFF" for n in ALL_CHANNELS]
         try:
-            self._with_link(lambda: self._outputs_off(commands))
+            with self._reply_timeout(SAFE_REPLY_TIMEOUT_S):
+                self._with_link(lambda: self._outputs_off(commands))
         except InstrumentError as exc:
             self.last_fault = exc
             log.error("%s: could not confirm the generator outputs are off: %s",
@@ -274,7 +280,26 @@ class Generator33500:
             self._rm = pyvisa.ResourceManager("@py")
         self._res = self._rm.open_resource(
             self._name, read_termination="\n", write_termination="\n",
-            timeout=int(self.config.timeout * 1000))
+            timeout=round(self._timeout_s * 1000))
+
+    @contextlib.contextmanager
+    def _reply_timeout(self, seconds: float) -> Iterator[None]:
+        """Wait at most ``seconds`` for each reply inside the block (a reopen too)."""
+        before = self._timeout_s
+        self._timeout_s = min(before, seconds)
+        try:
+            self._apply_timeout()
+            yield
+        finally:
+            self._timeout_s = before
+            self._apply_timeout()
+
+    def _apply_timeout(self) -> None:
+        if self._res is not None:
+            try:
+                self._res.timeout = round(self._timeout_s * 1000)
+            except Exception as exc:  # a dead session: the next use reopens it anyway
+                log.debug("setting the timeout of %s: %s", self._name, exc)
 
     def _with_link(self, action: Callable[[], T]) -> T:
         """Run ``action``; on a dead link close, reopen once and rerun it (batches are

@@ -39,7 +39,13 @@ LIMIT = frozenset({"FE", "WL"})
 DISABLED = frozenset({"FD", "FO"})
 UNHOMED = frozenset({"WR", "WH"})
 INTERRUPTED = "NI"
-_LINK_ERRORS = (OSError, serial.SerialException, TimeoutError)
+try:  # a serial device that went away (USB adapter unplugged) fails in termios calls
+    import termios
+
+    _TTY_ERRORS: tuple[type[Exception], ...] = (termios.error,)
+except ImportError:  # not POSIX
+    _TTY_ERRORS = ()
+_LINK_ERRORS = (OSError, serial.SerialException, TimeoutError, *_TTY_ERRORS)
 
 
 @dataclass(frozen=True)
@@ -100,7 +106,7 @@ class ZaberStage:
         if self._port is not None:
             try:
                 self._port.close()
-            except (OSError, serial.SerialException):
+            except (OSError, serial.SerialException, *_TTY_ERRORS):
                 pass
             self._port = None
 
@@ -115,7 +121,7 @@ class ZaberStage:
         c = self.config
         try:
             return self._factory(c.port, baudrate=c.baud, timeout=c.reply_timeout_s)
-        except (OSError, ValueError, serial.SerialException) as e:
+        except (OSError, ValueError, serial.SerialException, *_TTY_ERRORS) as e:
             raise LinkDown(self._link_advice(f"cannot open the port: {e}")) from e
 
     def _link_advice(self, what: str) -> str:

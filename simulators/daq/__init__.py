@@ -9,6 +9,7 @@ rules are in `devices.py`.
 from simulators.daq.devices import DEFAULT_MODULES, MODELS, coerce_rate, default_buffer_size
 from simulators.daq.server import DaqGrpcServer
 from simulators.daq.source import DefaultSource, SampleSource, Sine
+from simulators.daq.task import TaskState
 
 __all__ = ["DEFAULT_MODULES", "MODELS", "DaqGrpcServer", "DefaultSource", "SampleSource",
-           "Sine", "coerce_rate", "default_buffer_size"]
+           "Sine", "TaskState", "coerce_rate", "default_buffer_size"]

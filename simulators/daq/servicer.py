@@ -5,6 +5,12 @@ description as details, trailing metadata `ni-error=<code>` (and, for reads,
 `ni-samps-per-chan-read=<n>`), which the `nidaqmx` client turns into DaqError /
 DaqReadError with `.error_code`. RPCs not implemented here answer UNIMPLEMENTED, which
 the client reports as "upgrade the device server".
+
+Sessions follow the device server's session repository: CreateTask with
+`initialization_behavior` AUTO attaches to a task of that name if the server holds one
+(`new_session_initialized=False`), INITIALIZE_NEW refuses it (ALREADY_EXISTS) and
+ATTACH_TO_EXISTING needs it (FAILED_PRECONDITION). Tasks outlive their clients: a client
+that lost its link leaves them on the server, running or not, until someone clears them.
 """
 
 from __future__ import annotations
@@ -24,12 +30,16 @@ from nidaqmx._stubs import nidaqmx_pb2_grpc as pb_grpc
 from simulators.clock import VirtualClock
 from simulators.daq import ni, scaling
 from simulators.daq.devices import Chassis
+from simulators.daq.link import LinkGate
 from simulators.daq.ni import NiFault
 from simulators.daq.source import SampleSource
-from simulators.daq.task import Channel, Faults, SimTask
+from simulators.daq.task import Channel, Faults, SimTask, TaskState
 from simulators.daq.wire import ReadReply
 
 DRIVER_VERSION = (24, 8, 0)
+# CreateTaskRequest.initialization_behavior (session.proto); 0 is AUTO.
+INITIALIZE_NEW = session_pb2.SESSION_INITIALIZATION_BEHAVIOR_INITIALIZE_NEW
+ATTACH_TO_EXISTING = session_pb2.SESSION_INITIALIZATION_BEHAVIOR_ATTACH_TO_EXISTING
 
 
 def _abort(context: grpc.ServicerContext, fault: NiFault) -> None:
@@ -46,6 +56,7 @@ def rpc(method: Callable[..., Any], name: str | None = None) -> Callable[..., An
 
     @functools.wraps(method)
     def wrapper(self: DaqServicer, request: Any, context: grpc.ServicerContext) -> Any:
+        self.gate.wait(context)  # a silent link holds every call (link.py)
         self.calls.append(rpc_name)
         try:
             return method(self, request, context)
@@ -61,11 +72,28 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
         self.source = source
         self.chassis = chassis
         self.faults = Faults()
+        self.gate = LinkGate()
         self.tasks: dict[str, SimTask] = {}
         # RPC names in arrival order, for tests; bounded so long runs do not grow it.
         self.calls: deque[str] = deque(maxlen=100_000)
         self._lock = threading.Lock()
         self._serial = 0
+
+    def reset(self) -> None:
+        """The server process restarted: every task gone (DAQmx clears a dead process's
+        tasks, which stops them), no fault armed. The call log goes on, for tests."""
+        with self._lock:
+            tasks, self.tasks = list(self.tasks.values()), {}
+            self._serial = 0
+        for task in tasks:
+            task.stop()
+        self.faults.take()
+
+    def task_states(self) -> list[TaskState]:
+        """Every task the server holds now, in creation order."""
+        with self._lock:
+            tasks = list(self.tasks.values())
+        return [t.state() for t in tasks]
 
     def _task(self, session: session_pb2.Session) -> SimTask:
         task = self.tasks.get(session.name)
@@ -86,16 +114,23 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
 
     @rpc
     def CreateTask(self, request, context):
+        behavior = request.initialization_behavior
         with self._lock:
             name = request.session_name
             if not name:
                 self._serial += 1
                 name = f"_unnamedTask<{self._serial}>"
-            if name in self.tasks:
-                raise NiFault(ni.DUPLICATE_TASK, f"A task named {name!r} already exists.")
-            self.tasks[name] = SimTask(name, self.clock, self.source, self.faults)
+            held = name in self.tasks
+            if held and behavior == INITIALIZE_NEW:
+                context.abort(grpc.StatusCode.ALREADY_EXISTS, f"Cannot initialize '{name}' "
+                              "when a session already exists.")
+            if not held and behavior == ATTACH_TO_EXISTING:
+                context.abort(grpc.StatusCode.FAILED_PRECONDITION, f"Cannot attach to "
+                              f"'{name}' because a session has not been initialized.")
+            if not held:
+                self.tasks[name] = SimTask(name, self.clock, self.source, self.faults)
         return pb.CreateTaskResponse(task=session_pb2.Session(name=name),
-                                     new_session_initialized=True)
+                                     new_session_initialized=not held)
 
     @rpc
     def StartTask(self, request, context):

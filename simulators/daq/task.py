@@ -49,6 +49,16 @@ class Faults:
             return armed
 
 
+@dataclass(frozen=True)
+class TaskState:
+    """What the server holds for one task, as a test reads it (never a client)."""
+
+    name: str
+    running: bool
+    physical_channels: tuple[str, ...]
+    rate: float  # S/s, as coerced
+
+
 class SimTask:
     def __init__(self, name: str, clock: VirtualClock, source: SampleSource,
                  faults: Faults) -> None:
@@ -107,6 +117,11 @@ class SimTask:
     def stop(self) -> None:
         with self.lock:  # stopping a stopped task is no error in DAQmx
             self.running = False
+
+    def state(self) -> TaskState:
+        with self.lock:
+            return TaskState(self.name, self.running,
+                             tuple(c.physical.name for c in self.channels), self.rate)
 
     def _refuse_if_running(self) -> None:
         if self.running:

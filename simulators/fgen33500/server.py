@@ -76,6 +76,11 @@ class Generator33500Server:
     def snapshot(self) -> GeneratorSnapshot:
         return self.instrument.snapshot()
 
+    @property
+    def link_up(self) -> bool:
+        """Serving and reachable (False after drop_link() or stop())."""
+        return self._link_up.is_set()
+
     # ---- faults ----------------------------------------------------------------------
     def drop_link(self) -> None:
         """Cable pulled: close every connection and refuse new ones until restore_link()."""

@@ -1,8 +1,10 @@
-"""`SimulatedRig`: one clock, one packing, the three instrument servers on loopback."""
+"""`SimulatedRig`: one clock, one packing, the three instrument servers on loopback;
+its fault injection, and `SimulatedRig.world()`, the instruments' own truth (`World`)."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 from simulators.clock import VirtualClock
@@ -16,6 +18,120 @@ from simulators.zaber import AxisParams, ZaberAxisSim, ZaberPtyServer, ZaberTcpS
 #: Where each sensor is wired on the default chassis (`simulators.daq.DEFAULT_MODULES`).
 CHANNELS = {"force": "cDAQ1Mod1/ai0", "lid": "cDAQ1Mod2/ai0",
             "accelerometer": "cDAQ1Mod3/ai0"}
+
+
+# ---- the world's truth, for tests ----------------------------------------------------
+# What the simulated instruments themselves hold, read from the simulators' own state
+# (the generator's instrument model, the stage's axis model, the DAQ server's tasks),
+# never through a driver, so a test can tell what the rig does from what the software
+# believes. `World.safe` is the safe state the engine promises: generator outputs off,
+# the stage at rest (or braking to rest, nothing more planned), no DAQ task running.
+
+@dataclass(frozen=True)
+class OutputTruth:
+    """One generator channel as the instrument drives it."""
+
+    channel: int
+    on: bool
+    function: str  # "SQU", "SIN", ...
+    amplitude_vpp: float  # V peak-to-peak at the configured load
+    frequency_hz: float
+
+
+@dataclass(frozen=True)
+class GeneratorTruth:
+    link_up: bool  # the SCPI port answers (False after drop_generator_link())
+    outputs: tuple[OutputTruth, ...]  # channels 1 and 2
+
+    @property
+    def any_on(self) -> bool:
+        return any(o.on for o in self.outputs)
+
+
+@dataclass(frozen=True)
+class StageTruth:
+    link_up: bool  # the stage's TCP and pty links answer
+    moving: bool  # the axis is not at rest now
+    stopping: bool  # moving, but only braking to rest: nothing more planned
+    rest_in_s: float  # virtual seconds until at rest (0 at rest; inf: never planned)
+    position_m: float
+    velocity_m_s: float
+    flags: frozenset[str]  # every warning flag present (FS, WL, FD, WR, ...)
+    driver_enabled: bool
+
+    @property
+    def at_rest_or_braking(self) -> bool:
+        return not self.moving or self.stopping
+
+
+@dataclass(frozen=True)
+class DaqTaskTruth:
+    name: str
+    running: bool
+    physical_channels: tuple[str, ...]
+    rate_hz: float
+
+
+@dataclass(frozen=True)
+class DaqTruth:
+    link_up: bool  # the device server answers (False after drop_daq_link())
+    tasks: tuple[DaqTaskTruth, ...]  # every task the server holds, running or not
+
+    @property
+    def running(self) -> tuple[str, ...]:
+        """Names of the tasks acquiring now."""
+        return tuple(t.name for t in self.tasks if t.running)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.tasks)
+
+
+@dataclass(frozen=True)
+class World:
+    """The simulated rig's instruments at virtual time ``t_s``."""
+
+    t_s: float
+    generator: GeneratorTruth
+    stage: StageTruth
+    daq: DaqTruth
+
+    def unsafe(self) -> list[str]:
+        """What keeps the rig from its safe state, in words (empty: safe)."""
+        out = [f"generator output {o.channel} is on ({o.amplitude_vpp:g} Vpp, "
+               f"{o.frequency_hz:g} Hz)" for o in self.generator.outputs if o.on]
+        s = self.stage
+        if not s.at_rest_or_braking:
+            out.append(f"the stage moves at {s.velocity_m_s:.3g} m/s at {s.position_m:.6g} m")
+        out += [f"DAQ task {name} is running" for name in self.daq.running]
+        return out
+
+    @property
+    def safe(self) -> bool:
+        return not self.unsafe()
+
+
+def read_world(now: float, fgen: Generator33500Server, axis: ZaberAxisSim,
+               stage_links: list[bool], daq: DaqGrpcServer) -> World:
+    """Assemble the truth from the simulators' own objects."""
+    snap = fgen.snapshot()
+    outputs = tuple(OutputTruth(n, bool(c.output_on), c.function, float(c.amplitude_vpp),
+                                float(c.frequency)) for n, c in enumerate(snap.channels, 1))
+    plan = axis.segments_after_now()
+    rest = [s for s in plan if s[2] == 0.0 and s[3] == 0.0]
+    rest_at = rest[0][0] if rest else math.inf
+    moving = bool(plan) and (rest_at > now or not rest)
+    # Braking: every moving segment ahead slows down (acceleration against velocity).
+    braking = moving and all(s[3] * s[2] < 0 for s in plan if not (s[2] == 0 and s[3] == 0))
+    stage = StageTruth(
+        link_up=all(stage_links), moving=moving, stopping=braking,
+        rest_in_s=max(0.0, rest_at - now), position_m=axis.position_m(),
+        velocity_m_s=axis.velocity_m(), flags=axis.flags,
+        driver_enabled=axis.driver_enabled)
+    tasks = tuple(DaqTaskTruth(t.name, t.running, t.physical_channels, t.rate)
+                  for t in daq.task_states())
+    return World(now, GeneratorTruth(fgen.link_up, outputs), stage,
+                 DaqTruth(daq.link_up, tasks))
 
 
 class SimulatedRig:
@@ -96,6 +212,13 @@ class SimulatedRig:
             "daq_channels": dict(CHANNELS),
         }
 
+    def world(self) -> World:
+        """What the simulated instruments themselves hold now (`World`): generator
+        outputs, stage motion and flags, the DAQ server's tasks. Read from the
+        simulators, never from a driver; ``.safe`` / ``.unsafe()`` judge the safe state."""
+        links = [s.link_up for s in (self.stage_tcp, self.stage_pty) if s is not None]
+        return read_world(self.clock.now(), self.fgen, self.axis, links, self.daq)
+
     # ---- fault injection -----------------------------------------------------------
     def overload_force(self, extra_n: float) -> None:
         """Push ``extra_n`` newtons more on the probe (beyond range: the output saturates)."""
@@ -119,6 +242,21 @@ class SimulatedRig:
         for server in (self.stage_tcp, self.stage_pty):
             if server is not None:
                 server.restore_link()
+
+    def drop_daq_link(self, *, silent: bool = False) -> None:
+        """The NI device server becomes unreachable and keeps its tasks (running ones run
+        on). Default: its port closes (clients fail at once); ``silent``: nothing answers
+        (a pulled cable: clients wait until their own deadline)."""
+        self.daq.drop_link(silent=silent)
+
+    def restore_daq_link(self) -> None:
+        """The device server answers again on the same address, with the same tasks."""
+        self.daq.restore_link()
+
+    def restart_daq_server(self) -> None:
+        """The device server process restarted: the same address, no tasks (also from a
+        dropped link: it comes back empty)."""
+        self.daq.restart()
 
     def delay_generator_replies(self, seconds: float) -> None:
         """Hold every later SCPI reply this long, on the wall clock (0: no delay)."""
