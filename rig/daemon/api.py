@@ -4,10 +4,18 @@ Reads (status, jobs, logs, stream, dashboard) are open to loopback clients; ever
 request that changes anything needs ``Authorization: Bearer <token>`` (401 without one,
 403 with a wrong one), and so does every request from a non-loopback client. Bodies are
 JSON objects, answers are JSON; errors are ``{"error": message, ...}`` with a 4xx.
+
+Hardening, in the order a request meets it: the request line, headers and body must all
+arrive within ``request_timeout`` of the connection becoming ready for a request (408
+otherwise; an idle keep-alive connection is closed), the Host header must name this
+daemon (421: a web page reached through DNS rebinding carries its own site's name), a
+body must be announced by a Content-Length no larger than `MAX_BODY` (411, 413, before
+any of it is read). An answer given before the body was read closes the connection.
 """
 
 from __future__ import annotations
 
+import io
 import ipaddress
 import json
 import logging
@@ -25,7 +33,9 @@ from urllib.parse import parse_qs, urlsplit
 from rig import __version__
 from rig.daemon import openapi
 from rig.daemon import token as tokens
+from rig.daemon.service import REQUEST_TIMEOUT_S
 from rig.daemon.stream import Broadcaster
+from rig.daemon.validation import ValidatorUnavailable
 from rig.daemon.worker import Refused, UnknownJob, Worker
 from rig.errors import RigError
 
@@ -36,6 +46,10 @@ STATIC_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; ch
                 ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml"}
 MAX_BODY = 1 << 20
 HEARTBEAT_S = 15.0
+WRITE_TIMEOUT_S = 30.0  # a client (a stalled dashboard) that reads nothing for this long
+BACKLOG = 128  # connections the kernel holds until accepted (50 simultaneous submits)
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+_CONTENT_LENGTH = re.compile(r"\d{1,18}")
 
 
 class ApiError(Exception):
@@ -51,16 +65,49 @@ def is_loopback(host: str) -> bool:
         return host in ("localhost", "")
 
 
+def host_name(header: str) -> str | None:
+    """The name in a Host header without its port ("[::1]:8473" -> "::1"), lowercased;
+    None when it is not a host[:port]."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        name, sep, rest = header[1:].partition("]")
+        if not sep or (rest and not (rest[0] == ":" and rest[1:].isdigit())):
+            return None
+        return name
+    name, _, port = header.partition(":")
+    if not name or (port and not port.isdigit()) or header.count(":") > 1:
+        return None
+    return name
+
+
+def host_allowed(name: str, names: frozenset[str], local_ip: str | None) -> bool:
+    """A Host that only a client of this daemon sends: a loopback name, the configured
+    --host, or the address the client connected to. Any other name is a web page's
+    own (DNS rebinding). Any port: a tunnel (ssh -L 9000:127.0.0.1:8473) changes it."""
+    if name in names or name in LOOPBACK_NAMES or (local_ip and name == local_ip.lower()):
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
 class DaemonServer(ThreadingHTTPServer):
     daemon_threads = True
     block_on_close = False
+    request_queue_size = BACKLOG
 
     def __init__(self, address: tuple[str, int], worker: Worker, bus: Broadcaster,
-                 token: str, info: dict[str, Any]) -> None:
+                 token: str, info: dict[str, Any], *,
+                 request_timeout: float = REQUEST_TIMEOUT_S) -> None:
         if ":" in address[0]:
             self.address_family = socket.AF_INET6
         super().__init__(address, Handler)
         self.worker, self.bus, self.token, self.info = worker, bus, token, info
+        self.request_timeout = request_timeout
+        configured = address[0].strip("[]").lower()
+        wildcard = configured in ("", "0.0.0.0", "::")
+        self.host_names = LOOPBACK_NAMES | (frozenset() if wildcard else {configured})
         self.stopping = threading.Event()
 
 
@@ -69,9 +116,10 @@ class UnixDaemonServer(socketserver.ThreadingMixIn, socketserver.UnixStreamServe
 
     daemon_threads = True
     block_on_close = False
+    request_queue_size = BACKLOG
 
     def __init__(self, path: Path, worker: Worker, bus: Broadcaster, token: str,
-                 info: dict[str, Any]) -> None:
+                 info: dict[str, Any], *, request_timeout: float = REQUEST_TIMEOUT_S) -> None:
         path = Path(path)
         if path.is_socket():
             path.unlink()  # left by a killed daemon (the state dir's lock is ours)
@@ -81,7 +129,32 @@ class UnixDaemonServer(socketserver.ThreadingMixIn, socketserver.UnixStreamServe
         finally:
             os.umask(old)
         self.worker, self.bus, self.token, self.info = worker, bus, token, info
+        self.request_timeout = request_timeout
+        self.host_names = LOOPBACK_NAMES
         self.stopping = threading.Event()
+
+
+class _DeadlineReader(io.RawIOBase):
+    """The socket's reads, each bounded by what is left of one deadline: a client that
+    sends its request a byte at a time (slowloris) cannot hold a thread for long."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        super().__init__()
+        self.sock = sock
+        self.deadline = float("inf")
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        left = self.deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError("the request did not arrive in time")
+        self.sock.settimeout(min(left, WRITE_TIMEOUT_S))
+        try:
+            return self.sock.recv_into(buffer)
+        finally:
+            self.sock.settimeout(WRITE_TIMEOUT_S)
 
 
 class Handler(BaseHTTPRequestHandler):
@@ -90,6 +163,73 @@ class Handler(BaseHTTPRequestHandler):
     # headers and body go out as two writes: with Nagle's algorithm on, the second one
     # waits for the client's delayed ACK (40 ms) on every keep-alive request
     disable_nagle_algorithm = True
+    _body_left = False  # a body was announced and not read: the answer closes
+
+    def setup(self) -> None:
+        super().setup()
+        self.rfile.close()  # the plain reader: ours bounds each read by a deadline
+        self.connection.settimeout(WRITE_TIMEOUT_S)
+        self._reader = _DeadlineReader(self.connection)
+        self.rfile = io.BufferedReader(self._reader)
+
+    def handle_one_request(self) -> None:
+        # the whole next request (or the end of an idle keep-alive) within the time-out
+        self._reader.deadline = time.monotonic() + self.server.request_timeout
+        self._body_left = False
+        super().handle_one_request()  # a time-out there closes the connection
+
+    def parse_request(self) -> bool:
+        try:
+            return super().parse_request()
+        except TimeoutError:
+            self._body_left = True  # and the rest of the headers: close
+            self._json(408, {"error": "the request's headers did not arrive within "
+                                      f"{self.server.request_timeout:g} s"})
+            return False
+
+    def _host_ok(self, name: str | None) -> bool:
+        if name is None:
+            return False
+        local = self.connection.getsockname()[0] if self.client_address else None
+        if local and local.startswith("::ffff:"):
+            local = local[7:]  # an IPv4 client of a dual-stack socket
+        return host_allowed(name, self.server.host_names, local)
+
+    def _check_host(self) -> None:
+        values = self.headers.get_all("Host") or []
+        name = host_name(values[0]) if len(values) == 1 else None
+        if self._host_ok(name) and len(values) <= 1:
+            return
+        port = self.server.server_address[1] if self.client_address else None
+        use = f"http://127.0.0.1:{port}/ or http://localhost:{port}/" if port else \
+            "Host: localhost"
+        given = ", ".join(repr(v) for v in values) or "no Host header"
+        raise ApiError(421, f"this daemon does not answer to {given}: use {use} (a page of "
+                            "another site reaching it through DNS rebinding is refused)",
+                       use=use)
+
+    def _check_length(self) -> None:
+        """411/413 from the headers alone: nothing of a refused body is read."""
+        if self.headers.get("Transfer-Encoding"):
+            raise ApiError(411, "send the body with a Content-Length (chunked bodies are "
+                                "not accepted)")
+        values = set(self.headers.get_all("Content-Length") or [])
+        if not values:
+            return
+        raw = values.pop().strip()
+        if values or not _CONTENT_LENGTH.fullmatch(raw):
+            raise ApiError(400, "bad Content-Length: one decimal number of bytes")
+        length = int(raw)
+        if length > MAX_BODY:
+            raise ApiError(413, f"body of {length} bytes: the daemon takes at most "
+                                f"{MAX_BODY} bytes (a protocol is sent as its path)")
+
+    def end_headers(self) -> None:
+        if self._body_left:
+            # what is left of the body would be read as the next request
+            self.close_connection = True
+            self.send_header("Connection", "close")
+        super().end_headers()
 
     def log_message(self, format: str, *args: Any) -> None:
         log.debug("%s %s", self.address_string(), format % args)
@@ -111,6 +251,11 @@ class Handler(BaseHTTPRequestHandler):
         url = urlsplit(self.path)
         self.query = {k: v[-1] for k, v in parse_qs(url.query).items()}
         try:
+            length = self.headers.get("Content-Length", "").strip()
+            self._body_left = bool(self.headers.get("Transfer-Encoding")) or length not in (
+                "", "0")
+            self._check_host()
+            self._check_length()
             for m, pattern, name, control in ROUTES:
                 match = pattern.fullmatch(url.path)
                 if match is None:
@@ -127,8 +272,8 @@ class Handler(BaseHTTPRequestHandler):
             raise ApiError(404, f"no such endpoint: {url.path} (see /openapi.json)")
         except ApiError as exc:
             self._json(exc.status, {"error": exc.message, **exc.extra})
-        except (BrokenPipeError, ConnectionResetError):
-            pass
+        except (BrokenPipeError, ConnectionResetError, TimeoutError):
+            self.close_connection = True
         except Exception as exc:
             log.exception("internal error on %s %s", method, self.path)
             self._json(500, {"error": f"internal error: {type(exc).__name__}: {exc}"})
@@ -144,13 +289,15 @@ class Handler(BaseHTTPRequestHandler):
 
     # ---- plumbing ------------------------------------------------------------------
     def _body(self) -> dict[str, Any]:
+        length = int(self.headers.get("Content-Length") or 0)  # checked by _check_length
         try:
-            length = int(self.headers.get("Content-Length") or 0)
-        except ValueError:
-            raise ApiError(400, "bad Content-Length") from None
-        if length > MAX_BODY:
-            raise ApiError(413, f"body larger than {MAX_BODY} bytes")
-        raw = self.rfile.read(length) if length else b""
+            raw = self.rfile.read(length) if length else b""
+        except TimeoutError:
+            raise ApiError(408, f"the body did not arrive within "
+                                f"{self.server.request_timeout:g} s") from None
+        if len(raw) < length:
+            raise ApiError(400, f"the body ended after {len(raw)} of {length} bytes")
+        self._body_left = False
         if not raw.strip():
             return {}
         try:
@@ -169,6 +316,8 @@ class Handler(BaseHTTPRequestHandler):
         self.send_header("Cache-Control", "no-store")
         if status == 401:
             self.send_header("WWW-Authenticate", 'Bearer realm="sonorig"')
+        if status == 503:
+            self.send_header("Retry-After", "5")
         self.end_headers()
         self.wfile.write(body)
 
@@ -284,6 +433,8 @@ class Handler(BaseHTTPRequestHandler):
         except ProtocolError as exc:
             raise ApiError(422, f"invalid protocol {path}", problems=list(exc.problems)
                            ) from None
+        except ValidatorUnavailable as exc:
+            raise ApiError(503, f"{path} not validated: {exc}") from None
         except RigError as exc:
             raise ApiError(422, f"invalid protocol {path}: {exc}", problems=[str(exc)]
                            ) from None
@@ -319,6 +470,10 @@ class Handler(BaseHTTPRequestHandler):
 
 class UnixHandler(Handler):
     disable_nagle_algorithm = False  # no TCP on a Unix socket
+
+    def _host_ok(self, name: str | None) -> bool:
+        # curl --unix-socket sends Host: localhost; other clients may send none
+        return name is None or name in LOOPBACK_NAMES
 
 
 def _int(value: Any, name: str) -> int:

@@ -10,6 +10,17 @@ _ERR = {"description": "error", "content": {"application/json": {"schema": {
     "$ref": "#/components/schemas/Error"}}}}
 _AUTH_ERRS = {"401": {**_ERR, "description": "no token"},
               "403": {**_ERR, "description": "wrong token"}}
+#: any request: slow to arrive, or a Host header that is not a name of the daemon
+_EVERY_ERRS = {
+    "408": {**_ERR, "description": "the request line, headers and body did not all arrive "
+                                   "within the daemon's --request-timeout"},
+    "421": {**_ERR, "description": "Misdirected Request: the Host header names another "
+                                   "site (DNS rebinding); use http://127.0.0.1:PORT/"}}
+#: a request with a body: refused from its headers, before any of it is read
+_BODY_ERRS = {
+    "411": {**_ERR, "description": "a chunked body: send a Content-Length"},
+    "413": {**_ERR, "description": "a body larger than 1 MiB (a protocol is sent as its "
+                                   "path)"}}
 
 
 def _ok(desc: str, schema: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -22,7 +33,7 @@ def _control(summary: str, body: dict[str, Any] | None = None,
     op: dict[str, Any] = {"summary": summary, "security": [{"bearer": []}],
                           "responses": {"200": _ok("done"), "400": _ERR, "409": {
                               **_ERR, "description": "not allowed in the current state"},
-                              **_AUTH_ERRS, **(extra or {})}}
+                              **_AUTH_ERRS, **_BODY_ERRS, **(extra or {})}}
     if body is not None:
         op["requestBody"] = {"required": False, "content": {"application/json": {
             "schema": body}}}
@@ -39,13 +50,23 @@ def _job_path(summary: str) -> dict[str, Any]:
 
 
 def spec() -> dict[str, Any]:
+    out = _spec()
+    for ops in out["paths"].values():
+        for op in ops.values():
+            op["responses"].update(_EVERY_ERRS)
+    return out
+
+
+def _spec() -> dict[str, Any]:
     job_param = [{"name": "job", "in": "path", "required": True, "schema": {"type": "integer"}}]
     return {
         "openapi": "3.1.0",
         "info": {"title": "sonorig daemon", "version": __version__,
                  "description": "Queue, control and live state of the rig. Control needs "
                                 "'Authorization: Bearer <token>' (the token file in the "
-                                "daemon's state dir); reads are open on loopback."},
+                                "daemon's state dir); reads are open on loopback. Every request "
+                                "needs a Host header naming the daemon (127.0.0.1, "
+                                "localhost, [::1] or its --host): 421 otherwise."},
         "components": {
             "securitySchemes": {"bearer": {"type": "http", "scheme": "bearer"}},
             "schemas": {
@@ -88,8 +109,13 @@ def spec() -> dict[str, Any]:
                          "requestBody": {"required": True, "content": {"application/json": {
                              "schema": {"$ref": "#/components/schemas/Submit"}}}},
                          "responses": {"201": _ok("queued", {"$ref": "#/components/schemas/Job"}),
-                                       "400": _ERR, **_AUTH_ERRS,
-                                       "422": {**_ERR, "description": "invalid protocol"}}}},
+                                       "400": _ERR, **_AUTH_ERRS, **_BODY_ERRS,
+                                       "422": {**_ERR, "description": "invalid protocol, "
+                                               "or its validation ran past the daemon's "
+                                               "--validate-timeout or --validate-memory"},
+                                       "503": {**_ERR, "description": "every protocol "
+                                               "validator is busy: try again (Retry-After)"
+                                               }}}},
             "/api/jobs/{job}": {"get": {"summary": "one job", "parameters": job_param,
                                         "responses": {"200": _ok("the job", {
                                             "$ref": "#/components/schemas/Job"}),

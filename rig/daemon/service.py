@@ -14,6 +14,7 @@ import json
 import logging
 import os
 import signal
+import stat
 import sys
 import threading
 import time
@@ -21,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from rig.daemon import DEFAULT_PORT
+from rig.daemon.token import TOKEN_FILE
+from rig.daemon.validation import DEFAULT_MEMORY_MIB, DEFAULT_TIME_LIMIT_S
 from rig.errors import RigError
 
 log = logging.getLogger("rig.daemon")
@@ -28,6 +31,11 @@ log = logging.getLogger("rig.daemon")
 INFO_FILE = "daemon.json"
 LOCK_FILE = "daemon.lock"
 DB_FILE = "daemon.sqlite"
+REQUEST_TIMEOUT_S = 10.0  # request line + headers + body; an idle connection's life
+#: the state dir's own files, tightened to 0600 at start (the queue, the log and the
+#: token are nobody else's business)
+PRIVATE_FILES = (TOKEN_FILE, DB_FILE, DB_FILE + "-wal", DB_FILE + "-shm", INFO_FILE,
+                 LOCK_FILE)
 
 
 def default_state_dir() -> Path:
@@ -60,14 +68,40 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--on-failure", choices=("stop", "continue"), default="stop",
                    help="a faulted job stops the queue (default) or the next job starts")
     p.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
+    p.add_argument("--validate-timeout", type=_positive, default=DEFAULT_TIME_LIMIT_S,
+                   metavar="S", help="wall time a submitted protocol's validation may take "
+                   f"before it is refused (default {DEFAULT_TIME_LIMIT_S:g} s)")
+    p.add_argument("--validate-memory", type=_positive_int, default=DEFAULT_MEMORY_MIB,
+                   metavar="MIB", help="memory one validation may use, on top of the "
+                   f"validator's own (default {DEFAULT_MEMORY_MIB} MiB)")
+    p.add_argument("--request-timeout", type=_positive, default=REQUEST_TIMEOUT_S,
+                   metavar="S", help="a client's request (line, headers, body) must arrive "
+                   "within this time, and an idle connection is closed after it (default "
+                   f"{REQUEST_TIMEOUT_S:g} s)")
     p.add_argument("--log-level", default="INFO")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, not {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) == 0:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, not {text!r}")
+    return int(text)
 
 
 class _Lock:
     """One daemon per state dir (an flock held for the process's life)."""
 
     def __init__(self, path: Path) -> None:
-        self.fh = open(path, "a+")
+        self.fh = os.fdopen(os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND, 0o600), "a+")
         try:
             fcntl.flock(self.fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -83,8 +117,40 @@ class _Lock:
 
 def _write_info(path: Path, info: dict[str, Any]) -> None:
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(info, indent=1), encoding="utf-8")
+    with contextlib.suppress(FileNotFoundError):
+        tmp.unlink()  # left by a killed daemon, perhaps with another mode
+    with os.fdopen(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600), "w",
+                   encoding="utf-8") as fh:
+        fh.write(json.dumps(info, indent=1))
     os.replace(tmp, path)
+
+
+def tighten_state_dir(state_dir: Path) -> list[str]:
+    """Make the state dir 0700 and its files (`PRIVATE_FILES`) 0600, logging a warning
+    for each one changed; what was changed, in words. RigError when one cannot be."""
+    changed: list[str] = []
+    targets = [(state_dir, 0o700)] + [(state_dir / n, 0o600) for n in PRIVATE_FILES]
+    for path, mode in targets:
+        try:
+            st = os.lstat(path)
+        except FileNotFoundError:
+            continue
+        if stat.S_ISLNK(st.st_mode):
+            raise RigError(f"{path} is a symbolic link: the daemon's state must be its own "
+                           "files; remove the link")
+        old = stat.S_IMODE(st.st_mode)
+        if (old & ~mode & 0o777) == 0:
+            continue
+        try:
+            os.chmod(path, old & mode)
+        except OSError as exc:
+            raise RigError(f"{path} is mode {old:04o} and cannot be made private "
+                           f"({exc.strerror or exc}): give it to the daemon's user or "
+                           "choose another --state-dir") from None
+        what = f"{path} was mode {old:04o} (readable by others): set to {old & mode:04o}"
+        log.warning("%s", what)
+        changed.append(what)
+    return changed
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -99,6 +165,7 @@ def serve(args: argparse.Namespace) -> int:
     state_dir = (args.state_dir or default_state_dir()).expanduser().resolve()
     state_dir.mkdir(parents=True, exist_ok=True, mode=0o700)
     try:
+        tighten_state_dir(state_dir)
         lock = _Lock(state_dir / LOCK_FILE)
     except RigError as exc:
         print(f"rig daemon: {exc}", file=sys.stderr)
@@ -118,9 +185,12 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
     from rig.daemon.rigs import RigHandle
     from rig.daemon.state import StateDB
     from rig.daemon.stream import Broadcaster
+    from rig.daemon.validation import Validator
     from rig.daemon.worker import Worker
 
     token = tokens.load_or_create(state_dir)
+    # created 0600 before SQLite opens it: its -wal and -shm files take the same mode
+    os.close(os.open(state_dir / DB_FILE, os.O_RDWR | os.O_CREAT, 0o600))
     db = StateDB(state_dir / DB_FILE)
     runs_dir = (args.runs_dir or state_dir / "runs").resolve()
     stop = threading.Event()
@@ -135,6 +205,10 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
     bus = Broadcaster()
     with RigHandle(sim=args.sim, rig_path=args.rig, sim_seed=args.sim_seed) as rig:
         worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure)
+        validator = Validator.for_rig(rig, time_limit_s=args.validate_timeout,
+                                      memory_mib=args.validate_memory)
+        worker.validator = validator  # type: ignore[attr-defined]  # read by Worker.validate
+        validator.warm()
         worker.recover()  # safe state and the decisions about interrupted runs: first
         if not args.no_tcp and not is_loopback(args.host):
             log.warning("listening on %s: the API and dashboard are reachable from the "
@@ -144,14 +218,16 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
                                 "rig": rig.description, "sim": bool(args.sim)}
         servers: list[Any] = []
         if not args.no_tcp:
-            tcp = DaemonServer((args.host, args.port), worker, bus, token, info)
+            tcp = DaemonServer((args.host, args.port), worker, bus, token, info,
+                               request_timeout=args.request_timeout)
             host, port = tcp.server_address[:2]
             url_host = f"[{host}]" if ":" in str(host) else host
             info.update(host=args.host, port=port, url=f"http://{url_host}:{port}")
             servers.append(tcp)
         if args.socket is not None:
             sock = args.socket.expanduser().resolve()
-            servers.append(UnixDaemonServer(sock, worker, bus, token, info))
+            servers.append(UnixDaemonServer(sock, worker, bus, token, info,
+                                            request_timeout=args.request_timeout))
             info["socket"] = str(sock)
         worker.start()
         for server in servers:
@@ -172,6 +248,7 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
             reason = f"daemon stopping ({why[0] if why else 'worker ended'})"
             log.info("%s: the running job stops in the safe state", reason)
             worker.stop(reason)
+            validator.close()
             for server in servers:
                 server.stopping.set()
                 server.shutdown()

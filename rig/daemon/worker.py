@@ -175,17 +175,26 @@ class Worker:
 
     # ---- requests ------------------------------------------------------------------
     def validate(self, protocol: Path, seed: int | None = None) -> Any:
-        """The plan, or `rig.protocol.ProtocolError` with every file:line problem."""
-        from rig.protocol import load_protocol
+        """What the queue keeps of the protocol (`rig.daemon.validation.Checked`), or
+        `rig.protocol.ProtocolError` with every file:line problem. The parse runs in a
+        child process bounded in time and memory, never in the daemon: a runaway one
+        (an exploding unit expression, a huge expansion) cannot stall the run or the API.
+        """
+        validator = getattr(self, "validator", None)
+        if validator is None:  # the service sets one with its limits; else the defaults
+            from rig.daemon.validation import Validator
 
-        return load_protocol(protocol, seed=seed, rig=self.rig.validation)
+            with self._wake:
+                validator = getattr(self, "validator", None) or Validator.for_rig(self.rig)
+                self.validator = validator
+        return validator.validate(protocol, seed)
 
     def submit(self, protocol: Path, options: dict[str, Any]) -> dict[str, Any]:
-        plan = self.validate(protocol, options.get("seed"))
-        job = self.db.submit(str(protocol), plan.name, plan.sha256, options,
-                             units_total=len(plan.units), estimated_s=plan.estimated_s)
-        self.db.log("submit", f"job {job['id']}: {protocol} ({len(plan.units)} units, "
-                    f"about {plan.estimated_s:.0f} s of rig time)", job["id"])
+        checked = self.validate(protocol, options.get("seed"))
+        job = self.db.submit(str(protocol), checked.name, checked.sha256, options,
+                             units_total=checked.units_total, estimated_s=checked.estimated_s)
+        self.db.log("submit", f"job {job['id']}: {protocol} ({checked.units_total} units, "
+                    f"about {checked.estimated_s:.0f} s of rig time)", job["id"])
         self._changed()
         return job
 
