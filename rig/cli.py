@@ -16,10 +16,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 from rig import __version__
+from rig.errors import EXIT_INTERNAL, EXIT_INTERRUPTED
 
 
 def _demo(out: Path) -> int:
@@ -57,6 +59,21 @@ def main(argv: list[str] | None = None) -> int:
     args, rest = parser.parse_known_args(argv)
     if args.command != "sim" and rest:
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
+    try:
+        return _dispatch(args, rest)
+    except KeyboardInterrupt:
+        print(f"rig {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # the last line of defence: a message, never a traceback
+        return _report_failure(args.command, exc)
+
+
+def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
+    from rig import runcmd
+    from rig.daemon import client_cmd
+    from rig.protocol import validate_cmd
+    from rig.report import cmd as report_cmd
+
     if args.command == "demo":
         return _demo(args.out)
     if args.command == "validate":
@@ -75,6 +92,26 @@ def main(argv: list[str] | None = None) -> int:
     from simulators.simrig.serve import main as serve
 
     return serve(rest)
+
+
+def _report_failure(command: str, exc: BaseException) -> int:
+    """``rig <verb>: <what> <where> <what to do>`` on stderr; the documented exit code."""
+    from rig.errors import exit_code_for, explain
+
+    code = exit_code_for(exc)
+    print(f"rig {command}: {explain(exc)}", file=sys.stderr)
+    if code == EXIT_INTERNAL:
+        import traceback
+
+        log = Path(tempfile.gettempdir()) / f"sonorig-crash-{os.getpid()}.txt"
+        try:
+            log.write_text("".join(traceback.format_exception(exc)), encoding="utf-8")
+            where = f"the details are in {log}"
+        except OSError:
+            where = "the details could not be written to a file"
+        print(f"rig {command}: this is a bug in sonorig, not a problem of the rig or of "
+              f"the input: please report it; {where}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

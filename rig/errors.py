@@ -95,3 +95,48 @@ class RunLocked(StorageError):
 
 class DamagedFile(StorageError):
     """A run file or journal is damaged: truncated, garbled, or not of this run."""
+
+
+def exit_code_for(exc: BaseException) -> int:
+    """The documented exit code for an error that ended a ``rig`` command."""
+    if isinstance(exc, KeyboardInterrupt):
+        return EXIT_INTERRUPTED
+    if isinstance(exc, ConfigError | DamagedFile):
+        return EXIT_INVALID
+    if isinstance(exc, DiskFull | RunLocked | InstrumentError | StorageError | OSError):
+        return EXIT_ENVIRONMENT
+    if isinstance(exc, RigError):
+        return EXIT_FAULTED
+    return EXIT_INTERNAL
+
+
+_OS_ADVICE = {
+    "ENOENT": "check the path",
+    "EACCES": "check the permissions (ls -l), or choose another place",
+    "EPERM": "check the permissions, or choose another place",
+    "EROFS": "the file system is read-only: choose another place",
+    "ENOSPC": "the disk is full: free space, then try again",
+    "EDQUOT": "the disk quota is used up: free space, then try again",
+    "EFBIG": "a file-size limit was reached (ulimit -f): raise it, then try again",
+    "ECONNREFUSED": "nothing listens there: is the instrument (or the daemon) running?",
+    "ETIMEDOUT": "no answer: check the cable, the network and the address",
+    "EHOSTUNREACH": "the host cannot be reached: check the network and the address",
+    "EISDIR": "a folder was given where a file is expected",
+    "ENOTDIR": "a file was given where a folder is expected",
+    "EEXIST": "it exists already: choose another name",
+}
+
+
+def explain(exc: BaseException) -> str:
+    """One line a physicist can act on: what failed, where, and what to do."""
+    import errno
+
+    if isinstance(exc, OSError) and not isinstance(exc, RigError):
+        name = errno.errorcode.get(exc.errno or 0, "")
+        where = " ".join(str(f) for f in (exc.filename, exc.filename2) if f)
+        what = exc.strerror or str(exc) or type(exc).__name__
+        advice = _OS_ADVICE.get(name, "")
+        return "; ".join(x for x in (f"{what}: {where}" if where else what, advice) if x)
+    if isinstance(exc, RigError):
+        return str(exc)
+    return f"internal error: {type(exc).__name__}: {exc}"

@@ -11,6 +11,7 @@ import argparse
 import contextlib
 import json
 import logging
+import select
 import signal
 import sys
 import tempfile
@@ -19,12 +20,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from rig.errors import ConfigError, RigError
+from rig.errors import EXIT_INTERRUPTED, EXIT_INVALID, ConfigError, RigError
+from rig.protocol.rigload import SIM_RIG
 
 log = logging.getLogger("rig")
-
-EXIT_INVALID = 2
-SIM_RIG = Path(__file__).resolve().parent.parent / "protocols" / "rigs" / "sim.yaml"
 
 
 def add_parsers(sub: Any) -> None:
@@ -45,6 +44,9 @@ def add_parsers(sub: Any) -> None:
                           "daemon's paused queue")
     res.add_argument("--state-dir", type=Path, default=None,
                      help="the daemon's state dir (for a bare `rig resume`)")
+    res.add_argument("--recorded", action="store_true",
+                     help="resume with the protocol and rig config recorded in the run "
+                          "file, even where the originals exist")
 
 
 # ---- the simulated rig ---------------------------------------------------------------
@@ -60,20 +62,27 @@ class SimHooks:
     def operator(self, message: str) -> None:
         print(f"operator (simulated, confirms at once): {message}", flush=True)
 
+    def restore_world(self, state: Any) -> None:
+        """A resumed run on a new simulated rig: the intruder the operator had mounted
+        is still on the wire, as it would be on the real rig."""
+        if state.intruder is not None:
+            self.sim.mount_intruder(state.intruder.bead_diameter_m)
+
 
 @contextlib.contextmanager
-def simulated_rig(seed: int, config: Path | None = None) -> Iterator[tuple[Any, Any]]:
-    """A running `SimulatedRig` (built-in values, or the YAML ``config``) and the sim rig
-    config pointed at it."""
+def simulated_rig(seed: int, config: Path | None = None, *,
+                  rig_config: Path = SIM_RIG) -> Iterator[tuple[Any, Any]]:
+    """A running `SimulatedRig` (built-in values, or the YAML ``config``) and the rig
+    config ``rig_config`` (the simulated rig's own by default) pointed at it."""
     from rig.config import load_rig_config
+    from rig.simconfig import load_sim_config
     from simulators.simrig import SimulatedRig
-    from simulators.simrig.serve import load_config
 
-    sim_config = load_config(str(config) if config is not None else None)
+    sim_config = load_sim_config(config)
     with SimulatedRig(sim_config, seed=seed) as sim, tempfile.TemporaryDirectory() as tmp:
         ports = Path(tmp) / "endpoints.json"
         ports.write_text(json.dumps(sim.endpoints()), encoding="utf-8")
-        yield sim, load_rig_config(SIM_RIG, endpoints=ports)
+        yield sim, load_rig_config(rig_config, endpoints=ports)
 
 
 # ---- progress ------------------------------------------------------------------------
@@ -165,6 +174,9 @@ def _signals(engine_box: list[Any]) -> Iterator[None]:
             raise KeyboardInterrupt(name)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    # A file-size limit (ulimit -f) must be an error of the write (DiskFull: the rig made
+    # safe, the run resumable), not the default SIGXFSZ that kills the process.
+    old[signal.SIGXFSZ] = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     try:
         yield
     finally:
@@ -178,9 +190,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         plan = load_protocol(args.protocol, seed=args.seed, rig=_sim_rig() if args.sim else None)
+        if args.sim_config is not None:  # its problems before anything starts
+            from rig.simconfig import load_sim_config
+
+            load_sim_config(args.sim_config)
     except RigError as exc:
         print(f"rig run: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    if not args.sim:
+        _refuse_simulated_rig_without_sim(plan)
     from rig.engine.session import new_run_paths
 
     paths = new_run_paths(args.out, plan.name)
@@ -188,39 +206,60 @@ def cmd_run(args: argparse.Namespace) -> int:
                     sim_config=args.sim_config)
 
 
-def cmd_resume(args: argparse.Namespace) -> int:
-    from rig.engine.session import RunPaths, resume_plan_args
-    from rig.protocol import load_protocol
+def _refuse_simulated_rig_without_sim(plan: Any) -> None:
+    """`rig run` on the simulated rig's config, with no simulated rig serving it."""
+    rig = plan.rig_path
+    if rig is None or Path(rig).resolve() != SIM_RIG.resolve():
+        return
+    endpoints = SIM_RIG.parent / "sim-endpoints.json"
+    if not endpoints.exists():
+        raise ConfigError(f"{plan.path}: its rig config {rig} is the simulated rig's, and no "
+                          f"simulated rig serves it ({endpoints.name} is missing): add --sim "
+                          f"(or start `rig sim serve --ports-file {endpoints}` first)")
 
-    paths = RunPaths.of(args.run)
+
+def cmd_resume(args: argparse.Namespace) -> int:
+    from rig.engine.resume import resume_sources
+    from rig.engine.session import RunPaths
+    from rig.protocol import loads_protocol
+
+    paths = RunPaths.of(Path(args.run).expanduser().resolve())
     try:
-        started = resume_plan_args(paths)
+        src = resume_sources(paths, recorded=bool(getattr(args, "recorded", False)))
+        started = src.started
         sim = bool(started.get("sim"))
-        plan = load_protocol(Path(started["protocol"]), seed=started.get("seed"),
-                             rig=_sim_rig() if sim else None)
-        if plan.sha256 != started.get("sha256"):
-            raise ConfigError(f"{plan.path} changed since the run started (sha256 "
-                              f"{started.get('sha256', '?')[:12]} then, {plan.sha256[:12]} "
-                              "now): resume needs the protocol the run was started with")
+        rig = _sim_rig() if sim else None
+        if rig is None and src.rig_path is not None:
+            from rig.protocol.rigload import load_rig_for_validation
+
+            rig = load_rig_for_validation(src.rig_path)[0]
+        plan = loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
+                              rig=rig)
     except RigError as exc:
         print(f"rig resume: {exc}", file=sys.stderr)
         return EXIT_INVALID
+    for note in src.notes:
+        print(f"rig resume: {note}", flush=True)
     cfg = started.get("sim_config")
     return _execute(plan, paths, sim=sim, sim_seed=int(started.get("sim_seed", 0)),
-                    resume=True, sim_config=Path(cfg) if cfg else None)
+                    resume=True, sim_config=Path(cfg) if cfg else None,
+                    rig_path=src.rig_path)
 
 
 def _sim_rig() -> Any:
     """The simulated rig's config, for validation before the simulator starts."""
-    from rig.protocol.rigload import load_rig_for_validation
+    from rig.protocol.rigload import sim_rig_config
 
-    return load_rig_for_validation(SIM_RIG)[0]
+    return sim_rig_config()
 
 
 def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
-             sim_config: Path | None = None) -> int:
+             sim_config: Path | None = None, rig_path: Path | None = None) -> int:
+    """Run or resume on the rig; errors not handled here reach `rig.cli`, which prints
+    them as `rig <verb>: ...` with their exit code."""
     from rig.config import load_rig_config
     from rig.engine.session import run_plan
+    from simulators.simrig.config import SimConfigError
 
     progress: ProgressLog = (ProgressDisplay() if sys.stdout.isatty() else ProgressLog())
     box: list[Any] = []
@@ -237,46 +276,58 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
                              else contextlib.nullcontext((None, None))) as (rig_sim, rig_cfg):
             hooks = SimHooks(rig_sim) if rig_sim is not None else None
             if rig_cfg is None:
-                if plan.rig_path is None:
+                rig_file = rig_path or plan.rig_path
+                if rig_file is None:
                     raise ConfigError(f"{plan.path}: the protocol names no rig config "
                                       "('rig: rigs/lab.yaml'); use --sim for the simulated rig")
-                rig_cfg = load_rig_config(plan.rig_path)
+                rig_cfg = load_rig_config(rig_file)
             outcome = run_plan(plan, rig_cfg, paths, resume=resume,
-                               operator=hooks.operator if hooks else _terminal_operator(plan),
+                               operator=hooks.operator if hooks else _terminal_operator(plan,
+                                                                                         box),
                                mount=hooks.mount if hooks else None,
+                               restore_world=hooks.restore_world if hooks else None,
                                listener=progress, engine_hook=hook,
                                extra={"sim": sim, "sim_seed": sim_seed,
                                       "sim_config": str(sim_config.resolve())
                                       if sim_config else ""})
     except KeyboardInterrupt:
+        if box:
+            raise  # the engine ran: its outcome is lost, the cli says so
         print("rig: interrupted before the run started; nothing moved", file=sys.stderr)
-        return 130
-    except ConfigError as exc:
-        print(f"rig: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    except Exception as exc:
-        from simulators.simrig.config import SimConfigError
-
-        if not isinstance(exc, SimConfigError):
-            raise
-        print(f"rig: the simulated rig's config: {exc}", file=sys.stderr)
-        return EXIT_INVALID
-    except RigError as exc:
-        print(f"rig: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_INTERRUPTED
+    except SimConfigError as exc:
+        raise ConfigError(f"the simulated rig's config: {exc}") from None
     counts = ", ".join(f"{k} {v}" for k, v in outcome.counts.items())
     print(f"{outcome.status}: {outcome.reason} ({counts})", flush=True)
+    for check in outcome.unsafe:
+        print(f"rig: WARNING: {check.line()}: check it before touching the cell",
+              file=sys.stderr, flush=True)
     print(paths.run_file, flush=True)
     if outcome.status == "interrupted":
         print(f"resume with: rig resume {paths.run_file}", flush=True)
     return outcome.exit_code
 
 
-def _terminal_operator(plan: Any) -> Any:
+def _terminal_operator(plan: Any, box: list[Any]) -> Any:
+    """The operator at this terminal: the question, what the rig confirmed (drive off,
+    stage at rest), then Enter. A signal ends the wait (the engine is told first)."""
     if not getattr(plan, "attended", False) or not sys.stdin.isatty():
         return None
 
     def ask(message: str) -> None:
-        input(f"\nOPERATOR: {message}\npress Enter when done ")
+        from rig.engine.executor import Interrupted
+
+        engine = box[0] if box else None
+        safety = engine.progress.safety if engine is not None else None
+        print(f"\nOPERATOR: {message}\n  {safety or ''}\npress Enter when done ", end="",
+              flush=True)
+        while True:
+            ready, _, _ = select.select([sys.stdin], [], [], 0.2)
+            if ready:
+                sys.stdin.readline()
+                return
+            reason = engine.should_stop() if engine is not None else None
+            if reason:
+                raise Interrupted(reason)
 
     return ask

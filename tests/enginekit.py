@@ -43,6 +43,8 @@ class Result:
     paths: RunPaths
     events: list[tuple[str, str, dict[str, Any]]] = field(default_factory=list)
     engine: Any = None
+    world: Any = None  # what the simulated instruments said right after the run
+
 
     def kinds(self) -> list[str]:
         return [k for k, _, _ in self.events]
@@ -50,7 +52,8 @@ class Result:
 
 def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 1,
         resume_paths: RunPaths | None = None, out: Path | None = None,
-        wall_clock: Callable[[], float] | None = None) -> Result:
+        wall_clock: Callable[[], float] | None = None, rig_config: Path = SIM_RIG,
+        on_start: Callable[[Any], None] | None = None) -> Result:
     """Run (or resume) the protocol at ``path`` on a new simulated rig.
 
     ``on_event(sim, engine, kind, message, data)`` is called for every engine event: the
@@ -60,8 +63,10 @@ def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 
     paths = resume_paths or new_run_paths(out or path.parent / "runs", plan.name)
     events: list[tuple[str, str, dict[str, Any]]] = []
     box: dict[str, Any] = {}
-    with simulated_rig(seed) as (sim, rig):
+    with simulated_rig(seed, rig_config=rig_config) as (sim, rig):
         hooks = SimHooks(sim)
+        if on_start is not None:
+            on_start(sim)
 
         def listener(kind: str, message: str, data: dict[str, Any]) -> None:
             events.append((kind, message, data))
@@ -70,7 +75,43 @@ def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 
 
         outcome = run_plan(plan, rig, paths, resume=resume_paths is not None,
                            operator=hooks.operator, mount=hooks.mount, listener=listener,
+                           restore_world=hooks.restore_world,
                            engine_hook=lambda e: box.__setitem__("engine", e),
                            extra={"sim": True, "sim_seed": seed},
                            **({"wall_clock": wall_clock} if wall_clock else {}))
-    return Result(outcome, paths, events, box.get("engine"))
+        world = sim.world() if hasattr(sim, "world") else None
+    return Result(outcome, paths, events, box.get("engine"), world)
+
+
+class Delivered:
+    """Samples the simulated DAQ delivered, per sensor role, counted where the simulator
+    hands them out (the world's count, not the engine's)."""
+
+    def __init__(self, sim: Any) -> None:
+        self.counts: dict[str, int] = {}
+        physics = sim.physics
+        roles = {v: k for k, v in physics.channels.items()}
+        inner = physics.samples
+
+        def samples(physical_channel: str, kind: str, first_index: int, count: int,
+                    rate: float, start_s: float) -> Any:
+            role = roles.get(physical_channel, physical_channel)
+            self.counts[role] = self.counts.get(role, 0) + count
+            return inner(physical_channel, kind, first_index, count, rate, start_s)
+
+        physics.samples = samples  # the DAQ server calls it for every block it sends
+
+
+def stored(path: Path, suffix: str) -> int:
+    """Samples in every dataset of every attempt whose name ends with ``suffix``
+    (e.g. "_force": pull_force, tare_force, return_force, pull_fault_force ...)."""
+    import h5py
+
+    total = 0
+    with h5py.File(path, "r") as f:
+        for unit in f["/entry/units"].values():
+            for attempt in unit.values():
+                for name, ds in attempt.items():
+                    if name.endswith(suffix) and isinstance(ds, h5py.Dataset):
+                        total += ds.shape[0]
+    return total

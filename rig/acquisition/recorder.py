@@ -327,6 +327,11 @@ class Recorder:
         """The channels being stored."""
         return [s.name for s in self._sinks]
 
+    @property
+    def raw_channels(self) -> frozenset[str]:
+        """The channels stored sample for sample at the hardware rate."""
+        return frozenset(s.name for s in self._sinks if isinstance(s, _Raw))
+
     def feed(self, block: Any) -> None:
         """Store one drivers.daq Block."""
         if self.closed:

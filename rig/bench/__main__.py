@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon} [options]``."""
+"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak} [options]``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ BENCHMARKS = {
     "acquisition": "rig.bench.acquisition",
     "campaign": "rig.bench.campaign",
     "daemon": "rig.bench.daemon",
+    "soak": "rig.bench.soak",
 }
 
 

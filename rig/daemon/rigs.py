@@ -48,6 +48,12 @@ class RigHandle:
         return self._hooks.mount if self.sim_flag else None
 
     @property
+    def restore_world(self) -> Any:
+        """On a resume, the simulated rig is told what the interrupted run had set up
+        (the real instruments keep their own state)."""
+        return self._hooks.restore_world if self.sim_flag else None
+
+    @property
     def description(self) -> str:
         if self.sim_flag:
             return f"simulated rig (seed {self.sim_seed})"
@@ -55,13 +61,18 @@ class RigHandle:
 
     def safe_state(self) -> str:
         """Connect to every instrument and leave it safe (outputs off, stage stopped);
-        what happened, in words. Never raises."""
+        what each one confirmed, in words. Never raises."""
+        from rig.engine.safety import safe_state
         from rig.engine.session import open_instruments
 
         try:
-            with open_instruments(self.config):
-                pass  # open_instruments puts everything in its safe state on the way out
+            with open_instruments(self.config) as inst:
+                checks = safe_state(inst.named())
         except Exception as exc:
             log.error("safe state at start not confirmed: %s", exc)
-            return f"safe state NOT confirmed: {exc}"
-        return "generator outputs off, stage stopped"
+            return f"safe state NOT confirmed: the instruments cannot be reached: {exc}"
+        lines = "; ".join(c.line() for c in checks)
+        if any(not c.confirmed for c in checks):
+            log.error("safe state at start not confirmed: %s", lines)
+            return f"safe state NOT confirmed: {lines}"
+        return lines

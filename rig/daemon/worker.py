@@ -360,8 +360,9 @@ class Worker:
                 self._changed()
 
     def _run(self, job: dict[str, Any]) -> None:
-        from rig.engine.session import RunPaths, new_run_paths, resume_plan_args, run_plan
-        from rig.protocol import load_protocol
+        from rig.engine.resume import resume_sources
+        from rig.engine.session import RunPaths, new_run_paths, run_plan
+        from rig.protocol import load_protocol, loads_protocol
 
         jid = job["id"]
         self.job_id = jid
@@ -375,12 +376,11 @@ class Worker:
         try:
             if resume:
                 paths = RunPaths.of(job["run_file"])
-                started = resume_plan_args(paths)
-                plan = load_protocol(Path(job["protocol"]), seed=started.get("seed"),
-                                     rig=self.rig.validation)
-                if plan.sha256 != started.get("sha256"):
-                    raise ConfigError(f"{plan.path} changed since the run started: resume "
-                                      "needs the protocol the run was started with")
+                src = resume_sources(paths)  # the originals, or the run file's copies
+                for note in src.notes:
+                    self.db.log("resume", f"job {jid}: {note}", jid)
+                plan = loads_protocol(src.protocol_text, src.protocol_path,
+                                      seed=src.started.get("seed"), rig=self.rig.validation)
             else:
                 plan = load_protocol(Path(job["protocol"]), seed=opts.get("seed"),
                                      rig=self.rig.validation)
@@ -394,7 +394,8 @@ class Worker:
             self.db.log("start", f"job {jid} {'resumes' if resume else 'starts'}: "
                         f"{plan.name} -> {paths.run_file}", jid)
             outcome = run_plan(plan, self.rig.config, paths, resume=resume,
-                               operator=self._operator, mount=self.rig.mount or self._mount,
+                               operator=self._operator, mount=self.rig.mount,
+                               restore_world=self.rig.restore_world,
                                listener=self._listener, engine_hook=self._hook,
                                extra={"sim": self.rig.sim_flag, "sim_seed": self.rig.sim_seed,
                                       "daemon_job": jid})
@@ -454,8 +455,11 @@ class Worker:
 
         self._prompt_n += 1
         self._confirmed.clear()
+        eng = self.engine
+        # What the instruments confirmed before anyone reaches into the cell.
+        safety = eng.progress.safety if eng is not None else None
         self.prompt = {"id": self._prompt_n, "message": message, "job": self.job_id,
-                       "since": time.time()}
+                       "since": time.time(), "safety": safety}
         self.db.log("operator", f"waiting for the operator: {message} (rig confirm)",
                     self.job_id)
         self._changed()
@@ -468,11 +472,6 @@ class Worker:
         reason = self._stopping or self._abort_reason
         if reason is not None:
             raise Interrupted(reason)
-
-    def _mount(self, intruder: Any) -> None:
-        d = getattr(intruder, "bead_diameter_m", None)
-        what = "the wire alone" if d is None else f"the wire with a {d * 1e3:g} mm bead"
-        self._operator(f"mount {what}")
 
     def _listener(self, kind: str, message: str, data: dict[str, Any]) -> None:
         if kind == "unit_start":

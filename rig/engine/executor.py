@@ -4,6 +4,16 @@ The executor is the only code that touches instruments during a run. Its clock i
 DAQ's: ``t_s`` grows by n / rate for every n samples read, so on the simulated rig 4 h
 of preparation pass in the time it takes to read 4 h of samples, and on the real rig
 the same code waits for the hardware. It never sleeps.
+
+Every read goes through one path (`_take`): the block is stored by the phase's
+recording policies first, then the interlocks judge it, so a fault ends an attempt
+after its last block is in the run file, never before. Force and lid are acquired in
+every phase (the force at least for the tension interlock, the lid at least at 1 S/s
+for the lid-jump interlock), and the lid reference carries over from one phase to the
+next, so a knock during a tare, a settle or a return is seen. Before a person is asked
+to act (an operator step, a change of intruder), the stage is stopped and the drive
+switched off, each confirmed by the instrument; the drive comes back, and settles,
+only after the confirmation.
 """
 
 from __future__ import annotations
@@ -19,10 +29,12 @@ import numpy as np
 
 from drivers.daq.roles import Block
 from rig.acquisition import Recorder, needed_roles
+from rig.acquisition.policy import Record
 from rig.engine import commands as c
-from rig.engine.interlocks import Interlocks
+from rig.engine.interlocks import Interlocks, InterlockTrip
+from rig.engine.rigstate import Mounted, RigState
 from rig.engine.vibration import DriveResolver
-from rig.errors import RigError, StageError
+from rig.errors import ForceOverload, InstrumentRefused, RigError, StageError
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0
@@ -32,19 +44,27 @@ MAX_BLOCK_S = 60.0
 #: grow to MAX_BLOCK_S.
 WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
+STAGE_CHECK_DAQ_S = 300.0
 #: Before a tare the force must be at rest: windows of this length, a drift below this,
 #: and never longer than this (a probe that never settles is recorded, then tared).
-STAGE_CHECK_DAQ_S = 300.0
 TARE_WINDOW_S = 10.0
 TARE_DRIFT_N = 5e-6  # a tenth of the whole drag of a wire at 2 um/s
 TARE_SETTLE_MAX_S = 600.0
-#: Lid sampling that keeps the lid-jump interlock and the engine's clock going when no
-#: step records the lid (NI 9215: any rate; 1 S/s costs nothing).
+#: Lid sampling that keeps the lid-jump interlock going when no step records the lid
+#: (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
-#: Accelerometer check of the vibration while preparing, when the step records none.
+#: Accelerometer check of the vibration while at rest, when the step records none.
 ACCEL_CHECK_EVERY_S = 600.0
 ACCEL_CHECK_LENGTH_S = 1.0
-MOVE_POLL_S = 0.05
+#: DAQ seconds per read while following a stage move to rest.
+MOVE_BLOCK_S = 0.1
+#: A move may take this long beyond its plan before it is a stage fault.
+MOVE_SLACK_S = 30.0
+#: The engine's own records: a tare, a return, a homing and the settle after a person's
+#: hands were in the cell are short, and their samples are the evidence when something
+#: goes wrong there, so they are stored as acquired.
+RAW = Record("raw")
+MOVE_RECORD: Mapping[str, Record] = {"force": RAW, "lid": RAW}
 
 
 class Interrupted(RigError):
@@ -72,23 +92,24 @@ class Instruments:
     snap: Any = None  # a second Daq on the same config: accelerometer snapshots
     identities: dict[str, Any] = field(default_factory=dict)
 
-    def safe_state(self) -> list[str]:
-        """Generator off, stage stopped, acquisition stopped; never raises."""
-        problems: list[str] = []
-        for name, inst in (("generator", self.generator), ("stage", self.stage),
-                           ("daq", self.daq), ("snapshot daq", self.snap)):
-            if inst is None:
-                continue
-            try:
-                result = inst.safe_state()
-            except Exception as exc:  # safe state must go on to the next instrument
-                problems.append(f"{name}: {exc}")
-                continue
-            if result is False:
-                problems.append(f"{name}: outputs off not confirmed")
-            elif isinstance(result, str):
-                problems.append(f"{name}: {result}")
-        return problems
+    def named(self) -> list[tuple[str, Any]]:
+        return [(n, i) for n, i in (("generator", self.generator), ("stage", self.stage),
+                                    ("daq", self.daq), ("snapshot daq", self.snap))
+                if i is not None]
+
+
+@dataclass
+class _Phase:
+    """One stretch of acquisition within a step: its name, recorder and pacing."""
+
+    name: str
+    recorder: Recorder
+    rates: dict[str, float]  # actual S/s per role acquired
+    pace_rate: float
+    recorded: frozenset[str]  # roles stored as acquired (raw at the hardware rate)
+    prefix: str
+    stage_moving: bool = False
+    snapshots: bool = False  # the phase takes accelerometer snapshots of its own
 
 
 class Executor:
@@ -101,7 +122,8 @@ class Executor:
                  operator: Callable[[str], None] | None = None,
                  mount: Callable[[Any], None] | None = None,
                  on_block: Callable[[str, Block], None] | None = None,
-                 return_velocity_m_s: float = 5e-3) -> None:
+                 return_velocity_m_s: float = 5e-3,
+                 on_safety: Callable[[str | None], None] | None = None) -> None:
         self.return_velocity = return_velocity_m_s
         self.inst = instruments
         self.rates = dict(rates)  # configured hardware S/s per role
@@ -112,6 +134,7 @@ class Executor:
         self.operator = operator
         self.mount = mount
         self.on_block = on_block
+        self.on_safety = on_safety  # told what was confirmed while a person acts
         #: More callables(name, block) told of every block, snapshots (name
         #: "<step>_snapshot") too: displays and the daemon; they must be quick.
         self.block_listeners: list[Callable[[str, Block], None]] = []
@@ -119,13 +142,15 @@ class Executor:
         self.unit: Any = None  # the storage UnitWriter of the unit running
         self.attrs: dict[str, float | str] = {}
         self._tables: dict[str, Any] = {}
-        self.mounted: Any = None
+        self._prefixes: dict[str, int] = {}
+        self.mounted: Mounted | None = None
+        self.last_position_m: float | None = None  # as the stage last reported it
         self._daq_roles: tuple[str, ...] | None = None
         self._daq_rates: dict[str, float] = {}
         self._next_accel_check = 0.0
         self.samples_read = 0
         self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
-        self._stage_checked = (0.0, 0.0)  # (wall, DAQ time) of the last stage check
+        self._checked = (0.0, 0.0)  # (wall, DAQ time) of the last stage check
         self._pull_means: list[tuple[float, float, int]] = []
 
     # ---- dispatch -------------------------------------------------------------------
@@ -139,6 +164,7 @@ class Executor:
         self.unit = writer
         self.attrs: dict[str, float | str] = {}  # written with the unit's end
         self._tables: dict[str, Any] = {}
+        self._prefixes = {}
 
     def table(self, name: str, fields: Mapping[str, str]) -> Any:
         """The unit's table ``name``, created at its first row."""
@@ -158,7 +184,55 @@ class Executor:
     def idle(self, seconds: float) -> float:
         """Let ``seconds`` of DAQ time pass, recording nothing, checking nothing (a
         suspension's wait); the seconds passed."""
-        return self._loop("suspended", seconds, {}, force=False, checks=False)
+        rates = self._acquire_rates({})
+        actual = self._start_daq(rates)
+        pacer = self._pacer(rates)
+        t0 = self.t_s
+        while self.t_s < t0 + seconds - 0.5 / actual[pacer]:
+            self._check_stop()
+            span = min(self._max_block_s(actual), t0 + seconds - self.t_s)
+            self._read(span, actual[pacer])
+        return self.t_s - t0
+
+    def rig_state(self) -> RigState:
+        """What the next unit inherits (see `rig.engine.rigstate`)."""
+        cal = self.drive.calibration
+        rb = self.drive.readback
+        on = rb is not None and any(ch.output_on for ch in rb.channels)
+        return RigState(
+            tare_n=float(getattr(self.inst.daq, "tare_n", 0.0)), intruder=self.mounted,
+            drive_vpp=float(rb.amplitude_vpp) if on else 0.0,
+            drive_frequency_hz=float(rb.frequency) if rb is not None else None,
+            calibration=None if cal is None else (tuple(map(float, cal[0])),
+                                                  tuple(map(float, cal[1]))),
+            stage_m=self.last_position_m)
+
+    def restore(self, state: RigState) -> None:
+        """Carry ``state`` over from an earlier session of the run: tare, intruder and
+        calibration as recorded; the stage back where it was; the drive back on and
+        settled (a unit that set none runs at the level it would have had)."""
+        if state.tare_n is not None:
+            self.inst.daq.tare_n = float(state.tare_n)
+        self.mounted = state.intruder
+        if state.calibration is not None:
+            self.drive.calibration = (np.asarray(state.calibration[0]),
+                                      np.asarray(state.calibration[1]))
+        self.events("restored", f"rig state of the interrupted session restored: "
+                    f"{state.describe()}", t_s=self.t_s, **state.to_json())
+        if state.stage_m is not None:
+            here = float(self.inst.stage.position())
+            if abs(here - state.stage_m) >= 1e-6:
+                self.events("reposition", f"the stage is at {here * 1e3:.3f} mm; back to "
+                            f"{state.stage_m * 1e3:.3f} mm, where the interrupted unit "
+                            "started", t_s=self.t_s)
+                self._do_moveto(c.MoveTo(state.stage_m))
+            self.last_position_m = float(self.inst.stage.position())
+        if state.drive_vpp > 0 and state.drive_frequency_hz:
+            self.drive.restore(state.drive_vpp, state.drive_frequency_hz)
+            self._drive_event()
+            settle = self.interlocks.limits.settle_s
+            if settle > 0:
+                self._loop("after_resume", settle, MOVE_RECORD)
 
     def accel_rms(self, length_s: float = 1.0) -> float:
         """A snapshot's rms acceleration [m/s^2] at the drive now."""
@@ -166,8 +240,7 @@ class Executor:
 
     def check_daq(self) -> None:
         """Start and stop the pacing acquisition: raises if the DAQ is not reachable."""
-        self._start_daq({"lid": self.rates["lid"]} if "lid" in self.rates
-                        else {"force": self.rates["force"]})
+        self._start_daq(self._acquire_rates({}))
         self._stop_daq()
 
     # ---- acquisition plumbing -------------------------------------------------------
@@ -188,11 +261,12 @@ class Executor:
             self._daq_rates = {}
             self.inst.daq.stop()
 
-    def _read(self, seconds: float, rate: float) -> Block:
-        n = max(1, round(seconds * rate))
-        t = time.monotonic()
-        block = self.inst.daq.read_block(n)
-        wall = time.monotonic() - t
+    @staticmethod
+    def _pacer(rates: Mapping[str, float]) -> str:
+        return next(r for r in ("force", "lid", "accel") if r in rates)
+
+    def _stamp(self, block: Block, wall: float) -> Block:
+        """The block on the run's clock; the clock and the counts move on past it."""
         if block.duration_s > 0:  # smoothed wall seconds per DAQ second
             self._wall_per_daq = 0.7 * self._wall_per_daq + 0.3 * wall / block.duration_s
         block = dataclasses.replace(block, start_s=self.t_s)
@@ -201,6 +275,19 @@ class Executor:
         if block.accel is not None:
             self.samples_read += block.accel.values.size
         return block
+
+    def _read(self, seconds: float, rate: float) -> Block:
+        n = max(1, round(seconds * rate))
+        t = time.monotonic()
+        try:
+            block = self.inst.daq.read_block(n)
+        except ForceOverload as exc:
+            # The driver read the block, then saw the probe at its range: the samples
+            # and their time are the run's like any other block's.
+            if isinstance(exc.block, Block):
+                exc.block = self._stamp(exc.block, time.monotonic() - t)
+            raise
+        return self._stamp(block, time.monotonic() - t)
 
     def _check_stop(self) -> None:
         reason = self.should_stop()
@@ -215,29 +302,130 @@ class Executor:
         paced = max(MIN_BLOCK_S, WALL_PER_READ_S / max(self._wall_per_daq, 1e-9))
         return min([MAX_BLOCK_S, paced, *halves])
 
-    def _acquire_rates(self, record: Mapping[str, Any], *, force: bool) -> dict[str, float]:
-        """Hardware rates for the continuous roles a step needs (accel snapshots aside)."""
+    def _acquire_rates(self, record: Mapping[str, Any]) -> dict[str, float]:
+        """Hardware rates for a phase: the force always (the tension interlock), the lid
+        always (at least PACING_LID_HZ, for the lid-jump interlock), the accelerometer
+        when the phase records it continuously (snapshots have their own task)."""
         roles = set(needed_roles(record)) if record else set()
         rates: dict[str, float] = {}
-        if force or "force" in roles:
+        if "force" in self.rates:
             rates["force"] = self.rates["force"]
-        lid_policy = record.get("lid") if record else None
-        if "lid" in roles and lid_policy is not None:
-            wanted = getattr(lid_policy, "rate_hz", None)
-            # Raw at a set rate: the NI 9215 samples at that rate, no decimation needed.
-            rates["lid"] = float(wanted) if (getattr(lid_policy, "mode", "") == "raw"
-                                            and wanted) else self.rates["lid"]
-        elif not force and "lid" in self.rates:
-            rates["lid"] = PACING_LID_HZ
+        if "lid" in self.rates:
+            lid_policy = record.get("lid") if record else None
+            if "lid" in roles and lid_policy is not None:
+                wanted = getattr(lid_policy, "rate_hz", None)
+                # Raw at a set rate: the NI 9215 samples at that rate, no decimation.
+                rates["lid"] = (float(wanted) if getattr(lid_policy, "mode", "") == "raw"
+                                and wanted else self.rates["lid"])
+            else:
+                rates["lid"] = PACING_LID_HZ
         accel = record.get("accel") if record else None
-        if accel is not None and accel.mode in ("raw", "decimate", "stats", "auto"):
+        if (accel is not None and "accel" in self.rates
+                and accel.mode in ("raw", "decimate", "stats", "auto")):
             rates["accel"] = self.rates["accel"]  # continuous, in the main acquisition
-        if not rates:  # a DAQ without a lid sensor: pace by the force probe
-            rates["force"] = self.rates["force"]
         return rates
 
-    def _accel_policy(self, record: Mapping[str, Any]) -> Any:
-        return (record or {}).get("accel")
+    def _prefix(self, name: str) -> str:
+        """``name_`` for the first phase of that name in the unit, then ``name2_`` ..."""
+        n = self._prefixes.get(name, 0) + 1
+        self._prefixes[name] = n
+        return f"{name}_" if n == 1 else f"{name}{n}_"
+
+    def _phase(self, name: str, record: Mapping[str, Any], *,
+               velocity: float | None = None, stage_moving: bool = False) -> _Phase:
+        rates = self._acquire_rates(record)
+        actual = self._start_daq(rates)
+        hw = {k: v for k, v in actual.items() if not k.startswith("_")}
+        policies = {k: v for k, v in (record or {}).items()
+                    if not (k == "accel" and getattr(v, "mode", "") == "snapshot")}
+        prefix = self._prefix(name)
+        recorder = Recorder(self.unit, policies, hw, velocity_m_s=velocity, prefix=prefix)
+        self._checked = (-math.inf, -math.inf)  # the instruments are asked at its first block
+        return _Phase(name, recorder, hw, hw[self._pacer(hw)], recorder.raw_channels, prefix,
+                      stage_moving)
+
+    def _take(self, phase: _Phase, seconds: float) -> Block:
+        """Read, store, then judge one block of ``phase``."""
+        self._check_stop()
+        if not phase.snapshots:
+            self._maybe_check_accel()
+        try:
+            block = self._read(seconds, phase.pace_rate)
+        except ForceOverload as exc:
+            if isinstance(exc.block, Block):
+                self._store(phase, exc.block)
+                self._evidence(phase, exc.block)
+            raise
+        self._store(phase, block)
+        try:
+            self._judge(phase, block)
+        except InterlockTrip:
+            self._evidence(phase, block)
+            raise
+        return block
+
+    def _store(self, phase: _Phase, block: Block) -> None:
+        phase.recorder.feed(block)
+        if self.on_block is not None:
+            self.on_block(phase.name, block)
+        self._tell(phase.name, block)
+        if phase.name == "pull" and block.force is not None and block.force.size:
+            self._pull_means.append((self.t_s, float(np.mean(block.force)),
+                                     block.force.size))
+
+    def _judge(self, phase: _Phase, block: Block) -> None:
+        self.interlocks.check_force(block.force)
+        self.interlocks.check_lid(block.lid)
+        if block.accel is not None and block.accel.values.size:
+            self.interlocks.check_accel(block.accel.rms, full_drive=self.drive.full)
+        if self._instrument_check_due():
+            self._check_instruments()
+
+    def _check_instruments(self) -> None:
+        """Every instrument answers, in every phase: a lost link, a stage fault or a
+        generator that no longer drives as set is seen within the check period, not at
+        the next command."""
+        self.inst.stage.is_busy()  # raises the typed error of a stage fault or LinkDown
+        settings = self.drive.note_readback(self.inst.generator.settings())
+        on = any(ch.output_on for ch in settings.channels)
+        if on != (self.drive.vpp > 0) or (on and abs(settings.amplitude_vpp - self.drive.vpp)
+                                           > 1e-6 * max(1.0, self.drive.vpp)):
+            raise InstrumentRefused(
+                f"the generator reads outputs {'ON' if on else 'off'} at "
+                f"{settings.amplitude_vpp:.4g} Vpp, but the run drives "
+                f"{self.drive.describe()}: was it switched or reset by hand?")
+
+    def _maybe_check_accel(self) -> None:
+        """The vibration band, checked by a snapshot every ACCEL_CHECK_EVERY_S of DAQ
+        time at full drive, in phases that take no snapshots of their own."""
+        if (self.interlocks.limits.accel_band is None or "accel" not in self.rates
+                or not self.drive.full or self.t_s < self._next_accel_check):
+            return
+        snap = self._snapshot(ACCEL_CHECK_LENGTH_S)
+        assert snap.accel is not None
+        rms = snap.accel.rms
+        self._next_accel_check = self.t_s + ACCEL_CHECK_EVERY_S
+        self.table("interlock_accel", {"t": "s", "rms": "m/s^2"}).append(t=self.t_s, rms=rms)
+        self._tell("check_snapshot", snap)
+        self.interlocks.check_accel(rms, full_drive=True)
+
+    def _evidence(self, phase: _Phase, block: Block) -> None:
+        """The block that tripped an interlock, for the channels this phase does not
+        store as acquired: the reading that stopped the unit is in the file."""
+        for role in ("force", "lid"):
+            x = getattr(block, role)
+            if x is None or not x.size or role in phase.recorded:
+                continue
+            try:
+                ch = self.unit.channel(f"{phase.prefix}fault_{role}",
+                                       "N" if role == "force" else "m",
+                                       rate_hz=block.rates[role], t0_s=block.start_s,
+                                       kind="fault evidence")
+                ch.append(x)
+                ch.close()
+            except RigError as exc:  # the fault in flight is the one to report
+                self.events("evidence_lost", f"the block that tripped could not be "
+                            f"stored: {exc}", t_s=self.t_s)
 
     def _snapshot(self, length_s: float) -> Block:
         """``length_s`` of accelerometer alone (its own task), stamped with the run clock."""
@@ -257,36 +445,26 @@ class Executor:
         return block
 
     def _loop(self, name: str, duration_s: float, record: Mapping[str, Any], *,
-              force: bool, velocity: float | None = None, plateau: Any = None,
-              stage_moving: bool = False, checks: bool = True) -> float:
+              velocity: float | None = None, plateau: Any = None,
+              phase: _Phase | None = None) -> float:
         """Read blocks for ``duration_s`` of DAQ time, recording and checking; the time
-        spent (less when a plateau stops it early)."""
-        rates = self._acquire_rates(record, force=force)
-        actual = self._start_daq(rates)
-        pacer = next(r for r in ("force", "lid", "accel") if r in rates)
-        pace_rate = actual[pacer]
-        accel_policy = self._accel_policy(record)
+        spent (less when a plateau stops it early). ``phase``: go on with an open one
+        (its recorder is left open for the caller)."""
+        own = phase is None
+        if phase is None:
+            phase = self._phase(name, record, velocity=velocity)
+        pace_rate = phase.pace_rate
+        accel_policy = (record or {}).get("accel")
         snap_every = (accel_policy.interval_s if accel_policy is not None
                       and accel_policy.mode == "snapshot" else None)
         snap_len = getattr(accel_policy, "length_s", None) or ACCEL_CHECK_LENGTH_S
-        check_accel = (checks and not force and "accel" in self.rates and "accel" not in rates
-                       and snap_every is None
-                       and self.interlocks.limits.accel_band is not None)
-        hw = {k: v for k, v in actual.items() if not k.startswith("_")}
-        main_policies = {k: v for k, v in (record or {}).items()
-                         if not (k == "accel" and snap_every is not None)}
-        recorder = Recorder(self.unit, main_policies, hw, velocity_m_s=velocity,
-                            prefix=f"{name}_")
         snap_recorder = (Recorder(self.unit, {"accel": accel_policy},
-                                  {"accel": self.rates["accel"]}, prefix=f"{name}_")
-                         if snap_every is not None else None)
-        self.interlocks.reset_lid()
+                                  {"accel": self.rates["accel"]}, prefix=phase.prefix)
+                         if snap_every is not None and "accel" in self.rates else None)
+        phase.snapshots = snap_recorder is not None
         t_start = self.t_s
         t_end = t_start + duration_s
-        next_snap = t_start if snap_every else math.inf
-        if check_accel:
-            next_snap = max(t_start, self._next_accel_check)
-            snap_every = ACCEL_CHECK_EVERY_S
+        next_snap = t_start if snap_recorder is not None else math.inf
         plateau_ref: list[tuple[float, float]] = []
         try:
             while self.t_s < t_end - 0.5 / pace_rate:
@@ -299,51 +477,34 @@ class Executor:
                         # the recorder sees snapshots exactly `every` apart.
                         snap = dataclasses.replace(snap, start_s=next_snap)
                     rms = snap.accel.rms
-                    if check_accel:
-                        self.table("interlock_accel", {"t": "s", "rms": "m/s^2"}).append(
-                            t=self.t_s, rms=rms)
-                        self._next_accel_check = self.t_s + ACCEL_CHECK_EVERY_S
-                    elif snap_recorder is not None:
-                        snap_recorder.feed(snap)
+                    snap_recorder.feed(snap)  # type: ignore[union-attr]
                     self._tell(f"{name}_snapshot", snap)
                     self.interlocks.check_accel(rms, full_drive=self.drive.full)
                     next_snap += snap_every  # type: ignore[operator]
-                max_block = self._max_block_s(actual)
+                max_block = self._max_block_s(phase.rates)
                 span = min(max_block, t_end - self.t_s, max(next_snap - self.t_s, 0.0)
                            if next_snap > self.t_s else max_block)
-                block = self._read(span, pace_rate)
-                recorder.feed(block)
-                if self.on_block is not None:
-                    self.on_block(name, block)
-                self._tell(name, block)
-                if name == "pull" and block.force is not None and block.force.size:
-                    self._pull_means.append((self.t_s, float(np.mean(block.force)),
-                                             block.force.size))
-                self.interlocks.check_force(block.force)
-                self.interlocks.check_lid(block.lid)
-                if block.accel is not None and block.accel.values.size:
-                    self.interlocks.check_accel(block.accel.rms, full_drive=self.drive.full)
-                if stage_moving and self._stage_check_due():
-                    self.inst.stage.is_busy()  # raises the typed error of a stage fault
+                block = self._take(phase, span)
                 if plateau is not None and block.lid is not None and block.lid.size:
                     if self._plateaued(plateau, plateau_ref, float(np.mean(block.lid))):
                         self.events("plateau", f"{name}: the lid height settled after "
                                     f"{self.t_s - t_start:.0f} s", t_s=self.t_s)
                         break
         finally:
-            recorder.close()
+            if own:
+                phase.recorder.close()
             if snap_recorder is not None:
                 snap_recorder.close()
         return self.t_s - t_start
 
-    def _stage_check_due(self) -> bool:
-        """Ask the moving stage for its faults every half wall second (hardware) or every
-        STAGE_CHECK_DAQ_S of DAQ time (the simulated rig, where a block takes
-        microseconds): a stall is seen within half a second on the rig."""
+    def _instrument_check_due(self) -> bool:
+        """Ask the instruments for their faults every half wall second (hardware) or
+        every STAGE_CHECK_DAQ_S of DAQ time (the simulated rig, where a block takes
+        microseconds): a stall or a lost link is seen within half a second on the rig."""
         now = time.monotonic()
-        if (now - self._stage_checked[0] >= WALL_PER_READ_S
-                or self.t_s - self._stage_checked[1] >= STAGE_CHECK_DAQ_S):
-            self._stage_checked = (now, self.t_s)
+        if (now - self._checked[0] >= WALL_PER_READ_S
+                or self.t_s - self._checked[1] >= STAGE_CHECK_DAQ_S):
+            self._checked = (now, self.t_s)
             return True
         return False
 
@@ -362,10 +523,20 @@ class Executor:
     # ---- commands -------------------------------------------------------------------
     def _do_setdrive(self, cmd: c.SetDrive) -> Any:
         settings = self.drive.apply(cmd.vibration, cmd.frequency_hz, self._measure_rms)
-        self.events("drive", f"drive {self.drive.describe()}", t_s=self.t_s,
-                    amplitude_vpp=self.drive.vpp, frequency_hz=self.drive.frequency_hz,
-                    output_on=int(self.drive.vpp > 0))
+        self._drive_event()
         return settings
+
+    def _drive_event(self) -> None:
+        """The drive as the generator read it back (never what was only asked for)."""
+        rb = self.drive.readback
+        if rb is None:
+            return
+        on = any(ch.output_on for ch in rb.channels)
+        self.events("drive", f"drive {self.drive.describe()} (read back: outputs "
+                    f"{'ON' if on else 'off'}, {rb.amplitude_vpp:.4g} Vpp at "
+                    f"{rb.frequency:g} Hz)", t_s=self.t_s,
+                    amplitude_vpp=float(rb.amplitude_vpp) if on else 0.0,
+                    frequency_hz=float(rb.frequency), output_on=int(on))
 
     def _measure_rms(self, length_s: float) -> float:
         block = self._snapshot(length_s)
@@ -374,23 +545,34 @@ class Executor:
         return block.accel.rms
 
     def _do_acquire(self, cmd: c.Acquire) -> float:
-        return self._loop(cmd.name, cmd.duration_s, cmd.record, force=False,
-                          plateau=cmd.plateau)
+        return self._loop(cmd.name, cmd.duration_s, cmd.record, plateau=cmd.plateau)
 
     def _do_tare(self, cmd: c.Tare) -> float:
-        actual = self._start_daq({"force": self.rates["force"]})
-        rate = actual["force"]
-        settled_after = self._settle_force(rate)
-        n = max(1, round(cmd.duration_s * rate))
-        tare = float(self.inst.daq.tare(n))
-        self.t_s += n / rate
-        self.attrs.update(tare_n=tare, tare_duration=n / rate, tare_settle=settled_after)
+        phase = self._phase("tare", MOVE_RECORD)
+        try:
+            settled_after = self._settle_force(phase)
+            block = self._take(phase, cmd.duration_s)
+        finally:
+            phase.recorder.close()
+        assert block.force is not None and block.force.size
+        daq = self.inst.daq
+        held = float(np.mean(block.force))  # what is left above the zero in use
+        lim = self.interlocks.limits.force_limit_n
+        if lim is not None and abs(held) > lim:
+            raise InterlockTrip("overload", f"the tare would zero {held:.4g} N, above the "
+                                f"tension limit (M2 - M1) g = {lim:.4g} N: the wire is "
+                                "loaded or M2 lifted off the probe; not tared", held)
+        tare = float(daq.tare_n) + held
+        daq.tare_n = tare
+        n = block.force.size
+        self.attrs.update(tare_n=tare, tare_duration=n / phase.rates["force"],
+                          tare_settle=settled_after)
         self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
                     f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
                     settle_s=settled_after)
         return tare
 
-    def _settle_force(self, rate: float) -> float:
+    def _settle_force(self, phase: _Phase) -> float:
         """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
         not take in what is left of the last pull's held force as it creeps away.
 
@@ -399,10 +581,10 @@ class Executor:
         at most TARE_SETTLE_MAX_S. Returns the seconds waited.
         """
         t0 = self.t_s
+        rate = phase.rates["force"]
         previous: tuple[float, float] | None = None
         while self.t_s - t0 < TARE_SETTLE_MAX_S:
-            self._check_stop()
-            block = self._read(TARE_WINDOW_S, rate)
+            block = self._take(phase, TARE_WINDOW_S)
             assert block.force is not None
             per_s = max(1, round(rate))
             k = block.force.size // per_s
@@ -419,11 +601,11 @@ class Executor:
         return self.t_s - t0
 
     def _do_position(self, cmd: c.Position) -> float:
-        return float(self.inst.stage.position())
+        self.last_position_m = float(self.inst.stage.position())
+        return self.last_position_m
 
     def _do_home(self, cmd: c.Home) -> None:
-        self.inst.stage.home()
-        self._wait_stage("home", timeout_s=600.0)
+        self._move("home", self.inst.stage.home, planned_s=600.0)
 
     def _do_moveto(self, cmd: c.MoveTo) -> float:
         # A relative move: it needs no reference, and the engine never homes on its own
@@ -432,36 +614,56 @@ class Executor:
         distance = cmd.position_m - float(stage.position())
         if abs(distance) < 1e-6:
             return cmd.position_m
-        stage.move_by(distance, self.return_velocity)
-        self._wait_stage("return", timeout_s=60.0 + abs(distance) / self.return_velocity)
-        return float(stage.position())
+        self._move("return", lambda: stage.move_by(distance, self.return_velocity),
+                   planned_s=abs(distance) / self.return_velocity)
+        self.last_position_m = float(stage.position())
+        return self.last_position_m
 
-    def _wait_stage(self, name: str, timeout_s: float) -> None:
-        """Let DAQ time pass while the stage moves; the stage's own faults raise."""
-        rates = self._acquire_rates({}, force=False)
-        actual = self._start_daq(rates)
-        pacer = "lid" if "lid" in rates else "force"
+    def _move(self, name: str, start: Callable[[], Any], planned_s: float) -> None:
+        """A positioning move, watched like a pull: force and lid acquired (from before
+        the move starts), stored and judged, the stage's faults raised, until at rest."""
+        phase = self._phase(name, MOVE_RECORD, stage_moving=True)
+        try:
+            start()
+            self._follow_to_rest(phase, planned_s)
+        except BaseException:
+            self._stop_stage()
+            raise
+        finally:
+            phase.recorder.close()
+
+    def _follow_to_rest(self, phase: _Phase, planned_s: float) -> None:
+        """Blocks of ``phase`` until the stage is at rest (its plan takes ``planned_s``)."""
+        stage = self.inst.stage
         waited = 0.0
-        while self.inst.stage.is_busy():
-            self._check_stop()
-            if waited > timeout_s:
-                raise StageError(f"the stage was still moving after {timeout_s:g} s of {name}")
-            block = self._read(MOVE_POLL_S if pacer == "force" else 1.0, actual[pacer])
-            waited += block.duration_s
+        first = min(max(planned_s, MOVE_BLOCK_S), self._max_block_s(phase.rates))
+        if stage.is_busy():
+            waited += self._take(phase, first).duration_s
+        while stage.is_busy():
+            if waited > planned_s + MOVE_SLACK_S:
+                raise StageError(f"the stage was still moving {waited:.0f} s into "
+                                 f"{phase.name}, planned {planned_s:.0f} s")
+            waited += self._take(phase, MOVE_BLOCK_S).duration_s
 
     def _do_drag(self, cmd: c.Drag) -> c.DragResult:
         stage = self.inst.stage
         start = float(stage.position())
-        self._start_daq(self._acquire_rates(cmd.record, force=True))
-        if cmd.distance_m is not None:
-            v = float(stage.move_by(cmd.distance_m, cmd.velocity_m_s))
-            planned = abs(cmd.distance_m / v)
-        else:
-            v = float(stage.move_velocity(cmd.velocity_m_s))
-            planned = float(cmd.duration_s)  # type: ignore[arg-type]
+        # Acquiring before the stage moves: the start-up overshoot is recorded whole.
+        self._start_daq(self._acquire_rates(cmd.record))
+        try:
+            if cmd.distance_m is not None:
+                v = float(stage.move_by(cmd.distance_m, cmd.velocity_m_s))
+                planned = abs(cmd.distance_m / v)
+            else:
+                v = float(stage.move_velocity(cmd.velocity_m_s))
+                planned = float(cmd.duration_s)  # type: ignore[arg-type]
+        except BaseException:
+            self._stop_stage()
+            raise
+        phase = self._phase(cmd.name, cmd.record, velocity=v, stage_moving=True)
         intruder = cmd.intruder
-        self._pull_means: list[tuple[float, float, int]] = []
-        self._stage_checked = (time.monotonic(), self.t_s)
+        self._pull_means = []
+        self._checked = (time.monotonic(), self.t_s)
         self.attrs.update(
             commanded_velocity=v, start_position=start,
             intruder=getattr(intruder, "name", "wire"),
@@ -470,23 +672,19 @@ class Executor:
             drive_frequency=self.drive.frequency_hz if self.drive.vpp > 0 else 0.0)
         t0 = self.t_s
         try:
-            self._loop(cmd.name, planned, cmd.record, force=True, velocity=v,
-                       stage_moving=True)
+            self._loop(cmd.name, planned, cmd.record, velocity=v, phase=phase)
             if cmd.distance_m is None:
                 stage.stop()
-            # The stage ends its move itself; follow it to rest (acceleration ramps).
-            self._loop(cmd.name + "_end", 0.0, {}, force=True)
-            waited = 0.0
-            while stage.is_busy():
-                self._check_stop()
-                if waited > 30.0 + planned:
-                    raise StageError(f"the stage was still moving {waited:.0f} s after the "
-                                     "pull should have ended")
-                waited += self._read(MOVE_POLL_S, self._daq_rates["force"]).duration_s
+            # The stage ends its move itself; follow it to rest (acceleration ramps),
+            # still recording and judging the same channels.
+            self._follow_to_rest(phase, 0.0)
         except BaseException:
             self._stop_stage()
             raise
+        finally:
+            phase.recorder.close()
         end = float(stage.position())
+        self.last_position_m = end
         result = c.DragResult(v, start, end, self.t_s - t0)
         self.attrs.update(end_position=end, travel=end - start,
                           pull_duration=result.duration_s)
@@ -510,23 +708,77 @@ class Executor:
         self.table(cmd.table, fields).append(**cmd.row, rms=rms)
         return rms
 
+    # ---- a person's hands in the cell -----------------------------------------------
     def _do_askoperator(self, cmd: c.AskOperator) -> None:
-        self._stop_daq()
         if self.operator is None:
             raise RigError(f"the protocol asks the operator: {cmd.message!r}, but nobody can "
                            "answer (an unattended run)")
-        self.events("operator", f"asked the operator: {cmd.message}", t_s=self.t_s)
-        self.operator(cmd.message)
-        self.events("operator_confirmed", "the operator confirmed", t_s=self.t_s)
+        operator = self.operator
+        self._with_hands_in(f"asked the operator: {cmd.message}",
+                            lambda: operator(cmd.message))
 
     def _do_mount(self, cmd: c.Mount) -> None:
-        if cmd.intruder == self.mounted:
+        """The step's intruder. It was put on by a person, before the run or at the
+        operator step before this pull (the validator refuses a change without one), so
+        nobody is asked here; the ``mount`` hook places it on a simulated rig."""
+        wanted = Mounted.of(cmd.intruder)
+        if wanted == self.mounted:
             return
         if self.mount is not None:
             self.mount(cmd.intruder)
-        self.mounted = cmd.intruder
-        name = getattr(cmd.intruder, "name", str(cmd.intruder))
+        self.mounted = wanted
         d = getattr(cmd.intruder, "bead_diameter_m", None)
         what = f"a {d * 1e3:g} mm bead on the wire" if d else "the wire alone"
-        self.events("mount", f"intruder: {what}", t_s=self.t_s, intruder=name,
-                    bead_diameter=d or 0.0)
+        self.events("mount", f"intruder: {what}", t_s=self.t_s,
+                    intruder=getattr(cmd.intruder, "name", "wire"), bead_diameter=d or 0.0)
+
+    def _with_hands_in(self, what: str, act: Callable[[], None]) -> None:
+        """``act()`` (a person at the cell) with the stage stopped and the drive off, both
+        confirmed; then the drive as it was, settled, before the run goes on."""
+        vpp, freq = self.drive.vpp, self.drive.frequency_hz
+        confirmed = self.make_safe_for_person()
+        self._stop_daq()  # nothing to read while a person works; no buffer to overflow
+        if self.on_safety is not None:
+            self.on_safety(confirmed)
+        self.events("operator", f"{what} ({confirmed})", t_s=self.t_s, safe=confirmed)
+        try:
+            act()
+        finally:
+            if self.on_safety is not None:
+                self.on_safety(None)
+        self.events("operator_confirmed", "the operator confirmed", t_s=self.t_s)
+        self.interlocks.reset_lid()  # the lid may have been touched on purpose
+        self.mounted = None  # as the person left it: the next pull says what it needs
+        if vpp > 0:
+            self.drive.restore(vpp, freq)
+            self._drive_event()
+            settle = self.interlocks.limits.settle_s
+            if settle > 0:
+                self._loop("after_operator", settle, MOVE_RECORD)
+            self.events("drive_settled", f"the drive is back at {self.drive.describe()} "
+                        f"and settled for {settle:g} s", t_s=self.t_s)
+
+    def make_safe_for_person(self) -> str:
+        """Stop the stage and switch the drive off; return what the instruments confirmed.
+        Raises (a fault of the instrument) when either cannot be confirmed: nobody is
+        asked to reach into the cell on the engine's belief alone."""
+        stage = self.inst.stage
+        if stage.is_busy():
+            stage.stop()
+            phase = self._phase("stop", MOVE_RECORD, stage_moving=True)
+            try:
+                self._follow_to_rest(phase, MOVE_BLOCK_S)
+            finally:
+                phase.recorder.close()
+        if stage.is_busy():
+            raise StageError("the stage does not report rest after a stop: nobody may "
+                             "reach into the cell")
+        self.last_position_m = float(stage.position())
+        settings = self.drive.off()
+        on = [ch.channel for ch in settings.channels if ch.output_on]
+        if on:
+            raise InstrumentRefused(f"the generator still reads output(s) {on} ON after "
+                                    "OUTP OFF: nobody may reach into the cell")
+        return (f"drive off (read back: outputs "
+                f"{', '.join(str(ch.channel) for ch in settings.channels)} OFF), stage at "
+                f"rest at {self.last_position_m * 1e3:.3f} mm")

@@ -5,17 +5,13 @@ from __future__ import annotations
 from rig.engine.interlocks import InterlockTrip
 from rig.errors import (
     DaqError,
+    DiskFull,
     ForceOverload,
     InstrumentError,
     LinkDown,
     RigError,
     StageError,
 )
-
-#: What to do when the protocol names neither the kind nor a default.
-DEFAULT_ACTIONS = {"link_lost": "suspend", "overload": "skip_unit", "stage_fault": "abort",
-                   "accel_out_of_band": "suspend", "lid_jump": "skip_unit",
-                   "daq_fault": "abort", "instrument_fault": "abort", "error": "abort"}
 
 
 class RunFaulted(RigError):
@@ -39,15 +35,17 @@ def fault_kind(exc: BaseException) -> str:
         return "daq_fault"
     if isinstance(exc, InstrumentError):
         return "instrument_fault"
+    if isinstance(exc, DiskFull):
+        return "disk_full"  # always aborts: nothing more can be recorded
     return "error"
 
 
 def action_for(policy: object, kind: str) -> str:
-    """The protocol's action for ``kind`` (its default, then ours)."""
-    if policy is not None:
-        action = getattr(policy, "action", None)
-        if callable(action):
-            got = action(kind)
-            if got:
-                return str(got)
-    return DEFAULT_ACTIONS.get(kind, "abort")
+    """The protocol's action for ``kind`` (the kind's own, else its default); abort
+    when there is no policy at all."""
+    action = getattr(policy, "action", None)
+    if callable(action):
+        got = action(kind)
+        if got:
+            return str(got)
+    return "abort"

@@ -6,6 +6,7 @@ policy for that kind (suspend, skip the unit, retry, abort) and records it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,14 +80,21 @@ class Interlocks:
             return True
         lo, hi = band
         if recovering:
-            margin = self.limits.hysteresis * (hi - lo)
-            lo, hi = lo + margin, hi - margin
+            # The band narrowed by the hysteresis; a band open on one side (only min:
+            # or only max:) is narrowed by that fraction of its one bound.
+            width = hi - lo if math.isfinite(hi) and lo > 0 else (
+                hi if math.isfinite(hi) else lo)
+            margin = self.limits.hysteresis * width
+            lo = lo + margin if lo > 0 else lo
+            hi = hi - margin if math.isfinite(hi) else hi
         return lo <= rms <= hi
 
     def check_accel(self, rms: float, *, full_drive: bool) -> None:
         if not self.accel_in_band(rms, full_drive=full_drive):
             lo, hi = self.limits.accel_band  # type: ignore[misc]
+            g = STANDARD_GRAVITY
+            band = (f"{lo / g:.3f}..{hi / g:.3f} g" if math.isfinite(hi) and lo > 0 else
+                    f"above {lo / g:.3f} g" if lo > 0 else f"below {hi / g:.3f} g")
             raise InterlockTrip("accel_out_of_band", f"the accelerometer reads "
-                                f"{rms / STANDARD_GRAVITY:.3f} g rms at full drive, outside "
-                                f"{lo / STANDARD_GRAVITY:.3f}..{hi / STANDARD_GRAVITY:.3f} g: "
-                                "check the piezos, their amplifier and the sensor", rms)
+                                f"{rms / g:.3f} g rms at full drive, not {band}: check the "
+                                "piezos, their amplifier and the sensor", rms)

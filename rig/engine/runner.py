@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,15 +24,24 @@ import numpy as np
 from rig.engine.executor import Executor, Instruments, Interrupted
 from rig.engine.faults import RunFaulted, action_for, fault_kind
 from rig.engine.interlocks import Interlocks, InterlockTrip, Limits
+from rig.engine.rigstate import RigState
+from rig.engine.safety import SafeCheck, safe_state
 from rig.engine.states import State, StateMachine
 from rig.engine.steps import run_step
 from rig.engine.vibration import DriveResolver
-from rig.errors import LinkDown, RigError
+from rig.errors import (
+    EXIT_ENVIRONMENT,
+    EXIT_FAULTED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    DiskFull,
+    RigError,
+    StorageError,
+)
 
 log = logging.getLogger("rig.engine")
 
-EXIT_DONE, EXIT_FAULTED, EXIT_INVALID, EXIT_INTERRUPTED = 0, 1, 2, 130
-MAX_RETRIES = 2
+EXIT_DONE = EXIT_OK
 MAX_SUSPENSIONS_PER_UNIT = 5
 MAX_SUSPEND_S = 3600.0  # wall or DAQ seconds a suspension may last before it aborts
 SUSPEND_POLL_S = 10.0  # DAQ seconds between checks of a suspended condition
@@ -42,7 +53,13 @@ class Outcome:
     status: str  # done | faulted | interrupted | aborted
     reason: str
     exit_code: int
-    counts: dict[str, int] = field(default_factory=dict)
+    counts: dict[str, int] = field(default_factory=dict)  # over every session of the run
+    #: The safe state at the end, as the instruments answered.
+    safety: list[SafeCheck] = field(default_factory=list)
+
+    @property
+    def unsafe(self) -> list[SafeCheck]:
+        return [c for c in self.safety if not c.confirmed]
 
 
 @dataclass
@@ -62,6 +79,12 @@ class Progress:
     last_accel_rms_m_s2: float | None = None
     last_pull_force_n: float | None = None  # mean over the second half of the last pull
     suspended: str | None = None
+    #: While a person is asked to act: what the instruments confirmed (drive off, stage
+    #: at rest), shown beside the prompt.
+    safety: str | None = None
+    #: Instruments that could not be confirmed safe at the last safe state, each with
+    #: what it last reported; empty when every one was confirmed.
+    unsafe: list[str] = field(default_factory=list)
 
 
 class Engine:
@@ -73,29 +96,35 @@ class Engine:
                  operator: Callable[[str], None] | None = None,
                  mount: Callable[[Any], None] | None = None,
                  listener: Callable[[str, str, dict[str, Any]], None] | None = None,
-                 wall_sleep: Callable[[float], None] = time.sleep,
-                 skip: Iterable[str] = (), attempts: dict[str, int] | None = None) -> None:
+                 skip: Iterable[str] = (), attempts: dict[str, int] | None = None,
+                 restore: RigState | None = None,
+                 prior_counts: dict[str, int] | None = None) -> None:
         self.plan = plan
         self.inst = instruments
         self.run_file = run
         self.journal = journal
         self.listener = listener
-        self.wall_sleep = wall_sleep
         self.progress = Progress(units_total=len(plan.units))
         self.machine = StateMachine(self._on_transition)
         self._abort: str | None = None
         self._pause = threading.Event()
         self._resume = threading.Event()
+        self._wake = threading.Event()  # set by an abort: cuts every wall-clock wait short
         self._skip = set(skip)
         self._attempts = dict(attempts or {})
         self.counts = {"done": 0, "skipped": 0, "retries": 0, "suspensions": 0, "trips": 0}
+        for k, v in (prior_counts or {}).items():  # earlier sessions of a resumed run
+            self.counts[k] = self.counts.get(k, 0) + int(v)
+        self._restore = restore
+        self._events_lost: str | None = None  # why the run file takes no more events
         self.limits = _limits(plan, force_limit_n)
         self.drive = DriveResolver(instruments.generator, max_drive_vpp, frequency_hz,
                                    self.event)
         self.executor = Executor(instruments, rates, Interlocks(self.limits), self.drive,
                                  events=self.event, should_stop=lambda: self._abort,
                                  operator=operator, mount=mount, on_block=self._on_block,
-                                 return_velocity_m_s=return_velocity_m_s)
+                                 return_velocity_m_s=return_velocity_m_s,
+                                 on_safety=self._on_safety)
         self.executor.block_listeners.append(self._on_any_block)
         self._preface: list[Any] = []
         self._wall0 = time.monotonic()
@@ -105,9 +134,14 @@ class Engine:
     def request_abort(self, reason: str) -> None:
         self._abort = self._abort or reason
         self._resume.set()
+        self._wake.set()
 
     def request_pause(self) -> None:
         self._pause.set()
+
+    def should_stop(self) -> str | None:
+        """The reason of a requested abort, or None (for waits outside the engine)."""
+        return self._abort
 
     def request_resume(self) -> None:
         self._pause.clear()
@@ -127,10 +161,13 @@ class Engine:
               unit_id: str | None = None, **data: Any) -> None:
         t = self.executor.t_s if t_s is None and hasattr(self, "executor") else (t_s or 0.0)
         uid = unit_id if unit_id is not None else self.progress.unit_id
-        try:
-            self.run_file.event(kind, message, t_s=t, unit_id=uid, **data)
-        except Exception as exc:  # the log must not stop the run; say so once per kind
-            log.error("could not record event %s: %s", kind, exc)
+        if self._events_lost is None:
+            try:
+                self.run_file.event(kind, message, t_s=t, unit_id=uid, **data)
+            except Exception as exc:  # the log must not stop the run; say so once
+                self._events_lost = str(exc)
+                log.error("events are no longer recorded in the run file (from %s on): %s",
+                          kind, exc)
         log.info("%s: %s", kind, message)
         if self.listener is not None:
             self.listener(kind, message, {"t_s": t, "unit_id": uid, **data})
@@ -145,6 +182,9 @@ class Engine:
         """``listener(step name, block)`` for every DAQ block and snapshot of the run (in
         the engine's thread: it must be quick and must not raise)."""
         self.executor.block_listeners.append(listener)
+
+    def _on_safety(self, confirmed: str | None) -> None:
+        self.progress.safety = confirmed
 
     def _on_any_block(self, name: str, block: Any) -> None:
         if block.accel is not None and block.accel.values.size:
@@ -180,7 +220,12 @@ class Engine:
             outcome = Outcome("interrupted", str(exc), EXIT_INTERRUPTED)
         except RunFaulted as exc:
             self.machine.fire("fault")
-            outcome = Outcome("faulted", f"{exc.kind}: {exc}", EXIT_FAULTED)
+            outcome = Outcome("faulted", f"{exc.kind}: {exc}",
+                              EXIT_ENVIRONMENT if exc.kind == "disk_full" else EXIT_FAULTED)
+        except DiskFull as exc:  # outside a unit: the journal or the run file's own writes
+            if self.machine.can("fault"):
+                self.machine.fire("fault")
+            outcome = Outcome("faulted", f"disk_full: {exc}", EXIT_ENVIRONMENT)
         except KeyboardInterrupt:
             self.machine.fire("abort")
             outcome = Outcome("interrupted", "keyboard interrupt", EXIT_INTERRUPTED)
@@ -188,23 +233,66 @@ class Engine:
             if self.machine.can("fault"):
                 self.machine.fire("fault")
             outcome = Outcome("faulted", f"{type(exc).__name__}: {exc}", EXIT_FAULTED)
-            log.exception("the run failed")
+            log.error("the run failed on an unexpected error (a bug): %s; the details are "
+                      "in %s", outcome.reason, crash_report(exc))
         finally:
-            problems = self.inst.safe_state()
-            self.drive.forget()
-            for p in problems:
-                self.event("safe_state", f"safe state not confirmed: {p}")
+            checks = self.safe_state()
         if self.machine.state is State.ABORTING:
             self.machine.fire("faulted" if outcome.status == "faulted" else "stopped")
-        self.event("safe_state", "generator outputs off, stage stopped, acquisition stopped")
+        outcome.safety = checks
+        self._record_safety(checks, final=True)
         outcome.counts = dict(self.counts)
-        self.journal.append({"event": "run_end", "status": outcome.status,
-                             "reason": outcome.reason, "wall": time.time(),
-                             "t_s": self.executor.t_s})
+        try:
+            self.journal.append({"event": "run_end", "status": outcome.status,
+                                 "reason": outcome.reason, "wall": time.time(),
+                                 "t_s": self.executor.t_s, "counts": outcome.counts,
+                                 "unsafe": [c.line() for c in outcome.unsafe]})
+        except RigError as exc:  # a full disk: the run file says it, the caller too
+            log.error("could not journal the end of the run: %s", exc)
         return outcome
 
+    def safe_state(self) -> list[SafeCheck]:
+        """Every instrument safe, in parallel, within about 1.5 s of wall time; what
+        each one confirmed. The engine forgets what it had set (the outputs are off)."""
+        checks = safe_state(self.inst.named(), last_reported=self._last_reported)
+        self.drive.forget()
+        self.executor.forget_daq()
+        self.progress.unsafe = [c.line() for c in checks if not c.confirmed]
+        return checks
+
+    def _last_reported(self, name: str) -> str | None:
+        if name == "generator":
+            rb = self.drive.readback
+            if rb is None:
+                return None
+            on = any(ch.output_on for ch in rb.channels)
+            when = (time.strftime("%H:%M:%S", time.localtime(self.drive.readback_wall))
+                    if self.drive.readback_wall else "?")
+            return (f"outputs {'ON' if on else 'off'} at {rb.amplitude_vpp:.4g} Vpp, "
+                    f"{rb.frequency:g} Hz (read back at {when})")
+        if name == "stage" and self.executor.last_position_m is not None:
+            return f"at {self.executor.last_position_m * 1e3:.3f} mm"
+        return None
+
+    def _record_safety(self, checks: list[SafeCheck], *, final: bool) -> None:
+        """One event per instrument as it answered; then, at the end of the run, one
+        summary that says what was confirmed (never what was only intended)."""
+        for check in checks:
+            self.event("safe_state" if final else "contain", check.line(),
+                       instrument=check.instrument, confirmed=int(check.confirmed))
+        if not final:
+            return
+        bad = [c.instrument for c in checks if not c.confirmed]
+        if bad:
+            self.event("safe_state", f"rig NOT confirmed safe: {', '.join(bad)} did not "
+                       "confirm; check them before touching the cell",
+                       unconfirmed=",".join(bad))
+        else:
+            self.event("safe_state", "rig safe, each instrument confirmed: "
+                       + "; ".join(f"{c.instrument} {c.detail}" for c in checks))
+
     def _configure(self) -> None:
-        settings = self.inst.generator.configure()
+        settings = self.drive.note_readback(self.inst.generator.configure())
         self.event("configure", "generator configured, outputs off",
                    frequency_hz=float(getattr(settings, "frequency", math.nan)))
 
@@ -232,16 +320,22 @@ class Engine:
             self._attempts[unit.id] = attempt
             self.progress.unit_id, self.progress.unit_label = unit.id, unit.label
             self._update_eta(unit)
+            state = self.executor.rig_state()
             self.journal.append({"event": "unit_started", "unit": unit.id,
                                  "attempt": attempt, "wall": time.time(),
-                                 "t_s": self.executor.t_s})
+                                 "t_s": self.executor.t_s, "state": state.to_json()})
             writer = self.run_file.unit(unit.id, {**unit.params, "label": unit.label,
                                                   "attempt": attempt},
                                         label=unit.label, index=unit.index)
             self.executor.begin_unit(writer)
             self.event("unit_start", f"{unit.id} attempt {attempt}: {unit.label}",
                        attempt=attempt, index=unit.index)
+            self.event("rig_state", f"the unit starts with {state.describe()}",
+                       **state.to_json())
             try:
+                if self._restore is not None:
+                    self.executor.restore(self._restore)
+                    self._restore = None
                 for step in unit.steps:
                     self._run_step(step)
                 self.executor.end_unit()
@@ -251,7 +345,8 @@ class Engine:
                 raise
             except (RigError, OSError) as exc:
                 kind = fault_kind(exc)
-                action = action_for(self.plan.on_fault, kind)
+                action = "abort" if kind == "disk_full" else action_for(self.plan.on_fault,
+                                                                        kind)
                 self.counts["trips"] += 1
                 self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
                            action=action, attempt=attempt)
@@ -262,7 +357,7 @@ class Engine:
                     suspensions += 1
                     self._suspend(kind, exc)
                     continue
-                retries = getattr(self.plan.on_fault, "max_retries", MAX_RETRIES)
+                retries = self.plan.on_fault.max_retries
                 if action == "retry" and attempt - 1 < retries:
                     self.counts["retries"] += 1
                     self.event("retry", f"retrying {unit.id}", attempt=attempt + 1)
@@ -295,6 +390,11 @@ class Engine:
     def _end_unit(self, unit: Any, writer: Any, status: str, attempt: int) -> None:
         try:
             writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
+        except StorageError:
+            if status == "done":  # never journal done what the file could not record
+                raise
+            log.error("could not close the record of %s: the fault in flight says why",
+                      unit.id)
         except Exception as exc:
             log.error("could not close the record of %s: %s", unit.id, exc)
         late = self.executor.attrs.get("late_mean_force")
@@ -305,10 +405,12 @@ class Engine:
 
     def _journal_end(self, unit: Any, status: str, attempt: int, kind: str | None) -> None:
         self.journal.append({"event": f"unit_{status}", "unit": unit.id, "attempt": attempt,
-                             "fault": kind, "wall": time.time(), "t_s": self.executor.t_s})
+                             "fault": kind, "wall": time.time(), "t_s": self.executor.t_s,
+                             "state": self.executor.rig_state().to_json()})
 
     def _contain(self, kind: str) -> None:
-        """Right after a fault: stage stopped; after a lost link, everything safe."""
+        """Right after a fault: stage stopped; after a lost link or an instrument's own
+        fault, everything safe (each answer recorded)."""
         ex = self.executor
         try:
             self.inst.stage.stop()
@@ -319,11 +421,9 @@ class Engine:
         except Exception:
             ex.forget_daq()
             self.inst.daq.safe_state()
-        if kind in ("link_lost", "daq_fault", "instrument_fault", "stage_fault"):
-            for p in self.inst.safe_state():
-                self.event("contain", f"safe state not confirmed: {p}")
-            ex.forget_daq()
-            self.drive.forget()
+        if kind in ("link_lost", "daq_fault", "instrument_fault", "stage_fault",
+                    "disk_full"):
+            self._record_safety(self.safe_state(), final=False)
 
     # ---- suspension ----------------------------------------------------------------
     def _suspend(self, kind: str, exc: BaseException) -> None:
@@ -340,15 +440,15 @@ class Engine:
                 raise Interrupted(self._abort)  # run() moves suspended -> aborting
             try:
                 ok, spent = self._probe(kind)
-            except LinkDown as down:
-                ok, spent = False, 0.0
-                delay = WALL_BACKOFF_S[min(backoff, len(WALL_BACKOFF_S) - 1)]
-                backoff += 1
-                self.wall_sleep(delay)
-                spent = delay
-                log.info("still suspended: %s", down)
             except InterlockTrip:
                 ok, spent = False, SUSPEND_POLL_S
+            except RigError as down:  # an instrument still away or refusing: not yet
+                delay = WALL_BACKOFF_S[min(backoff, len(WALL_BACKOFF_S) - 1)]
+                backoff += 1
+                # An abort ends the wait at once (SIGTERM while a link is down).
+                self._wake.wait(delay)
+                ok, spent = False, delay
+                log.info("still suspended: %s", down)
             waited += spent
             if ok:
                 clear_since = waited if clear_since is None else clear_since
@@ -368,8 +468,11 @@ class Engine:
         """Is the condition of ``kind`` gone? And the seconds the check took."""
         ex = self.executor
         if kind == "link_lost":
-            self.inst.generator.configure()
-            self.inst.stage.position()
+            # Every instrument answers again: the generator reprogrammed (outputs off
+            # until a step drives), the stage read, the DAQ started and stopped.
+            self.drive.note_readback(self.inst.generator.configure())
+            self.drive.forget()
+            ex.last_position_m = float(self.inst.stage.position())
             ex.check_daq()
             return True, 0.0
         spent = ex.idle(SUSPEND_POLL_S)
@@ -385,6 +488,20 @@ class Engine:
         rig = self.executor.t_s - self._rig0
         wall = time.monotonic() - self._wall0
         self.progress.eta_wall_s = remaining * wall / rig if rig > 0 else None
+
+
+def crash_report(exc: BaseException) -> str:
+    """Write the traceback of an unexpected error to a file; its path (an operator sees
+    one line, a developer gets the whole story)."""
+    import tempfile
+    import traceback
+
+    path = Path(tempfile.gettempdir()) / f"sonorig-crash-{os.getpid()}-{int(time.time())}.txt"
+    try:
+        path.write_text("".join(traceback.format_exception(exc)), encoding="utf-8")
+    except OSError:
+        return "no file (it could not be written)"
+    return str(path)
 
 
 def _limits(plan: Any, force_limit_n: float | None) -> Limits:

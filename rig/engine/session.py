@@ -9,29 +9,34 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import logging
 import platform
 import socket
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, is_dataclass
-from datetime import UTC, datetime
+from dataclasses import asdict, dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
 
 from rig.engine.executor import Instruments
+from rig.engine.rigstate import RigState
 from rig.engine.runner import Engine, Outcome
-from rig.errors import ConfigError, RigError
+from rig.engine.safety import safe_state
+from rig.errors import ConfigError, DiskFull, RigError, StorageError
 
 log = logging.getLogger("rig.session")
 
-JOURNAL_SUFFIX = ".journal.jsonl"
+from rig.storage.journal import JOURNAL_SUFFIX  # noqa: E402
 
 
 @dataclass(frozen=True)
 class RunPaths:
     run_file: Path
     journal: Path
+    #: The run's `rig.storage.RunLock`, when this process already holds it (a new run's
+    #: reserved name); `run_plan` takes it otherwise.
+    lock: Any = field(default=None, compare=False, repr=False)
 
     @classmethod
     def of(cls, run: str | Path) -> RunPaths:
@@ -48,14 +53,12 @@ class RunPaths:
 
 
 def new_run_paths(out_dir: Path, protocol_name: str) -> RunPaths:
-    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    base = out_dir / f"{protocol_name}-{stamp}"
-    k = 1
-    while base.with_suffix(".h5").exists():
-        k += 1
-        base = out_dir / f"{protocol_name}-{stamp}-{k}"
-    return RunPaths.of(base)
+    """A new run's paths in ``out_dir``, the name reserved and locked for this process
+    (two runs started in the same second get two names)."""
+    from rig.storage import reserve_run_paths
+
+    lock = reserve_run_paths(out_dir, protocol_name)
+    return RunPaths(lock.run_file, lock.journal, lock)
 
 
 @contextlib.contextmanager
@@ -82,7 +85,7 @@ def open_instruments(rig: Any) -> Iterator[Instruments]:
                            "stage": _plain(stage.identity())}
         yield inst
     finally:
-        inst.safe_state()
+        safe_state(inst.named())
         for closer in (gen.close, stage.close, daq.safe_state, snap.safe_state):
             with contextlib.suppress(Exception):
                 closer()
@@ -119,53 +122,170 @@ def _meta(plan: Any, rig: Any, paths: RunPaths, inst: Instruments, extra: dict[s
                                             "python": platform.python_version(), **extra})
 
 
+def sha256_of(path: str | Path | None) -> str:
+    """The sha256 of a file's bytes ("" when there is no file)."""
+    if not path:
+        return ""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+@dataclass(frozen=True)
+class Resumed:
+    """What the journal says an earlier session of a run left behind."""
+
+    done: set[str]  # units finished (done or skipped)
+    attempts: dict[str, int]  # the highest attempt number started, per unit
+    state: RigState | None  # the rig as the last unit started or ended with it
+    counts: dict[str, int]  # done, skipped, retries ... over the earlier sessions
+    idle_s: float  # wall seconds since the journal's last record
+
+
+def resumed_from(journal: Any, wall_clock: Callable[[], float] = time.time) -> Resumed:
+    """Read what the earlier sessions of a run did from its journal."""
+    records = journal.records()
+    attempts: dict[str, int] = {}
+    state: RigState | None = None
+    counts: dict[str, int] = {}
+    for r in records:
+        event = r.get("event")
+        if event == "unit_started":
+            uid = str(r["unit"])
+            attempts[uid] = max(attempts.get(uid, 0), int(r.get("attempt", 1)))
+        if event == "run_end" and isinstance(r.get("counts"), dict):
+            # each session's end carries the counts of every session up to it
+            counts = {str(k): int(v) for k, v in r["counts"].items()}
+        if "state" in r:
+            try:
+                state = RigState.from_json(r["state"])
+            except (TypeError, ValueError, KeyError) as exc:
+                raise StorageError(f"{journal.path}: a rig state record is damaged "
+                                   f"({exc})") from None
+    done = journal.done()
+    # A session killed before its end record: count what it journalled itself.
+    counts["done"] = sum(1 for r in records if r.get("event") == "unit_done"
+                         and r.get("unit") != "reprepare")
+    counts["skipped"] = sum(1 for r in records if r.get("event") == "unit_skipped")
+    walls = [float(r["wall"]) for r in records if "wall" in r]
+    idle_s = wall_clock() - max(walls) if walls else 0.0
+    return Resumed(done, attempts, state, counts, idle_s)
+
+
+def reconcile_attempts(run_file: Path, done: set[str]) -> list[tuple[str, int]]:
+    """Before a resume: the journal decides which units are finished. An attempt the
+    file calls done (or running) of a unit the journal does not call finished was cut
+    off between its end in the file and its end in the journal: it is marked
+    interrupted, so that every unit ends with exactly one done attempt. Returns the
+    (unit id, attempt) pairs marked."""
+    import h5py
+
+    from rig.storage.superblock import clear_status
+
+    marked: list[tuple[str, int]] = []
+    clear_status(run_file)  # a killed writer's flags; nobody else writes (we hold the lock)
+    with h5py.File(run_file, "r+", locking=False) as f:
+        units = f.get("/entry/units")
+        for uid, group in (units.items() if units is not None else ()):
+            if uid in done:
+                continue
+            for name, attempt in group.items():
+                status = str(attempt.attrs.get("status", ""))
+                if status in ("done", "running"):
+                    attempt.attrs["status"] = "interrupted"
+                    attempt.attrs["superseded"] = (f"was {status!r}: the unit's end was not "
+                                                   "journalled before the process stopped")
+                    marked.append((uid, int(attempt.attrs.get("attempt", 0)) or
+                                   int(name.removeprefix("attempt") or 0)))
+    return marked
+
+
 def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
              operator: Callable[[str], None] | None = None,
              mount: Callable[[Any], None] | None = None,
              listener: Callable[[str, str, dict[str, Any]], None] | None = None,
              engine_hook: Callable[[Engine], None] | None = None,
              extra: dict[str, Any] | None = None,
-             wall_clock: Callable[[], float] = time.time) -> Outcome:
-    """Run (or continue) ``plan`` on the rig of ``rig``, recording into ``paths``."""
-    from rig.storage import Journal, RunFile
+             wall_clock: Callable[[], float] = time.time,
+             restore_world: Callable[[RigState], None] | None = None) -> Outcome:
+    """Run (or continue) ``plan`` on the rig of ``rig``, recording into ``paths``.
+
+    ``restore_world(state)``: on resume, make the world match the recorded rig state
+    (the simulated rig is a new one; real instruments keep theirs).
+    """
+    from rig.storage import RunLock
+
+    lock = paths.lock if paths.lock is not None and paths.lock.held else None
+    if lock is None:  # one writer per run: refused here (RunLocked) before anything else
+        lock = RunLock.acquire(paths.run_file)
+    try:
+        return _run_locked(plan, rig, paths, resume, operator, mount, listener, engine_hook,
+                           extra, wall_clock, restore_world)
+    finally:
+        lock.release()
+
+
+def _run_locked(plan: Any, rig: Any, paths: RunPaths, resume: bool, operator: Any,
+                mount: Any, listener: Any, engine_hook: Any, extra: dict[str, Any] | None,
+                wall_clock: Callable[[], float], restore_world: Any) -> Outcome:
+    from rig.storage import Journal, RunFile, check_space
 
     journal = Journal(paths.journal)
-    skip: set[str] = set()
-    attempts: dict[str, int] = {}
-    idle_s = 0.0
     if resume:
-        records = journal.records()
-        skip = journal.done()
-        for r in records:
-            if r.get("event") == "unit_started":
-                attempts[str(r["unit"])] = max(attempts.get(str(r["unit"]), 0),
-                                               int(r.get("attempt", 1)))
-        walls = [float(r["wall"]) for r in records if "wall" in r]
-        idle_s = wall_clock() - max(walls) if walls else 0.0
+        journal.check_run(paths.run_file)  # a journal copied from another run: refused
+    before = resumed_from(journal, wall_clock) if resume else None
+    remaining = sum(u.estimated_bytes for u in plan.units
+                    if before is None or u.id not in before.done)
+    space = check_space(paths.run_file.parent, remaining)
+    if space.verdict == "refuse":
+        raise DiskFull(f"not started: {space.message}")
+    if space.verdict == "warn":
+        log.warning("%s", space.message)
     with open_instruments(rig) as inst:
         if resume:
+            assert before is not None
+            superseded = reconcile_attempts(paths.run_file, before.done)
             run = RunFile.reopen(paths.run_file)
+            for uid, attempt in superseded:
+                run.event("superseded", f"{uid} attempt {attempt} ended before its end was "
+                          "journalled: it runs again", t_s=float("nan"), unit_id=uid,
+                          attempt=attempt)
         else:
             run = RunFile.create(paths.run_file, _meta(plan, rig, paths, inst, extra or {}))
+        if space.verdict == "warn":
+            run.event("space", space.message, t_s=float("nan"))
         journal.append({"event": "run_resumed" if resume else "run_started",
-                        "run_file": paths.run_file.name, "protocol": str(plan.path),
-                        "sha256": plan.sha256, "seed": plan.seed, "rig": str(rig.path),
-                        "wall": time.time(), **(extra or {})})
+                        "run_id": paths.run_file.stem,
+                        "run_file": str(paths.run_file.resolve()),
+                        "protocol": str(Path(plan.path).resolve()), "sha256": plan.sha256,
+                        "seed": plan.seed, "rig": str(Path(rig.path).resolve()),
+                        "rig_sha256": sha256_of(rig.path), "wall": time.time(),
+                        **(extra or {})})
         engine = Engine(plan, inst, run, journal, rates=rig_rates(rig),
                         max_drive_vpp=rig.generator.max_drive_vpp,
                         frequency_hz=rig.generator.frequency,
                         force_limit_n=rig.cell.force_limit,
                         return_velocity_m_s=rig.stage.max_velocity_m_s, operator=operator,
-                        mount=mount, listener=listener, skip=skip, attempts=attempts)
-        if resume:
-            _reprepare(engine, plan, idle_s)
+                        mount=mount, listener=listener,
+                        skip=before.done if before else (),
+                        attempts=before.attempts if before else None,
+                        restore=before.state if before else None,
+                        prior_counts=before.counts if before else None)
+        if before is not None:
+            if before.state is not None and restore_world is not None:
+                restore_world(before.state)
+            _reprepare(engine, plan, before.idle_s)
         if engine_hook is not None:
             engine_hook(engine)
         outcome = Outcome("faulted", "not started", 1)
         try:
             outcome = engine.run()
         finally:
-            run.close(outcome.status, outcome.reason, outcome.counts)
+            try:
+                run.close(outcome.status, outcome.reason, outcome.counts)
+            except RigError as exc:  # e.g. a full disk: the last flush is what is on disk
+                log.error("could not close %s cleanly: %s", paths.run_file, exc)
     return outcome
 
 
@@ -187,17 +307,8 @@ def _reprepare(engine: Engine, plan: Any, idle_s: float) -> None:
 
 
 def resume_plan_args(paths: RunPaths) -> dict[str, Any]:
-    """What the journal says about the run: protocol path, seed, rig config, extras."""
-    from rig.storage import Journal
+    """What the journal says about the run: protocol path, seed, rig config, extras
+    (see `rig.engine.resume.run_started` for the errors)."""
+    from rig.engine.resume import run_started
 
-    if not paths.journal.exists():
-        raise ConfigError(f"{paths.journal}: no journal: is {paths.run_file} a run of "
-                          "`rig run`?")
-    records = Journal(paths.journal).records()
-    first = next((r for r in records if r.get("event") == "run_started"), None)
-    if first is None:
-        raise ConfigError(f"{paths.journal}: the journal has no run_started record")
-    ends = [r for r in records if r.get("event") == "run_end"]
-    if ends and ends[-1].get("status") == "done":
-        raise ConfigError(f"{paths.run_file}: the run is already complete; nothing to resume")
-    return first
+    return run_started(paths)

@@ -27,7 +27,7 @@ def pull(step: Any) -> StepRun:
     yield c.Mount(step.intruder)
     yield c.SetDrive(step.vibration)
     if step.settle_s > 0:
-        yield c.Acquire("settle", step.settle_s)
+        yield c.Acquire("settle", step.settle_s, step.record)
     start = yield c.Position()
     yield c.Drag("pull", step.velocity_m_s, step.distance_m, step.duration_s, step.record,
                  intruder=step.intruder)

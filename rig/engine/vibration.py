@@ -6,6 +6,7 @@ amplitude, measured once per run on the rig itself and recorded.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -29,6 +30,10 @@ class DriveResolver:
         self.vpp = 0.0
         self.frequency_hz = self.default_frequency
         self.calibration: tuple[np.ndarray, np.ndarray] | None = None  # (vpp, rms m/s^2)
+        #: The generator's last read-back (DriveSettings) and its wall time: what the
+        #: instrument said, for the record and for a safe state it cannot confirm.
+        self.readback: Any = None
+        self.readback_wall: float | None = None
 
     @property
     def full(self) -> bool:
@@ -55,19 +60,41 @@ class DriveResolver:
 
     def apply(self, vibration: Any, frequency_hz: float | None,
               measure: Callable[[float], float]) -> Any:
+        """Drive at ``vibration`` (None or 0: outputs off); the generator's read-back of
+        the change (also kept in ``readback``), or None when nothing changed."""
         vpp = self.amplitude(vibration, measure)
         freq = self.default_frequency if frequency_hz is None else float(frequency_hz)
         if vpp <= 0:
-            if self.vpp > 0:
-                self.generator.output(False)
+            if self.vpp > 0 or self.readback is None:
+                self.note_readback(self.generator.output(False))
             self.vpp = 0.0
-            return None
+            return self.readback
         settings = None
         if abs(vpp - self.vpp) > 1e-9 or freq != self.frequency_hz or self.vpp <= 0:
-            settings = self.generator.set_drive(vpp, freq)
+            settings = self.note_readback(self.generator.set_drive(vpp, freq))
             if self.vpp <= 0:
-                settings = self.generator.output(True)
+                settings = self.note_readback(self.generator.output(True))
         self.vpp, self.frequency_hz = vpp, freq
+        return settings
+
+    def off(self) -> Any:
+        """Outputs off, confirmed by the generator's read-back (returned)."""
+        settings = self.note_readback(self.generator.output(False))
+        self.vpp = 0.0
+        return settings
+
+    def restore(self, vpp: float, frequency_hz: float) -> Any:
+        """Back to ``vpp`` at ``frequency_hz`` (after an operator step, or on resume)."""
+        self.note_readback(self.generator.set_drive(vpp, frequency_hz))
+        settings = self.note_readback(self.generator.output(True))
+        self.vpp, self.frequency_hz = float(vpp), float(frequency_hz)
+        return settings
+
+    def note_readback(self, settings: Any) -> Any:
+        """Keep ``settings`` (a read-back) as what the generator last said; returned."""
+        if settings is not None:
+            self.readback = settings
+            self.readback_wall = time.time()
         return settings
 
     def forget(self) -> None:
@@ -90,9 +117,9 @@ class DriveResolver:
         vpps, rms = [], []
         for fraction in CALIBRATION_FRACTIONS:
             vpp = fraction * self.max_vpp
-            self.generator.set_drive(vpp, self.default_frequency)
+            self.note_readback(self.generator.set_drive(vpp, self.default_frequency))
             if self.vpp <= 0:
-                self.generator.output(True)
+                self.note_readback(self.generator.output(True))
                 self.vpp = vpp
             self.vpp, self.frequency_hz = vpp, self.default_frequency
             vpps.append(vpp)

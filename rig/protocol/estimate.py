@@ -70,8 +70,20 @@ def pull_time_s(pull: Pull) -> float:
     return pull.distance_m / pull.velocity_m_s  # type: ignore[operator]
 
 
+#: A tare first waits for the force to stop drifting: at least two 10 s windows
+#: (rig.engine.executor.TARE_WINDOW_S), usually no more.
+TARE_SETTLE_S = 20.0
+
+
+def _raw_force_and_lid(span_s: float, limits: Limits) -> float:
+    """Bytes of the engine's own records (tare, return, homing): force and lid raw."""
+    return (limits.force_rate_hz + limits.lid_rate_hz) * span_s * BYTES_PER_VALUE
+
+
 def step_seconds(step: Step, limits: Limits) -> float:
-    if isinstance(step, Prepare | Tare | Wait):
+    if isinstance(step, Tare):
+        return TARE_SETTLE_S + step.duration_s
+    if isinstance(step, Prepare | Wait):
         return step.duration_s
     if isinstance(step, Pull):
         back = step.travel_m / limits.max_velocity_m_s if step.return_to_start else 0.0
@@ -85,16 +97,22 @@ def step_seconds(step: Step, limits: Limits) -> float:
 
 
 def step_bytes(step: Step, limits: Limits) -> float:
+    engine_own = 0.0  # what the engine records whatever the step says
+    if isinstance(step, Tare | Home):
+        engine_own = _raw_force_and_lid(step_seconds(step, limits), limits)
+    elif isinstance(step, Pull) and step.return_to_start:
+        engine_own = _raw_force_and_lid(step.travel_m / limits.max_velocity_m_s, limits)
     record = getattr(step, "record", None)
     if not record:
-        return 0.0
+        return engine_own
     velocity = None
     if isinstance(step, Pull):
-        span = step.settle_s + pull_time_s(step)  # the return is not recorded
+        span = step.settle_s + pull_time_s(step)  # the settle is stored as the pull is
         velocity = step.velocity_m_s
     else:
         span = step_seconds(step, limits)
-    return sum(record_bytes(r, span, limits.rate(ch), velocity) for ch, r in record.items())
+    return engine_own + sum(record_bytes(r, span, limits.rate(ch), velocity)
+                            for ch, r in record.items())
 
 
 def steps_estimate(steps: tuple[Step, ...], limits: Limits) -> tuple[float, int]:

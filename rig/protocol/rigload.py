@@ -71,3 +71,13 @@ def _strings(value: Any) -> list[str]:
         elif isinstance(v, str):
             out.append(v)
     return out
+
+
+#: The simulated rig's own config (``--sim``), shipped with the package.
+SIM_RIG = Path(__file__).resolve().parent.parent.parent / "protocols" / "rigs" / "sim.yaml"
+
+
+def sim_rig_config() -> RigConfig:
+    """The simulated rig's config, for validation before the simulator starts (as
+    ``rig run --sim`` and ``rig validate --sim`` check a protocol)."""
+    return load_rig_for_validation(SIM_RIG)[0]

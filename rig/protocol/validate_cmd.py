@@ -35,7 +35,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     rig, what = None, ""
     if getattr(args, "sim", False):
-        from rig.runcmd import _sim_rig  # the very config `rig run --sim` validates with
+        from rig.protocol.rigload import sim_rig_config as _sim_rig
 
         rig, what = _rig_or_problems(_sim_rig, "the simulated rig's config")
     elif getattr(args, "rig", None) is not None:

@@ -257,7 +257,10 @@ class RigPhysics:
         for lo, hi in itertools.pairwise(bounds):
             if hi <= lo:
                 continue
-            t = lo / rate
+            # Which pull and drive a piece belongs to, judged half a sample in: a move
+            # that starts on a sample instant (a command between two reads, in virtual
+            # time) must not be missed by the round-off of n / rate.
+            t = (lo + 0.5) / rate
             piece = out[lo - first:hi - first]
             k = next((j for j, m in enumerate(moves) if m.start <= t < m.until), None)
             if k is None:
