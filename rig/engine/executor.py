@@ -5,7 +5,9 @@ DAQ's: ``t_s`` grows by n / rate for every n samples read, so on the simulated r
 of preparation pass in the time it takes to read 4 h of samples, and on the real rig
 the same code waits for the hardware. It never sleeps.
 
-Every read goes through one path (`_take`): the block is stored by the phase's
+Commands live in mixins by subject: `rig.engine.motion` (pulls, returns, homing),
+`rig.engine.tare`, `rig.engine.person` (operator steps, the intruder). Every read goes
+through one path (`_take`): the block is stored by the phase's
 recording policies first, then the interlocks judge it, so a fault ends an attempt
 after its last block is in the run file, never before. Force and lid are acquired in
 every phase (the force at least for the tension interlock, the lid at least at 1 S/s
@@ -29,12 +31,15 @@ import numpy as np
 
 from drivers.daq.roles import Block
 from rig.acquisition import Recorder, needed_roles
-from rig.acquisition.policy import Record
 from rig.engine import commands as c
 from rig.engine.interlocks import Interlocks, InterlockTrip
+from rig.engine.motion import MotionCommands
+from rig.engine.person import PersonCommands
+from rig.engine.phase import MOVE_RECORD, Phase
 from rig.engine.rigstate import Mounted, RigState
+from rig.engine.tare import TareCommand
 from rig.engine.vibration import DriveResolver
-from rig.errors import ForceOverload, InstrumentRefused, RigError, StageError
+from rig.errors import ForceOverload, InstrumentRefused, RigError
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0
@@ -45,26 +50,12 @@ MAX_BLOCK_S = 60.0
 WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
 STAGE_CHECK_DAQ_S = 300.0
-#: Before a tare the force must be at rest: windows of this length, a drift below this,
-#: and never longer than this (a probe that never settles is recorded, then tared).
-TARE_WINDOW_S = 10.0
-TARE_DRIFT_N = 5e-6  # a tenth of the whole drag of a wire at 2 um/s
-TARE_SETTLE_MAX_S = 600.0
 #: Lid sampling that keeps the lid-jump interlock going when no step records the lid
 #: (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
 #: Accelerometer check of the vibration while at rest, when the step records none.
 ACCEL_CHECK_EVERY_S = 600.0
 ACCEL_CHECK_LENGTH_S = 1.0
-#: DAQ seconds per read while following a stage move to rest.
-MOVE_BLOCK_S = 0.1
-#: A move may take this long beyond its plan before it is a stage fault.
-MOVE_SLACK_S = 30.0
-#: The engine's own records: a tare, a return, a homing and the settle after a person's
-#: hands were in the cell are short, and their samples are the evidence when something
-#: goes wrong there, so they are stored as acquired.
-RAW = Record("raw")
-MOVE_RECORD: Mapping[str, Record] = {"force": RAW, "lid": RAW}
 
 
 class Interrupted(RigError):
@@ -98,21 +89,7 @@ class Instruments:
                 if i is not None]
 
 
-@dataclass
-class _Phase:
-    """One stretch of acquisition within a step: its name, recorder and pacing."""
-
-    name: str
-    recorder: Recorder
-    rates: dict[str, float]  # actual S/s per role acquired
-    pace_rate: float
-    recorded: frozenset[str]  # roles stored as acquired (raw at the hardware rate)
-    prefix: str
-    stage_moving: bool = False
-    snapshots: bool = False  # the phase takes accelerometer snapshots of its own
-
-
-class Executor:
+class Executor(MotionCommands, PersonCommands, TareCommand):
     """Runs commands for one unit at a time against `Instruments`."""
 
     def __init__(self, instruments: Instruments, rates: Mapping[str, float],
@@ -332,7 +309,7 @@ class Executor:
         return f"{name}_" if n == 1 else f"{name}{n}_"
 
     def _phase(self, name: str, record: Mapping[str, Any], *,
-               velocity: float | None = None, stage_moving: bool = False) -> _Phase:
+               velocity: float | None = None, stage_moving: bool = False) -> Phase:
         rates = self._acquire_rates(record)
         actual = self._start_daq(rates)
         hw = {k: v for k, v in actual.items() if not k.startswith("_")}
@@ -341,10 +318,10 @@ class Executor:
         prefix = self._prefix(name)
         recorder = Recorder(self.unit, policies, hw, velocity_m_s=velocity, prefix=prefix)
         self._checked = (-math.inf, -math.inf)  # the instruments are asked at its first block
-        return _Phase(name, recorder, hw, hw[self._pacer(hw)], recorder.raw_channels, prefix,
+        return Phase(name, recorder, hw, hw[self._pacer(hw)], recorder.raw_channels, prefix,
                       stage_moving)
 
-    def _take(self, phase: _Phase, seconds: float) -> Block:
+    def _take(self, phase: Phase, seconds: float) -> Block:
         """Read, store, then judge one block of ``phase``."""
         self._check_stop()
         if not phase.snapshots:
@@ -364,7 +341,7 @@ class Executor:
             raise
         return block
 
-    def _store(self, phase: _Phase, block: Block) -> None:
+    def _store(self, phase: Phase, block: Block) -> None:
         phase.recorder.feed(block)
         if self.on_block is not None:
             self.on_block(phase.name, block)
@@ -373,7 +350,7 @@ class Executor:
             self._pull_means.append((self.t_s, float(np.mean(block.force)),
                                      block.force.size))
 
-    def _judge(self, phase: _Phase, block: Block) -> None:
+    def _judge(self, phase: Phase, block: Block) -> None:
         self.interlocks.check_force(block.force)
         self.interlocks.check_lid(block.lid)
         if block.accel is not None and block.accel.values.size:
@@ -409,7 +386,7 @@ class Executor:
         self._tell("check_snapshot", snap)
         self.interlocks.check_accel(rms, full_drive=True)
 
-    def _evidence(self, phase: _Phase, block: Block) -> None:
+    def _evidence(self, phase: Phase, block: Block) -> None:
         """The block that tripped an interlock, for the channels this phase does not
         store as acquired: the reading that stopped the unit is in the file."""
         for role in ("force", "lid"):
@@ -446,7 +423,7 @@ class Executor:
 
     def _loop(self, name: str, duration_s: float, record: Mapping[str, Any], *,
               velocity: float | None = None, plateau: Any = None,
-              phase: _Phase | None = None) -> float:
+              phase: Phase | None = None) -> float:
         """Read blocks for ``duration_s`` of DAQ time, recording and checking; the time
         spent (less when a plateau stops it early). ``phase``: go on with an open one
         (its recorder is left open for the caller)."""
@@ -547,159 +524,6 @@ class Executor:
     def _do_acquire(self, cmd: c.Acquire) -> float:
         return self._loop(cmd.name, cmd.duration_s, cmd.record, plateau=cmd.plateau)
 
-    def _do_tare(self, cmd: c.Tare) -> float:
-        phase = self._phase("tare", MOVE_RECORD)
-        try:
-            settled_after = self._settle_force(phase)
-            block = self._take(phase, cmd.duration_s)
-        finally:
-            phase.recorder.close()
-        assert block.force is not None and block.force.size
-        daq = self.inst.daq
-        held = float(np.mean(block.force))  # what is left above the zero in use
-        lim = self.interlocks.limits.force_limit_n
-        if lim is not None and abs(held) > lim:
-            raise InterlockTrip("overload", f"the tare would zero {held:.4g} N, above the "
-                                f"tension limit (M2 - M1) g = {lim:.4g} N: the wire is "
-                                "loaded or M2 lifted off the probe; not tared", held)
-        tare = float(daq.tare_n) + held
-        daq.tare_n = tare
-        n = block.force.size
-        self.attrs.update(tare_n=tare, tare_duration=n / phase.rates["force"],
-                          tare_settle=settled_after)
-        self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
-                    f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
-                    settle_s=settled_after)
-        return tare
-
-    def _settle_force(self, phase: _Phase) -> float:
-        """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
-        not take in what is left of the last pull's held force as it creeps away.
-
-        Settled: two consecutive windows' means differ by less than three standard
-        errors of that difference (1 s sub-means), or TARE_DRIFT_N if that is larger;
-        at most TARE_SETTLE_MAX_S. Returns the seconds waited.
-        """
-        t0 = self.t_s
-        rate = phase.rates["force"]
-        previous: tuple[float, float] | None = None
-        while self.t_s - t0 < TARE_SETTLE_MAX_S:
-            block = self._take(phase, TARE_WINDOW_S)
-            assert block.force is not None
-            per_s = max(1, round(rate))
-            k = block.force.size // per_s
-            subs = block.force[: k * per_s].reshape(k, per_s).mean(axis=1)
-            mean = float(np.mean(block.force))
-            se = float(np.std(subs, ddof=1) / math.sqrt(k)) if k > 1 else 0.0
-            if previous is not None:
-                drift = abs(mean - previous[0])
-                if drift < max(TARE_DRIFT_N, 3.0 * math.hypot(se, previous[1])):
-                    return self.t_s - t0
-            previous = (mean, se)
-        self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "
-                    "s at rest: tared anyway", t_s=self.t_s)
-        return self.t_s - t0
-
-    def _do_position(self, cmd: c.Position) -> float:
-        self.last_position_m = float(self.inst.stage.position())
-        return self.last_position_m
-
-    def _do_home(self, cmd: c.Home) -> None:
-        self._move("home", self.inst.stage.home, planned_s=600.0)
-
-    def _do_moveto(self, cmd: c.MoveTo) -> float:
-        # A relative move: it needs no reference, and the engine never homes on its own
-        # (homing drags the wire the length of the travel through the packing).
-        stage = self.inst.stage
-        distance = cmd.position_m - float(stage.position())
-        if abs(distance) < 1e-6:
-            return cmd.position_m
-        self._move("return", lambda: stage.move_by(distance, self.return_velocity),
-                   planned_s=abs(distance) / self.return_velocity)
-        self.last_position_m = float(stage.position())
-        return self.last_position_m
-
-    def _move(self, name: str, start: Callable[[], Any], planned_s: float) -> None:
-        """A positioning move, watched like a pull: force and lid acquired (from before
-        the move starts), stored and judged, the stage's faults raised, until at rest."""
-        phase = self._phase(name, MOVE_RECORD, stage_moving=True)
-        try:
-            start()
-            self._follow_to_rest(phase, planned_s)
-        except BaseException:
-            self._stop_stage()
-            raise
-        finally:
-            phase.recorder.close()
-
-    def _follow_to_rest(self, phase: _Phase, planned_s: float) -> None:
-        """Blocks of ``phase`` until the stage is at rest (its plan takes ``planned_s``)."""
-        stage = self.inst.stage
-        waited = 0.0
-        first = min(max(planned_s, MOVE_BLOCK_S), self._max_block_s(phase.rates))
-        if stage.is_busy():
-            waited += self._take(phase, first).duration_s
-        while stage.is_busy():
-            if waited > planned_s + MOVE_SLACK_S:
-                raise StageError(f"the stage was still moving {waited:.0f} s into "
-                                 f"{phase.name}, planned {planned_s:.0f} s")
-            waited += self._take(phase, MOVE_BLOCK_S).duration_s
-
-    def _do_drag(self, cmd: c.Drag) -> c.DragResult:
-        stage = self.inst.stage
-        start = float(stage.position())
-        # Acquiring before the stage moves: the start-up overshoot is recorded whole.
-        self._start_daq(self._acquire_rates(cmd.record))
-        try:
-            if cmd.distance_m is not None:
-                v = float(stage.move_by(cmd.distance_m, cmd.velocity_m_s))
-                planned = abs(cmd.distance_m / v)
-            else:
-                v = float(stage.move_velocity(cmd.velocity_m_s))
-                planned = float(cmd.duration_s)  # type: ignore[arg-type]
-        except BaseException:
-            self._stop_stage()
-            raise
-        phase = self._phase(cmd.name, cmd.record, velocity=v, stage_moving=True)
-        intruder = cmd.intruder
-        self._pull_means = []
-        self._checked = (time.monotonic(), self.t_s)
-        self.attrs.update(
-            commanded_velocity=v, start_position=start,
-            intruder=getattr(intruder, "name", "wire"),
-            bead_diameter=getattr(intruder, "bead_diameter_m", None) or 0.0,
-            drive_vpp=self.drive.vpp, drive_fraction=self.drive.vpp / self.drive.max_vpp,
-            drive_frequency=self.drive.frequency_hz if self.drive.vpp > 0 else 0.0)
-        t0 = self.t_s
-        try:
-            self._loop(cmd.name, planned, cmd.record, velocity=v, phase=phase)
-            if cmd.distance_m is None:
-                stage.stop()
-            # The stage ends its move itself; follow it to rest (acceleration ramps),
-            # still recording and judging the same channels.
-            self._follow_to_rest(phase, 0.0)
-        except BaseException:
-            self._stop_stage()
-            raise
-        finally:
-            phase.recorder.close()
-        end = float(stage.position())
-        self.last_position_m = end
-        result = c.DragResult(v, start, end, self.t_s - t0)
-        self.attrs.update(end_position=end, travel=end - start,
-                          pull_duration=result.duration_s)
-        late = [(m, n) for t, m, n in self._pull_means if t > t0 + 0.5 * planned]
-        if late:  # a quick look for displays; the analysis finds the steady window itself
-            self.attrs["late_mean_force"] = (sum(m * n for m, n in late)
-                                             / sum(n for _, n in late))
-        return result
-
-    def _stop_stage(self) -> None:
-        try:
-            self.inst.stage.stop()
-        except Exception as exc:  # the fault in flight is the one to report
-            self.events("stage_stop_failed", f"stopping the stage failed: {exc}", t_s=self.t_s)
-
     def _do_measureaccel(self, cmd: c.MeasureAccel) -> float:
         rms = self._measure_rms(cmd.length_s)
         self.attrs.update(drive_vpp=self.drive.vpp,
@@ -708,77 +532,3 @@ class Executor:
         self.table(cmd.table, fields).append(**cmd.row, rms=rms)
         return rms
 
-    # ---- a person's hands in the cell -----------------------------------------------
-    def _do_askoperator(self, cmd: c.AskOperator) -> None:
-        if self.operator is None:
-            raise RigError(f"the protocol asks the operator: {cmd.message!r}, but nobody can "
-                           "answer (an unattended run)")
-        operator = self.operator
-        self._with_hands_in(f"asked the operator: {cmd.message}",
-                            lambda: operator(cmd.message))
-
-    def _do_mount(self, cmd: c.Mount) -> None:
-        """The step's intruder. It was put on by a person, before the run or at the
-        operator step before this pull (the validator refuses a change without one), so
-        nobody is asked here; the ``mount`` hook places it on a simulated rig."""
-        wanted = Mounted.of(cmd.intruder)
-        if wanted == self.mounted:
-            return
-        if self.mount is not None:
-            self.mount(cmd.intruder)
-        self.mounted = wanted
-        d = getattr(cmd.intruder, "bead_diameter_m", None)
-        what = f"a {d * 1e3:g} mm bead on the wire" if d else "the wire alone"
-        self.events("mount", f"intruder: {what}", t_s=self.t_s,
-                    intruder=getattr(cmd.intruder, "name", "wire"), bead_diameter=d or 0.0)
-
-    def _with_hands_in(self, what: str, act: Callable[[], None]) -> None:
-        """``act()`` (a person at the cell) with the stage stopped and the drive off, both
-        confirmed; then the drive as it was, settled, before the run goes on."""
-        vpp, freq = self.drive.vpp, self.drive.frequency_hz
-        confirmed = self.make_safe_for_person()
-        self._stop_daq()  # nothing to read while a person works; no buffer to overflow
-        if self.on_safety is not None:
-            self.on_safety(confirmed)
-        self.events("operator", f"{what} ({confirmed})", t_s=self.t_s, safe=confirmed)
-        try:
-            act()
-        finally:
-            if self.on_safety is not None:
-                self.on_safety(None)
-        self.events("operator_confirmed", "the operator confirmed", t_s=self.t_s)
-        self.interlocks.reset_lid()  # the lid may have been touched on purpose
-        self.mounted = None  # as the person left it: the next pull says what it needs
-        if vpp > 0:
-            self.drive.restore(vpp, freq)
-            self._drive_event()
-            settle = self.interlocks.limits.settle_s
-            if settle > 0:
-                self._loop("after_operator", settle, MOVE_RECORD)
-            self.events("drive_settled", f"the drive is back at {self.drive.describe()} "
-                        f"and settled for {settle:g} s", t_s=self.t_s)
-
-    def make_safe_for_person(self) -> str:
-        """Stop the stage and switch the drive off; return what the instruments confirmed.
-        Raises (a fault of the instrument) when either cannot be confirmed: nobody is
-        asked to reach into the cell on the engine's belief alone."""
-        stage = self.inst.stage
-        if stage.is_busy():
-            stage.stop()
-            phase = self._phase("stop", MOVE_RECORD, stage_moving=True)
-            try:
-                self._follow_to_rest(phase, MOVE_BLOCK_S)
-            finally:
-                phase.recorder.close()
-        if stage.is_busy():
-            raise StageError("the stage does not report rest after a stop: nobody may "
-                             "reach into the cell")
-        self.last_position_m = float(stage.position())
-        settings = self.drive.off()
-        on = [ch.channel for ch in settings.channels if ch.output_on]
-        if on:
-            raise InstrumentRefused(f"the generator still reads output(s) {on} ON after "
-                                    "OUTP OFF: nobody may reach into the cell")
-        return (f"drive off (read back: outputs "
-                f"{', '.join(str(ch.channel) for ch in settings.channels)} OFF), stage at "
-                f"rest at {self.last_position_m * 1e3:.3f} mm")

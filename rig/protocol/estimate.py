@@ -71,7 +71,7 @@ def pull_time_s(pull: Pull) -> float:
 
 
 #: A tare first waits for the force to stop drifting: at least two 10 s windows
-#: (rig.engine.executor.TARE_WINDOW_S), usually no more.
+#: (rig.engine.tare.TARE_WINDOW_S), usually no more.
 TARE_SETTLE_S = 20.0
 
 

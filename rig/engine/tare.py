@@ -1,0 +1,86 @@
+"""The tare: wait for the force at rest to stop drifting, then zero it (part of the
+`rig.engine.executor.Executor`), refusing a force beyond the tension limit."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rig.engine import commands as c
+from rig.engine.interlocks import InterlockTrip
+from rig.engine.phase import MOVE_RECORD, Phase
+
+#: Before a tare the force must be at rest: windows of this length, a drift below this,
+#: and never longer than this (a probe that never settles is recorded, then tared).
+TARE_WINDOW_S = 10.0
+TARE_DRIFT_N = 5e-6  # a tenth of the whole drag of a wire at 2 um/s
+TARE_SETTLE_MAX_S = 600.0
+
+
+class TareCommand:
+    """The executor's tare (a mixin: it uses the executor's read path and state)."""
+
+    # provided by the Executor
+    _phase: Callable[..., Phase]
+    _take: Callable[..., Any]
+    inst: Any
+    interlocks: Any
+    attrs: dict[str, Any]
+    events: Callable[..., None]
+    t_s: float
+
+    def _do_tare(self, cmd: c.Tare) -> float:
+        phase = self._phase("tare", MOVE_RECORD)
+        try:
+            settled_after = self._settle_force(phase)
+            block = self._take(phase, cmd.duration_s)
+        finally:
+            phase.recorder.close()
+        assert block.force is not None and block.force.size
+        daq = self.inst.daq
+        held = float(np.mean(block.force))  # what is left above the zero in use
+        lim = self.interlocks.limits.force_limit_n
+        if lim is not None and abs(held) > lim:
+            raise InterlockTrip("overload", f"the tare would zero {held:.4g} N, above the "
+                                f"tension limit (M2 - M1) g = {lim:.4g} N: the wire is "
+                                "loaded or M2 lifted off the probe; not tared", held)
+        tare = float(daq.tare_n) + held
+        daq.tare_n = tare
+        n = block.force.size
+        self.attrs.update(tare_n=tare, tare_duration=n / phase.rates["force"],
+                          tare_settle=settled_after)
+        self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
+                    f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
+                    settle_s=settled_after)
+        return tare
+
+    def _settle_force(self, phase: Phase) -> float:
+        """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
+        not take in what is left of the last pull's held force as it creeps away.
+
+        Settled: two consecutive windows' means differ by less than three standard
+        errors of that difference (1 s sub-means), or TARE_DRIFT_N if that is larger;
+        at most TARE_SETTLE_MAX_S. Returns the seconds waited.
+        """
+        t0 = self.t_s
+        rate = phase.rates["force"]
+        previous: tuple[float, float] | None = None
+        while self.t_s - t0 < TARE_SETTLE_MAX_S:
+            block = self._take(phase, TARE_WINDOW_S)
+            assert block.force is not None
+            per_s = max(1, round(rate))
+            k = block.force.size // per_s
+            subs = block.force[: k * per_s].reshape(k, per_s).mean(axis=1)
+            mean = float(np.mean(block.force))
+            se = float(np.std(subs, ddof=1) / math.sqrt(k)) if k > 1 else 0.0
+            if previous is not None:
+                drift = abs(mean - previous[0])
+                if drift < max(TARE_DRIFT_N, 3.0 * math.hypot(se, previous[1])):
+                    return self.t_s - t0
+            previous = (mean, se)
+        self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "
+                    "s at rest: tared anyway", t_s=self.t_s)
+        return self.t_s - t0
