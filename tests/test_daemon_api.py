@@ -301,6 +301,9 @@ def test_confirm_answers_the_operator_step(daemon):
     s = daemon.wait(lambda s: s["prompt"] and s, what="the operator prompt")
     assert "glue the 2 mm bead" in s["prompt"]["message"]
     assert s["job"]["id"] == job["id"]
+    # shown with the prompt: what the instruments confirmed before hands go in
+    safety = s["prompt"]["safety"]
+    assert "drive off (read back: outputs 1, 2 OFF)" in safety and "stage at rest" in safety
     status, body = call(daemon, "POST", "/api/confirm",
                         json.dumps({"prompt": s["prompt"]["id"] + 1}), token=t)
     assert status == 409  # not the prompt that waits

@@ -125,12 +125,16 @@ def _status(c: Client, args: argparse.Namespace) -> int:
             print("  last " + ", ".join(x for x in last if x))
         if p.get("suspended"):
             print(f"  SUSPENDED on {p['suspended']} (resumes by itself when it clears)")
+        for line in p.get("unsafe") or []:
+            print(f"  NOT SAFE: {line}: check it before touching the cell")
     for f in s.get("recent_faults") or []:
         when = time.strftime("%H:%M:%S", time.localtime(f["wall"]))
         print(f"  {when} {f['kind']}: {f['message']}")
     if s.get("prompt"):
         pr = s["prompt"]
         print(f"OPERATOR (prompt {pr['id']}): {pr['message']}  -> rig confirm")
+        if pr.get("safety"):
+            print(f"  the rig confirmed: {pr['safety']}")
     return 0
 
 

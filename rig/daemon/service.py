@@ -202,12 +202,14 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
 
     for s in (signal.SIGTERM, signal.SIGINT):
         signal.signal(s, on_signal)
+    # A file-size limit is a DiskFull of the write (the run made safe), not a kill.
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     bus = Broadcaster()
     with RigHandle(sim=args.sim, rig_path=args.rig, sim_seed=args.sim_seed) as rig:
-        worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure)
         validator = Validator.for_rig(rig, time_limit_s=args.validate_timeout,
                                       memory_mib=args.validate_memory)
-        worker.validator = validator  # type: ignore[attr-defined]  # read by Worker.validate
+        worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure,
+                        validator=validator)
         validator.warm()
         worker.recover()  # safe state and the decisions about interrupted runs: first
         if not args.no_tcp and not is_loopback(args.host):

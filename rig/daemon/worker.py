@@ -62,10 +62,11 @@ def recovery_decision(plan: Any) -> tuple[str, str]:
 
 class Worker:
     def __init__(self, db: StateDB, rig: RigHandle, bus: Broadcaster, runs_dir: Path, *,
-                 on_failure: str = "stop") -> None:
+                 on_failure: str = "stop", validator: Any = None) -> None:
         if on_failure not in ON_FAILURE:
             raise ConfigError(f"on_failure must be one of {ON_FAILURE}, not {on_failure!r}")
         self.db, self.rig, self.bus = db, rig, bus
+        self.validator = validator  # rig.daemon.validation.Validator; None: made at need
         self.runs_dir = Path(runs_dir)
         self.on_failure = on_failure
         self.held = db.setting("held") == "1"
@@ -130,8 +131,9 @@ class Worker:
         return notes
 
     def _recover_job(self, job: dict[str, Any]) -> str:
+        from rig.engine.resume import resume_sources
         from rig.engine.session import RunPaths, resume_plan_args
-        from rig.protocol import load_protocol
+        from rig.protocol import loads_protocol
         from rig.storage import Journal
 
         jid = job["id"]
@@ -154,8 +156,11 @@ class Worker:
             self.db.update(jid, status="faulted", ended=time.time(), reason=str(exc))
             return f"job {jid}: cannot resume: {exc}"
         try:
-            plan = load_protocol(Path(job["protocol"]), seed=started.get("seed"),
-                                 rig=self.rig.validation)
+            # Only text the journal vouches for (sha256) is parsed in the daemon: the
+            # original if unchanged, else the run file's copy.
+            src = resume_sources(paths)
+            plan = loads_protocol(src.protocol_text, src.protocol_path,
+                                  seed=started.get("seed"), rig=self.rig.validation)
             decision, why = recovery_decision(plan)
         except RigError as exc:
             decision, why = "wait", f"the protocol no longer loads ({exc})"
@@ -180,12 +185,12 @@ class Worker:
         child process bounded in time and memory, never in the daemon: a runaway one
         (an exploding unit expression, a huge expansion) cannot stall the run or the API.
         """
-        validator = getattr(self, "validator", None)
-        if validator is None:  # the service sets one with its limits; else the defaults
+        validator = self.validator
+        if validator is None:  # the service gives one with its limits; else the defaults
             from rig.daemon.validation import Validator
 
             with self._wake:
-                validator = getattr(self, "validator", None) or Validator.for_rig(self.rig)
+                validator = self.validator or Validator.for_rig(self.rig)
                 self.validator = validator
         return validator.validate(protocol, seed)
 
@@ -360,9 +365,10 @@ class Worker:
                 self._changed()
 
     def _run(self, job: dict[str, Any]) -> None:
+        from rig.daemon.validation import read_checked
         from rig.engine.resume import resume_sources
         from rig.engine.session import RunPaths, new_run_paths, run_plan
-        from rig.protocol import load_protocol, loads_protocol
+        from rig.protocol import loads_protocol
 
         jid = job["id"]
         self.job_id = jid
@@ -382,11 +388,11 @@ class Worker:
                 plan = loads_protocol(src.protocol_text, src.protocol_path,
                                       seed=src.started.get("seed"), rig=self.rig.validation)
             else:
-                plan = load_protocol(Path(job["protocol"]), seed=opts.get("seed"),
-                                     rig=self.rig.validation)
-                if plan.sha256 != job["sha256"]:
-                    raise ConfigError(f"{plan.path} changed since it was submitted; submit "
-                                      "it again")
+                # Parsed here only if it is the text the bounded validation accepted.
+                path = Path(job["protocol"])
+                text = read_checked(path, job["sha256"])
+                plan = loads_protocol(text, path, seed=opts.get("seed"),
+                                      rig=self.rig.validation)
                 paths = new_run_paths(self.runs_dir, plan.name)
                 # the run file is known to the queue before the run can move anything
                 self.db.update(jid, run_file=str(paths.run_file))
@@ -479,7 +485,8 @@ class Worker:
             self._unit = {"id": data.get("unit_id")}
         elif kind == "unit_end" and str(data.get("status")) == "done":
             self._point(data)
-        if kind in FAULT_KINDS:
+        unconfirmed = kind in ("safe_state", "contain") and data.get("confirmed") == 0
+        if kind in FAULT_KINDS or unconfirmed:
             self._faults.append({"kind": kind, "message": message, "wall": time.time()})
         if kind not in ("state", "drive"):
             self.db.log(kind, message, self.job_id)

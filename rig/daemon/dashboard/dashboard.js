@@ -28,7 +28,11 @@ function onStatus(s) {
   if (p) { onProgress(p); }
   const pr = s.prompt;
   $("prompt").hidden = !pr;
-  if (pr) { $("prompt").textContent = "OPERATOR (prompt " + pr.id + "): " + pr.message + " — confirm with `rig confirm`"; }
+  if (pr) {
+    $("prompt").textContent = "OPERATOR (prompt " + pr.id + "): " + pr.message +
+      (pr.safety ? " [the rig confirmed: " + pr.safety + "]" : "") +
+      " — confirm with `rig confirm`";
+  }
   refreshQueue();
 }
 
