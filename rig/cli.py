@@ -91,7 +91,7 @@ def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
     # argparse admits only the subcommands above: what is left is `rig sim serve`.
     from simulators.simrig.serve import main as serve
 
-    return serve(rest)
+    return serve(rest, prog="rig sim serve")
 
 
 def _report_failure(command: str, exc: BaseException) -> int:

@@ -114,8 +114,8 @@ def write_ports(path: str, endpoints: dict[str, object]) -> None:
     os.replace(tmp, path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="serve", description=__doc__.split("\n\n")[1])
+def main(argv: list[str] | None = None, prog: str = "serve") -> int:
+    parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[1])
     parser.add_argument("--config", help="simulated rig YAML (default: built-in values)")
     parser.add_argument("--ports-file", help="write the endpoints JSON here too")
     parser.add_argument("--realtime", action="store_true",
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = load_config(args.config)
     except SimConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     stop = threading.Event()
 
