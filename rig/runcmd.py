@@ -28,7 +28,8 @@ log = logging.getLogger("rig")
 
 def add_parsers(sub: Any) -> None:
     run = sub.add_parser("run", help="run a protocol; writes a run file and its journal")
-    run.add_argument("protocol", type=Path, help="protocol YAML")
+    run.add_argument("protocol", type=Path,
+                     help="protocol YAML, or the name of one in the library (e.g. demo)")
     run.add_argument("--sim", action="store_true",
                      help="start the simulated rig on loopback and use its rig config")
     run.add_argument("--out", type=Path, default=Path("runs"), help="run directory")
@@ -187,7 +188,9 @@ def _signals(engine_box: list[Any]) -> Iterator[None]:
 # ---- commands ------------------------------------------------------------------------
 def cmd_run(args: argparse.Namespace) -> int:
     from rig.protocol import load_protocol
+    from rig.protocol.library import resolve
 
+    args.protocol = resolve(args.protocol)
     try:
         plan = load_protocol(args.protocol, seed=args.seed, rig=_sim_rig() if args.sim else None)
         if args.sim_config is not None:  # its problems before anything starts

@@ -73,8 +73,11 @@ def _strings(value: Any) -> list[str]:
     return out
 
 
-#: The simulated rig's own config (``--sim``), shipped with the package.
-SIM_RIG = Path(__file__).resolve().parent.parent.parent / "protocols" / "rigs" / "sim.yaml"
+#: The protocol library and rig configs shipped with the package: ``protocols/`` in
+#: the source tree (``rig/library`` links to it), ``rig/library`` in an installed wheel.
+LIBRARY = Path(__file__).resolve().parent.parent / "library"
+#: The simulated rig's own config (``--sim``).
+SIM_RIG = LIBRARY / "rigs" / "sim.yaml"
 
 
 def sim_rig_config() -> RigConfig:

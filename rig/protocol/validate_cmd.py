@@ -33,6 +33,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rig.protocol.library import resolve
+
+    args.protocol = resolve(args.protocol)
     rig, what = None, ""
     if getattr(args, "sim", False):
         from rig.protocol.rigload import sim_rig_config as _sim_rig
