@@ -17,6 +17,7 @@ import os
 import resource
 import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,7 @@ def run_child(proto: str, out: str, phase: str, fault: str, rig: str) -> int:
                 return
             report["injected"] = True
             report["t_injected"] = t_s
+            report["wall_injected"] = time.monotonic()
             write()
             if fault == "SIGTERM":
                 os.kill(os.getpid(), signal.SIGTERM)
@@ -80,6 +82,8 @@ def run_child(proto: str, out: str, phase: str, fault: str, rig: str) -> int:
             their_listener(kind, message, data)
             if phase == "operator" and kind == "operator":
                 inject(data.get("t_s", 0.0))
+            if kind == "safe_state" and message.startswith("rig "):  # the summary: last
+                report["wall_safe"] = time.monotonic()
             if kind == "fault" and "at_fault" not in report:
                 report["at_fault"] = {"t": data["t_s"], "kind": data["fault"],
                                       "force": counter.counts.get("force", 0)}

@@ -136,6 +136,8 @@ def test_process_fault_in_phase(fault, phase, tmp_path, capsys):
     elif fault == "SIGTERM":
         assert proc.returncode == 130, text
         assert report["world_unsafe"] == [], report
+        # every way out is safe within 2 s of wall time (measured in the child)
+        assert report["wall_safe"] - report["wall_injected"] < 2.0, report
         assert "interrupted" in text and "rig resume" in text
     else:  # disk full: the environment's fault (exit 3), the rig safe, a clear message
         assert proc.returncode == 3, text

@@ -32,12 +32,12 @@ from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
-import yaml
 
 from rig.analysis import AnalysisError, Cell, analyse_pull, packing_fraction, wire_mu
 from rig.analysis.derived import pressure
 from rig.errors import ConfigError, RigError
 from rig.units import to_si
+from rig.yamlsource import loads
 
 if TYPE_CHECKING:
     from rig.storage.reader import FileState
@@ -262,11 +262,11 @@ def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geom
     the section has grain_mass, cell_length and cell_width), with notes on what was
     missing and taken from the paper instead."""
     notes: list[str] = []
-    try:
-        data = yaml.safe_load(text) if text else None
-    except yaml.YAMLError as exc:
+    try:  # the loader with limits: a run file's copy is input like any other
+        data = loads(text, where)[0] if text else None
+    except ConfigError as exc:
         data = None
-        notes.append(f"{where}: the stored rig config is not YAML ({exc})")
+        notes.append(f"{where}: the stored rig config cannot be read ({exc})")
     section = data.get("cell") if isinstance(data, Mapping) else None
     if not isinstance(section, Mapping):
         notes.append(f"{where}: no cell section; the paper's cell numbers are used")
