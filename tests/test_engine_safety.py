@@ -154,3 +154,28 @@ def test_a_tension_overload_in_a_preparation_or_a_tare_is_a_fault(tmp_path):
         faults = [(d["fault"], d["unit_id"]) for k, _, d in res.events if k == "fault"]
         assert faults and faults[0][0] == "overload", phase
         assert phase in faults[0][1], phase
+
+
+WATCHED = """
+protocol: watched
+rig: {rig}
+steps:
+  - prepare: {{vibration: 100 %, duration: 10 min}}
+  - tare: {{}}
+on_fault: {{overload: skip_unit, default: abort}}
+"""
+
+
+def test_a_preparation_that_stores_no_force_still_watches_the_tension(tmp_path):
+    # The force is then read as a monitor (its most recent second of each block):
+    # an overload is caught, and the reading that tripped is kept as evidence.
+    hook = _watch_phase("prepare", lambda sim: sim.overload_force(3.5))
+    res = run(protocol(tmp_path, WATCHED.format(rig=SIM_RIG)), on_event=hook)
+    faults = [(d["fault"], d["unit_id"]) for k, _, d in res.events if k == "fault"]
+    assert faults and faults[0] == ("overload", "u0000-prepare")
+    with h5py.File(res.paths.run_file, "r") as f:
+        attempt = f["/entry/units/u0000-prepare/attempt1"]
+        assert "prepare_force" not in attempt  # the policy stores no force
+        evidence = attempt["prepare_fault_force"]
+        assert evidence.attrs["kind"] == "fault evidence"
+        assert evidence.shape[0] == 1613 and evidence[:].min() > 2.94  # one second

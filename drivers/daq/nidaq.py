@@ -35,6 +35,8 @@ from nidaqmx.constants import (
     BridgePhysicalUnits,
     ExcitationSource,
     ForceUnits,
+    OverwriteMode,
+    ReadRelativeTo,
     TerminalConfiguration,
     VoltageUnits,
 )
@@ -43,7 +45,7 @@ from nidaqmx.stream_readers import AnalogMultiChannelReader
 
 from drivers.daq.calibration import STANDARD_GRAVITY
 from drivers.daq.config import AccelConfig, DaqConfig, ForceConfig, LidConfig
-from drivers.daq.roles import Acceleration, Block
+from drivers.daq.roles import WATCH_S, Acceleration, Block
 from rig.errors import (
     ConfigError,
     DaqBufferOverflow,
@@ -183,10 +185,12 @@ class _Group:
     name: str  # the DAQmx task's name, also its session name on a device server
     roles: tuple[str, ...]
     requested: float  # S/s asked for; with `roles` it decides whether the task is reused
+    watch: bool = False  # a monitor: reads its most recent samples, never overflows
     task: Any = None
     reader: Any = None
     rate: float = 0.0
     read_total: int = 0  # samples per channel read since start
+    offset: int = 0  # a monitor's read offset from the most recent sample, as last set
     buffer: np.ndarray = field(default_factory=lambda: np.empty(0))
 
 
@@ -213,9 +217,12 @@ class NiDaq:
 
     # -- lifetime ---------------------------------------------------------------------
     def start(self, rates: Mapping[str, float] | None = None, *,
-              roles: Iterable[str] | None = None) -> dict[str, float]:
+              roles: Iterable[str] | None = None,
+              watch: Iterable[str] = ()) -> dict[str, float]:
         """Acquire `roles` (default: every configured sensor), paced by the first listed;
-        returns the actual rates of the roles acquired."""
+        returns the actual rates of the roles acquired. `watch`: roles read as monitors,
+        their most recent samples only (DAQmx's MOST_RECENT_SAMPLE reads with unread
+        samples overwritten), at most `WATCH_S` a block, in `Block.watch`."""
         if self._active and not self._lost:  # a lost link ended the acquisition
             raise DaqError("the DAQ is already acquiring: stop it before starting again")
         unknown = set(rates or {}) - set(self.sensors)
@@ -228,6 +235,10 @@ class NiDaq:
                               f"sensors are {sorted(self.sensors)}")
         requested = {role: float((rates or {}).get(role, self.sensors[role].rate_hz))
                      for role in chosen}
+        watched = set(watch) & set(chosen)
+        if chosen[0] in watched:
+            raise ConfigError(f"the pacing sensor {chosen[0]} cannot be watched: it must "
+                              "deliver every sample")
         by_device: dict[str, list[str]] = {}
         for role in self.sensors:  # config order inside a task: a stable reuse key
             if role in requested:
@@ -237,19 +248,22 @@ class NiDaq:
             if len(wanted) > 1:
                 raise ConfigError(f"sensors {members} share module {dev}, so they share "
                                   f"one sample clock; give them one rate, not {sorted(wanted)}")
+            if len({r in watched for r in members}) > 1:
+                raise ConfigError(f"sensors {members} share module {dev}, so they share "
+                                  "one task: watch all of them or none")
         active: list[tuple[_Group, bool]] = []  # (group, reused)
         try:
             self._connect()
             for dev, members in by_device.items():
                 g = self._groups.get(dev)
                 reused = g is not None and g.roles == tuple(members) and \
-                    g.requested == requested[members[0]]
+                    g.requested == requested[members[0]] and g.watch == (members[0] in watched)
                 if not reused:
                     if g is not None:  # what differs is rebuilt
                         del self._groups[dev]
                         self._release(g)
                     g = _Group(dev, self._task_name(dev), tuple(members),
-                               requested[members[0]])
+                               requested[members[0]], watch=members[0] in watched)
                     self._groups[dev] = g
                     self._open(g)
                 assert g is not None
@@ -378,9 +392,13 @@ class NiDaq:
             g.rate = float(g.task.timing.samp_clk_rate)
             if self.config.buffer_s is not None:  # room for long blocks of slow pulls
                 g.task.in_stream.input_buf_size = math.ceil(self.config.buffer_s * g.rate)
+            if g.watch:  # a monitor: the latest samples, the older ones overwritten
+                g.task.in_stream.overwrite = OverwriteMode.OVERWRITE_UNREAD_SAMPLES
+                g.task.in_stream.relative_to = ReadRelativeTo.MOST_RECENT_SAMPLE
             g.reader = AnalogMultiChannelReader(g.task.in_stream)
             g.reader.verify_array_shape = False  # we size the arrays; skip an RPC per read
         g.read_total = 0
+        g.offset = 0
 
     @staticmethod
     def _add_channel(task: Any, role: str, s: ForceConfig | LidConfig | AccelConfig) -> None:
@@ -537,23 +555,50 @@ class NiDaq:
         self._ref_total += n
         end_s = self._ref_total / ref_rate
         values: dict[str, np.ndarray] = {}
-        for g in self._active:
+        watched: dict[str, np.ndarray] = {}
+        # Monitors last: their "most recent" samples are then those up to the block's end
+        # (the pacer's read has waited for it, or moved the simulated clock there).
+        for g in sorted(self._active, key=lambda g: g.watch):
             # Whole samples this module has taken by the block's end, counted from start.
             target = math.floor(end_s * g.rate + 1e-6)
+            if g.watch:
+                data = self._watch(g, target)
+                for k, role in enumerate(g.roles):
+                    watched[role] = data[k]
+                continue
             data = self._read(g, target - g.read_total)
             for k, role in enumerate(g.roles):
                 values[role] = data[k]
         accel = values.get("accel")
         force = self._force(values["force"]) if "force" in values else None
+        if "force" in watched:
+            watched["force"] = self._force(watched["force"])
         block = Block(
             start_s=start_s, duration_s=end_s - start_s, rates=self.actual_rates,
             force=force,
             lid=self.config.lid.curve.height(values["lid"])
             if self.config.lid is not None and "lid" in values else None,
-            accel=Acceleration(accel * STANDARD_GRAVITY) if accel is not None else None)
-        if force is not None:
-            self._check_overload(force, block)
+            accel=Acceleration(accel * STANDARD_GRAVITY) if accel is not None else None,
+            watch=watched)
+        for f in (force, watched.get("force")):
+            if f is not None:
+                self._check_overload(f, block)
         return block
+
+    def _watch(self, g: _Group, target: int) -> np.ndarray:
+        """A monitor's most recent samples up to ``target``: at most WATCH_S of them."""
+        k = min(target - g.read_total, max(1, math.ceil(WATCH_S * g.rate)))
+        if k <= 0:
+            return np.empty((len(g.roles), 0))
+        # the samples read end at `target` (the most recent one, as the pacer's block
+        # ends there): offset -k from the most recent, set only when it changes
+        if g.offset != -k:
+            with self._errors(g):
+                g.task.in_stream.offset = -k
+            g.offset = -k
+        data = self._read(g, k)
+        g.read_total = target
+        return data
 
     def _check_overload(self, force: np.ndarray, block: Block) -> None:
         # The probe's own reading (before the tare) at its range means saturation.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -36,7 +36,9 @@ class Block:
     """Calibrated samples of one read, per sensor; a sensor not configured is None.
 
     Each sensor's arrays cover the same stretch of time at its own rate: from `start_s`
-    (seconds since the acquisition started) for `duration_s`.
+    (seconds since the acquisition started) for `duration_s`. A *watched* sensor (a
+    monitor: started with ``watch=``) is in `watch` instead: only its most recent
+    samples, at most `WATCH_S` of them, ending at the block's end.
     """
 
     start_s: float
@@ -45,6 +47,17 @@ class Block:
     force: np.ndarray | None = None  # N, tare subtracted
     lid: np.ndarray | None = None  # m
     accel: Acceleration | None = None
+    watch: Mapping[str, np.ndarray] = field(default_factory=dict)  # role -> latest samples
+
+    def watch_start_s(self, role: str) -> float:
+        """Time of the first of the watched samples of ``role``."""
+        return self.start_s + self.duration_s - self.watch[role].size / self.rates[role]
+
+
+#: A watched sensor is read for at most its most recent this many seconds per block:
+#: every sample where blocks last half a second (the rig), one second of each block
+#: where they last a minute (the simulated rig, which then computes only that second).
+WATCH_S = 1.0
 
 
 class SafeState(Protocol):
@@ -58,9 +71,11 @@ class BlockSource(Protocol):
     """A hardware-timed source of calibrated blocks, the clock of the run."""
 
     def start(self, rates: Mapping[str, float] | None = None, *,
-              roles: Iterable[str] | None = None) -> Mapping[str, float]:
+              roles: Iterable[str] | None = None,
+              watch: Iterable[str] = ()) -> Mapping[str, float]:
         """Start acquiring `roles` ("force", "lid", "accel"; default all configured) at
-        the requested S/s per role, paced by the first; returns their actual rates."""
+        the requested S/s per role, paced by the first; returns their actual rates.
+        `watch`: roles read as monitors (their most recent samples only; not the pacer)."""
         ...
 
     def read_block(self, n: int) -> Block:

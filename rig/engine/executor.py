@@ -50,6 +50,9 @@ MAX_BLOCK_S = 60.0
 WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
 STAGE_CHECK_DAQ_S = 300.0
+#: Where a phase does not store the force, it is watched (`drivers.daq.roles.WATCH_S`:
+#: the most recent second of each block) for the tension interlock rather than read whole.
+WATCH_FORCE = True
 #: Lid sampling that keeps the lid-jump interlock going when no step records the lid
 #: (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
@@ -124,6 +127,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self.last_position_m: float | None = None  # as the stage last reported it
         self._daq_roles: tuple[str, ...] | None = None
         self._daq_rates: dict[str, float] = {}
+        self._daq_watch: frozenset[str] = frozenset()
         self._next_accel_check = 0.0
         self.samples_read = 0
         self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
@@ -162,8 +166,9 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         """Let ``seconds`` of DAQ time pass, recording nothing, checking nothing (a
         suspension's wait); the seconds passed."""
         rates = self._acquire_rates({})
-        actual = self._start_daq(rates)
-        pacer = self._pacer(rates)
+        watch = self._watched({}, rates)
+        actual = self._start_daq(rates, watch)
+        pacer = self._pacer(rates, watch)
         t0 = self.t_s
         while self.t_s < t0 + seconds - 0.5 / actual[pacer]:
             self._check_stop()
@@ -217,20 +222,36 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def check_daq(self) -> None:
         """Start and stop the pacing acquisition: raises if the DAQ is not reachable."""
-        self._start_daq(self._acquire_rates({}))
+        rates = self._acquire_rates({})
+        self._start_daq(rates, self._watched({}, rates))
         self._stop_daq()
 
     # ---- acquisition plumbing -------------------------------------------------------
-    def _start_daq(self, rates: Mapping[str, float]) -> dict[str, float]:
-        roles = tuple(r for r in ("force", "lid", "accel") if r in rates)
+    def _start_daq(self, rates: Mapping[str, float],
+                   watch: frozenset[str] = frozenset()) -> dict[str, float]:
+        # the pacer first: a watched role (a monitor) cannot pace the reads
+        roles = tuple(sorted((r for r in ("force", "lid", "accel") if r in rates),
+                             key=lambda r: r in watch))
         wanted = {r: float(rates[r]) for r in roles}
-        if self._daq_roles == roles and self._daq_rates.get("_requested") == wanted:
+        if (self._daq_roles == roles and self._daq_rates.get("_requested") == wanted
+                and self._daq_watch == watch):
             return self._daq_rates
         self._stop_daq()
-        actual = dict(self.inst.daq.start(wanted, roles=roles))
+        started = (self.inst.daq.start(wanted, roles=roles, watch=watch) if watch
+                   else self.inst.daq.start(wanted, roles=roles))
+        actual = dict(started)
         self._daq_roles = roles
+        self._daq_watch = watch
         self._daq_rates = {**actual, "_requested": wanted}  # type: ignore[dict-item]
         return self._daq_rates
+
+    def _watched(self, record: Mapping[str, Any], rates: Mapping[str, float]) -> frozenset[str]:
+        """The force is watched (its most recent second each block, for the tension
+        interlock) where the phase does not store it and the lid paces the reads."""
+        if ("force" in rates and "lid" in rates and WATCH_FORCE
+                and "force" not in (needed_roles(record) if record else set())):
+            return frozenset({"force"})
+        return frozenset()
 
     def _stop_daq(self) -> None:
         if self._daq_roles is not None:
@@ -239,8 +260,8 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
             self.inst.daq.stop()
 
     @staticmethod
-    def _pacer(rates: Mapping[str, float]) -> str:
-        return next(r for r in ("force", "lid", "accel") if r in rates)
+    def _pacer(rates: Mapping[str, float], watch: frozenset[str] = frozenset()) -> str:
+        return next(r for r in ("force", "lid", "accel") if r in rates and r not in watch)
 
     def _stamp(self, block: Block, wall: float) -> Block:
         """The block on the run's clock; the clock and the counts move on past it."""
@@ -311,15 +332,16 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
     def _phase(self, name: str, record: Mapping[str, Any], *,
                velocity: float | None = None, stage_moving: bool = False) -> Phase:
         rates = self._acquire_rates(record)
-        actual = self._start_daq(rates)
+        watch = frozenset() if stage_moving else self._watched(record, rates)
+        actual = self._start_daq(rates, watch)
         hw = {k: v for k, v in actual.items() if not k.startswith("_")}
         policies = {k: v for k, v in (record or {}).items()
                     if not (k == "accel" and getattr(v, "mode", "") == "snapshot")}
         prefix = self._prefix(name)
         recorder = Recorder(self.unit, policies, hw, velocity_m_s=velocity, prefix=prefix)
         self._checked = (-math.inf, -math.inf)  # the instruments are asked at its first block
-        return Phase(name, recorder, hw, hw[self._pacer(hw)], recorder.raw_channels, prefix,
-                      stage_moving)
+        return Phase(name, recorder, hw, hw[self._pacer(hw, watch)], recorder.raw_channels,
+                     prefix, stage_moving)
 
     def _take(self, phase: Phase, seconds: float) -> Block:
         """Read, store, then judge one block of ``phase``."""
@@ -352,6 +374,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def _judge(self, phase: Phase, block: Block) -> None:
         self.interlocks.check_force(block.force)
+        self.interlocks.check_force(block.watch.get("force"))
         self.interlocks.check_lid(block.lid)
         if block.accel is not None and block.accel.values.size:
             self.interlocks.check_accel(block.accel.rms, full_drive=self.drive.full)
@@ -390,13 +413,15 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         """The block that tripped an interlock, for the channels this phase does not
         store as acquired: the reading that stopped the unit is in the file."""
         for role in ("force", "lid"):
-            x = getattr(block, role)
+            x, t0 = getattr(block, role), block.start_s
+            if x is None and role in block.watch:  # the monitor's last second
+                x, t0 = block.watch[role], block.watch_start_s(role)
             if x is None or not x.size or role in phase.recorded:
                 continue
             try:
                 ch = self.unit.channel(f"{phase.prefix}fault_{role}",
                                        "N" if role == "force" else "m",
-                                       rate_hz=block.rates[role], t0_s=block.start_s,
+                                       rate_hz=block.rates[role], t0_s=t0,
                                        kind="fault evidence")
                 ch.append(x)
                 ch.close()

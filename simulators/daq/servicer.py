@@ -267,6 +267,46 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
             raise self._unsupported(request.attribute_raw)
         return pb.GetReadAttributeStringResponse(value=", ".join(c.name for c in task.channels))
 
+    _READ_INT32 = {ni.READ_RELATIVE_TO: "relative_to", ni.READ_OFFSET: "offset",
+                   ni.READ_OVERWRITE: "overwrite"}
+    _READ_DEFAULTS = {"relative_to": ni.RELATIVE_TO_CURRENT_READ_POSITION, "offset": 0,
+                      "overwrite": ni.DO_NOT_OVERWRITE_UNREAD_SAMPLES}
+
+    @rpc
+    def SetReadAttributeInt32(self, request, context):
+        task = self._task(request.task)
+        name = self._READ_INT32.get(request.attribute_raw)
+        if name is None:
+            raise self._unsupported(request.attribute_raw)
+        value = int(request.value_raw)  # the client sends every Int32 attribute raw
+        if name == "relative_to" and value not in (ni.RELATIVE_TO_CURRENT_READ_POSITION,
+                                                    ni.RELATIVE_TO_MOST_RECENT_SAMPLE):
+            raise NiFault(ni.INVALID_ATTRIBUTE_VALUE, f"Unsupported read position {value}.")
+        if name == "overwrite" and value not in (ni.OVERWRITE_UNREAD_SAMPLES,
+                                                  ni.DO_NOT_OVERWRITE_UNREAD_SAMPLES):
+            raise NiFault(ni.INVALID_ATTRIBUTE_VALUE, f"Unsupported overwrite mode {value}.")
+        with task.lock:
+            setattr(task, name, value)
+        return pb.SetReadAttributeInt32Response()
+
+    @rpc
+    def GetReadAttributeInt32(self, request, context):
+        task = self._task(request.task)
+        name = self._READ_INT32.get(request.attribute_raw)
+        if name is None:
+            raise self._unsupported(request.attribute_raw)
+        return pb.GetReadAttributeInt32Response(value_raw=getattr(task, name))
+
+    @rpc
+    def ResetReadAttribute(self, request, context):
+        task = self._task(request.task)
+        name = self._READ_INT32.get(request.attribute_raw)
+        if name is None:
+            raise self._unsupported(request.attribute_raw)
+        with task.lock:
+            setattr(task, name, self._READ_DEFAULTS[name])
+        return pb.ResetReadAttributeResponse()
+
     @rpc
     def GetReadAttributeUInt32(self, request, context):
         task = self._task(request.task)

@@ -74,6 +74,12 @@ class SimTask:
         self.running = False
         self.t0 = 0.0
         self.read_pos = 0
+        # DAQmx's read position: from the current read position (the default), or the
+        # most recent sample plus `offset` (a monitor that skips what it does not need);
+        # with OVERWRITE_UNREAD_SAMPLES the buffer never overflows.
+        self.relative_to = ni.RELATIVE_TO_CURRENT_READ_POSITION
+        self.offset = 0
+        self.overwrite = ni.DO_NOT_OVERWRITE_UNREAD_SAMPLES
         self.lock = threading.Lock()
 
     # -- configuration ----------------------------------------------------------------
@@ -157,8 +163,17 @@ class SimTask:
                               f"The array is too small for the samples requested: "
                               f"{array_size} < {n} x {nchan} channels.", 0)
             overflow, partial = self.faults.take()
+            if self.relative_to == ni.RELATIVE_TO_MOST_RECENT_SAMPLE:
+                first = self.taken() + self.offset
+                if first < 0:
+                    raise NiFault(ni.READ_BEFORE_FIRST_SAMPLE,
+                                  f"Attempted to read samples before the first sample: the "
+                                  f"most recent sample {self.taken()} plus the offset "
+                                  f"{self.offset} is before sample 0.", 0)
+                self.read_pos = first
             backlog = self.taken() - self.read_pos
-            if overflow or backlog > self.input_buffer_size:
+            if overflow or (backlog > self.input_buffer_size
+                            and self.overwrite != ni.OVERWRITE_UNREAD_SAMPLES):
                 raise NiFault(ni.SAMPLES_NO_LONGER_AVAILABLE,
                               "Attempted to read samples that are no longer available: the "
                               "application did not read fast enough and the buffer was "
