@@ -37,6 +37,11 @@ from simulators.daq.task import Channel, Faults, SimTask, TaskState
 from simulators.daq.wire import ReadReply
 
 DRIVER_VERSION = (24, 8, 0)
+#: The read attributes of a task this server keeps (SimTask fields), and their defaults.
+_READ_INT32 = {ni.READ_RELATIVE_TO: "relative_to", ni.READ_OFFSET: "offset",
+               ni.READ_OVERWRITE: "overwrite"}
+_READ_DEFAULTS = {"relative_to": ni.RELATIVE_TO_CURRENT_READ_POSITION, "offset": 0,
+                  "overwrite": ni.DO_NOT_OVERWRITE_UNREAD_SAMPLES}
 # CreateTaskRequest.initialization_behavior (session.proto); 0 is AUTO.
 INITIALIZE_NEW = session_pb2.SESSION_INITIALIZATION_BEHAVIOR_INITIALIZE_NEW
 ATTACH_TO_EXISTING = session_pb2.SESSION_INITIALIZATION_BEHAVIOR_ATTACH_TO_EXISTING
@@ -267,15 +272,10 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
             raise self._unsupported(request.attribute_raw)
         return pb.GetReadAttributeStringResponse(value=", ".join(c.name for c in task.channels))
 
-    _READ_INT32 = {ni.READ_RELATIVE_TO: "relative_to", ni.READ_OFFSET: "offset",
-                   ni.READ_OVERWRITE: "overwrite"}
-    _READ_DEFAULTS = {"relative_to": ni.RELATIVE_TO_CURRENT_READ_POSITION, "offset": 0,
-                      "overwrite": ni.DO_NOT_OVERWRITE_UNREAD_SAMPLES}
-
     @rpc
     def SetReadAttributeInt32(self, request, context):
         task = self._task(request.task)
-        name = self._READ_INT32.get(request.attribute_raw)
+        name = _READ_INT32.get(request.attribute_raw)
         if name is None:
             raise self._unsupported(request.attribute_raw)
         value = int(request.value_raw)  # the client sends every Int32 attribute raw
@@ -292,7 +292,7 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
     @rpc
     def GetReadAttributeInt32(self, request, context):
         task = self._task(request.task)
-        name = self._READ_INT32.get(request.attribute_raw)
+        name = _READ_INT32.get(request.attribute_raw)
         if name is None:
             raise self._unsupported(request.attribute_raw)
         return pb.GetReadAttributeInt32Response(value_raw=getattr(task, name))
@@ -300,11 +300,11 @@ class DaqServicer(pb_grpc.NiDAQmxServicer):
     @rpc
     def ResetReadAttribute(self, request, context):
         task = self._task(request.task)
-        name = self._READ_INT32.get(request.attribute_raw)
+        name = _READ_INT32.get(request.attribute_raw)
         if name is None:
             raise self._unsupported(request.attribute_raw)
         with task.lock:
-            setattr(task, name, self._READ_DEFAULTS[name])
+            setattr(task, name, _READ_DEFAULTS[name])
         return pb.ResetReadAttributeResponse()
 
     @rpc
