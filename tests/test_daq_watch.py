@@ -45,7 +45,7 @@ def test_a_watched_sensor_never_overflows_and_cannot_pace():
     # 10 min blocks: ten times the 1 min buffer a full read would need
     (block,) = _blocks(True, [600.0])
     assert block.watch["force"].size == round(WATCH_S * block.rates["force"])
-    with simulated_rig(1) as (sim, rig):
+    with simulated_rig(1) as (_sim, rig):
         daq = NiDaq(rig.daq)
         with pytest.raises(ConfigError, match="pacing sensor"):
             daq.start({"force": FORCE_HZ}, roles=("force", "lid"), watch=("force",))
