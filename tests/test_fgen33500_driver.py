@@ -301,3 +301,15 @@ def test_context_manager_leaves_outputs_off(server):
         gen.output(True)
         assert server.channel_state(1).output_on
     assert not server.channel_state(1).output_on and not server.channel_state(2).output_on
+
+
+def test_outputs_is_one_query_of_state_and_amplitude(server, gen):
+    gen.configure()
+    gen.set_drive(2.5)
+    gen.output(True)
+    server.clear_traffic()
+    assert gen.outputs() == ((True, 2.5), (True, 2.5))
+    rx = [m for d, m in server.traffic() if d == "rx"]
+    assert rx == [b"OUTP1?;SOUR1:VOLT?;OUTP2?;SOUR2:VOLT?\n"]
+    gen.safe_state()
+    assert gen.outputs() == ((False, 2.5), (False, 2.5))

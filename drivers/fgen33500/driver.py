@@ -192,6 +192,20 @@ class Generator33500:
     def settings(self) -> DriveSettings:
         return self._with_link(self._read_settings)
 
+    def outputs(self) -> tuple[tuple[bool, float], ...]:
+        """(output on, amplitude Vpp) of each driven channel, in one query: the cheap
+        question a run asks often ("does it still drive as set?")."""
+        chans = self.config.channels
+        query = ";".join(f"OUTP{n}?;SOUR{n}:VOLT?" for n in chans)
+
+        def ask() -> tuple[tuple[bool, float], ...]:
+            fields = replies.split_fields(self._query(query), 2 * len(chans), self._name)
+            return tuple((replies.boolean(fields[2 * i], self._name),
+                          replies.number(fields[2 * i + 1], self._name))
+                         for i in range(len(chans)))
+
+        return self._with_link(ask)
+
     # ---- batches -------------------------------------------------------------------------
     @property
     def _name(self) -> str:

@@ -75,6 +75,10 @@ class VibrationSource(Protocol):
     def identity(self) -> Identity:
         ...
 
+    def outputs(self) -> tuple[tuple[bool, float], ...]:
+        """(output on, amplitude Vpp) of each driven channel, read now (one query)."""
+        ...
+
     def settings(self) -> DriveSettings:
         """Read every setting back from the instrument."""
         ...

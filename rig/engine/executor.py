@@ -49,7 +49,10 @@ MAX_BLOCK_S = 60.0
 #: grow to MAX_BLOCK_S.
 WALL_PER_READ_S = 0.5
 MIN_BLOCK_S = 0.1
-STAGE_CHECK_DAQ_S = 300.0
+#: The instruments are asked for their state at the first block of every phase, then
+#: every WALL_PER_READ_S of wall time (the rig) or this much DAQ time (the simulated
+#: rig, where a phase of hours takes a fraction of a second).
+INSTRUMENT_CHECK_DAQ_S = 1800.0
 #: Where a phase does not store the force, it is watched (`drivers.daq.roles.WATCH_S`:
 #: the most recent second of each block) for the tension interlock rather than read whole.
 WATCH_FORCE = True
@@ -386,14 +389,17 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         generator that no longer drives as set is seen within the check period, not at
         the next command."""
         self.inst.stage.is_busy()  # raises the typed error of a stage fault or LinkDown
-        settings = self.drive.note_readback(self.inst.generator.settings())
-        on = any(ch.output_on for ch in settings.channels)
-        if on != (self.drive.vpp > 0) or (on and abs(settings.amplitude_vpp - self.drive.vpp)
+        outputs = self.inst.generator.outputs()
+        on = any(o for o, _ in outputs)
+        vpp = max(v for _, v in outputs)
+        if on != (self.drive.vpp > 0) or (on and abs(vpp - self.drive.vpp)
                                            > 1e-6 * max(1.0, self.drive.vpp)):
             raise InstrumentRefused(
-                f"the generator reads outputs {'ON' if on else 'off'} at "
-                f"{settings.amplitude_vpp:.4g} Vpp, but the run drives "
-                f"{self.drive.describe()}: was it switched or reset by hand?")
+                f"the generator reads outputs {'ON' if on else 'off'} at {vpp:.4g} Vpp, "
+                f"but the run drives {self.drive.describe()}: was it switched or reset "
+                "by hand?")
+        if self.drive.readback is not None:
+            self.drive.readback_wall = time.time()  # it still says what it said
 
     def _maybe_check_accel(self) -> None:
         """The vibration band, checked by a snapshot every ACCEL_CHECK_EVERY_S of DAQ
@@ -501,11 +507,11 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def _instrument_check_due(self) -> bool:
         """Ask the instruments for their faults every half wall second (hardware) or
-        every STAGE_CHECK_DAQ_S of DAQ time (the simulated rig, where a block takes
+        every INSTRUMENT_CHECK_DAQ_S of DAQ time (the simulated rig, where a block takes
         microseconds): a stall or a lost link is seen within half a second on the rig."""
         now = time.monotonic()
         if (now - self._checked[0] >= WALL_PER_READ_S
-                or self.t_s - self._checked[1] >= STAGE_CHECK_DAQ_S):
+                or self.t_s - self._checked[1] >= INSTRUMENT_CHECK_DAQ_S):
             self._checked = (now, self.t_s)
             return True
         return False
