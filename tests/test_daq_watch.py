@@ -50,3 +50,17 @@ def test_a_watched_sensor_never_overflows_and_cannot_pace():
         with pytest.raises(ConfigError, match="pacing sensor"):
             daq.start({"force": FORCE_HZ}, roles=("force", "lid"), watch=("force",))
         daq.close()
+
+
+def test_a_monitor_left_unread_owes_nothing():
+    with simulated_rig(5) as (_sim, rig):
+        daq = NiDaq(rig.daq)
+        daq.start({"lid": LID_HZ, "force": FORCE_HZ}, roles=("lid", "force"),
+                  watch=("force",))
+        try:
+            skipped = [daq.read_block(6000, watched=False) for _ in range(5)]
+            after = daq.read_block(6000)
+        finally:
+            daq.close()
+    assert all(b.watch == {} and b.lid.size == 6000 for b in skipped)
+    assert after.watch["force"].size == round(WATCH_S * after.rates["force"])

@@ -545,7 +545,10 @@ class NiDaq:
         acquired = [r for g in self._active for r in g.roles]
         return tuple(sorted(acquired, key=lambda r: r != self._pacer))
 
-    def read_block(self, n: int) -> Block:
+    def read_block(self, n: int, *, watched: bool = True) -> Block:
+        """The next ``n`` samples of the pacer and the same span of the other sensors;
+        ``watched=False`` leaves the monitors unread this time (their samples are
+        overwritten, not owed: the next read of a monitor is its most recent ones)."""
         if not self._active:
             raise DaqError("the DAQ is not acquiring: start it first")
         if n <= 0:
@@ -555,32 +558,35 @@ class NiDaq:
         self._ref_total += n
         end_s = self._ref_total / ref_rate
         values: dict[str, np.ndarray] = {}
-        watched: dict[str, np.ndarray] = {}
+        monitors: dict[str, np.ndarray] = {}
         # Monitors last: their "most recent" samples are then those up to the block's end
         # (the pacer's read has waited for it, or moved the simulated clock there).
         for g in sorted(self._active, key=lambda g: g.watch):
             # Whole samples this module has taken by the block's end, counted from start.
             target = math.floor(end_s * g.rate + 1e-6)
             if g.watch:
+                if not watched:
+                    g.read_total = target
+                    continue
                 data = self._watch(g, target)
                 for k, role in enumerate(g.roles):
-                    watched[role] = data[k]
+                    monitors[role] = data[k]
                 continue
             data = self._read(g, target - g.read_total)
             for k, role in enumerate(g.roles):
                 values[role] = data[k]
         accel = values.get("accel")
         force = self._force(values["force"]) if "force" in values else None
-        if "force" in watched:
-            watched["force"] = self._force(watched["force"])
+        if "force" in monitors:
+            monitors["force"] = self._force(monitors["force"])
         block = Block(
             start_s=start_s, duration_s=end_s - start_s, rates=self.actual_rates,
             force=force,
             lid=self.config.lid.curve.height(values["lid"])
             if self.config.lid is not None and "lid" in values else None,
             accel=Acceleration(accel * STANDARD_GRAVITY) if accel is not None else None,
-            watch=watched)
-        for f in (force, watched.get("force")):
+            watch=monitors)
+        for f in (force, monitors.get("force")):
             if f is not None:
                 self._check_overload(f, block)
         return block

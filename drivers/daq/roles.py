@@ -78,8 +78,9 @@ class BlockSource(Protocol):
         `watch`: roles read as monitors (their most recent samples only; not the pacer)."""
         ...
 
-    def read_block(self, n: int) -> Block:
-        """The next n samples of the pacing sensor and the same time span of the others."""
+    def read_block(self, n: int, *, watched: bool = True) -> Block:
+        """The next n samples of the pacing sensor and the same time span of the others
+        (``watched=False``: the watched sensors are not read this time)."""
         ...
 
     @property

@@ -56,6 +56,8 @@ INSTRUMENT_CHECK_DAQ_S = 1800.0
 #: Where a phase does not store the force, it is watched (`drivers.daq.roles.WATCH_S`:
 #: the most recent second of each block) for the tension interlock rather than read whole.
 WATCH_FORCE = True
+#: ... at every block on the rig, and every this much DAQ time on the simulated rig.
+WATCH_EVERY_DAQ_S = 300.0
 #: Lid sampling that keeps the lid-jump interlock going when no step records the lid
 #: (NI 9215: any rate; 1 S/s costs nothing).
 PACING_LID_HZ = 1.0
@@ -131,6 +133,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self._daq_roles: tuple[str, ...] | None = None
         self._daq_rates: dict[str, float] = {}
         self._daq_watch: frozenset[str] = frozenset()
+        self._watched_at = (-math.inf, -math.inf)  # (wall, DAQ time) of the last watch read
         self._next_accel_check = 0.0
         self.samples_read = 0
         self._wall_per_daq = 0.0  # 1 on hardware, far below on the simulated rig
@@ -281,7 +284,10 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         n = max(1, round(seconds * rate))
         t = time.monotonic()
         try:
-            block = self.inst.daq.read_block(n)
+            if self._daq_watch:
+                block = self.inst.daq.read_block(n, watched=self._watch_due(t))
+            else:
+                block = self.inst.daq.read_block(n)
         except ForceOverload as exc:
             # The driver read the block, then saw the probe at its range: the samples
             # and their time are the run's like any other block's.
@@ -343,6 +349,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         prefix = self._prefix(name)
         recorder = Recorder(self.unit, policies, hw, velocity_m_s=velocity, prefix=prefix)
         self._checked = (-math.inf, -math.inf)  # the instruments are asked at its first block
+        self._watched_at = (-math.inf, -math.inf)  # and a watched force read
         return Phase(name, recorder, hw, hw[self._pacer(hw, watch)], recorder.raw_channels,
                      prefix, stage_moving)
 
@@ -504,6 +511,16 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
             if snap_recorder is not None:
                 snap_recorder.close()
         return self.t_s - t_start
+
+    def _watch_due(self, now: float) -> bool:
+        """Read the watched force at every block on the rig (at most every half wall
+        second), every WATCH_EVERY_DAQ_S of DAQ time on the simulated rig, and at the
+        first block of every phase: a monitor read costs one DAQ call."""
+        if (now - self._watched_at[0] >= WALL_PER_READ_S
+                or self.t_s - self._watched_at[1] >= WATCH_EVERY_DAQ_S):
+            self._watched_at = (now, self.t_s)
+            return True
+        return False
 
     def _instrument_check_due(self) -> bool:
         """Ask the instruments for their faults every half wall second (hardware) or
