@@ -64,3 +64,22 @@ def test_a_monitor_left_unread_owes_nothing():
             daq.close()
     assert all(b.watch == {} and b.lid.size == 6000 for b in skipped)
     assert after.watch["force"].size == round(WATCH_S * after.rates["force"])
+
+
+def test_one_task_switches_between_watched_and_read_whole():
+    with simulated_rig(5) as (sim, rig):
+        sim.overload_force(0.25)
+        daq = NiDaq(rig.daq)
+        try:
+            daq.start({"lid": LID_HZ, "force": FORCE_HZ}, roles=("lid", "force"),
+                      watch=("force",))
+            watched = daq.read_block(6000)
+            daq.stop()
+            daq.start({"lid": LID_HZ, "force": FORCE_HZ}, roles=("lid", "force"))
+            whole = daq.read_block(6000)
+            created = sim.daq.calls.count("CreateTask")
+        finally:
+            daq.close()
+    assert watched.force is None and watched.watch["force"].size == 1613
+    assert whole.force.size == round(60 * whole.rates["force"]) and whole.watch == {}
+    assert created == 2  # the lid's task and the force's, each built once

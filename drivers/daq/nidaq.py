@@ -257,7 +257,10 @@ class NiDaq:
             for dev, members in by_device.items():
                 g = self._groups.get(dev)
                 reused = g is not None and g.roles == tuple(members) and \
-                    g.requested == requested[members[0]] and g.watch == (members[0] in watched)
+                    g.requested == requested[members[0]]
+                if reused and g is not None and g.watch != (members[0] in watched):
+                    # a stopped task changes its read mode: two attributes, no rebuild
+                    self._set_watch(g, members[0] in watched)
                 if not reused:
                     if g is not None:  # what differs is rebuilt
                         del self._groups[dev]
@@ -392,9 +395,8 @@ class NiDaq:
             g.rate = float(g.task.timing.samp_clk_rate)
             if self.config.buffer_s is not None:  # room for long blocks of slow pulls
                 g.task.in_stream.input_buf_size = math.ceil(self.config.buffer_s * g.rate)
-            if g.watch:  # a monitor: the latest samples, the older ones overwritten
-                g.task.in_stream.overwrite = OverwriteMode.OVERWRITE_UNREAD_SAMPLES
-                g.task.in_stream.relative_to = ReadRelativeTo.MOST_RECENT_SAMPLE
+            if g.watch:
+                self._set_watch(g, True)
             g.reader = AnalogMultiChannelReader(g.task.in_stream)
             g.reader.verify_array_shape = False  # we size the arrays; skip an RPC per read
         g.read_total = 0
@@ -590,6 +592,19 @@ class NiDaq:
             if f is not None:
                 self._check_overload(f, block)
         return block
+
+    def _set_watch(self, g: _Group, on: bool) -> None:
+        """A monitor reads its latest samples, the older ones overwritten; else every
+        sample from the read position, and an overflow is an error."""
+        with self._errors(g):
+            s = g.task.in_stream
+            s.overwrite = (OverwriteMode.OVERWRITE_UNREAD_SAMPLES if on
+                           else OverwriteMode.DO_NOT_OVERWRITE_UNREAD_SAMPLES)
+            s.relative_to = (ReadRelativeTo.MOST_RECENT_SAMPLE if on
+                             else ReadRelativeTo.CURRENT_READ_POSITION)
+            if not on:
+                s.offset = 0
+        g.watch, g.offset = on, 0
 
     def _watch(self, g: _Group, target: int) -> np.ndarray:
         """A monitor's most recent samples up to ``target``: at most WATCH_S of them."""
