@@ -179,3 +179,19 @@ def test_a_preparation_that_stores_no_force_still_watches_the_tension(tmp_path):
         evidence = attempt["prepare_fault_force"]
         assert evidence.attrs["kind"] == "fault evidence"
         assert evidence.shape[0] == 1613 and evidence[:].min() > 2.94  # one second
+
+
+def test_a_link_lost_at_the_start_of_the_run_follows_the_policy(tmp_path):
+    # The generator does not answer when the run programs it: suspend (the protocol's
+    # policy for a lost link), then go on once it answers, as within a unit.
+    def inject(sim, engine, kind, message, data):
+        if kind == "state" and data.get("old") == "idle":
+            sim.drop_generator_link()  # after the instruments were opened
+        if kind == "suspended":
+            sim.restore_generator_link()
+
+    res = run(protocol(tmp_path, LINK.format(rig=SIM_RIG)), on_event=inject)
+    assert res.outcome.status == "done", res.outcome.reason
+    faults = [m for k, m, _ in res.events if k == "fault"]
+    assert len(faults) == 1 and "at the start of the run" in faults[0]
+    assert res.kinds().index("recovered") < res.kinds().index("unit_start")

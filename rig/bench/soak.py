@@ -167,6 +167,8 @@ def run_soak(jobs: int, seed: int, every_s: float, folder: Path) -> dict[str, An
                       "during_faults_p99": 1e3 * _pct(during, 0.99),
                       "errors": poller.errors},
         "job_states": states,
+        "not_done": [{"id": j["id"], "status": j["status"], "reason": j["reason"]}
+                     for j in history if j["status"] != "done"],
         "every_job_documented": all(j["status"] in FINISHED for j in history)
         and len(history) == jobs,
     }

@@ -205,7 +205,7 @@ class Engine:
         self.machine.fire("start")
         outcome: Outcome
         try:
-            self._configure()
+            self._configure_by_policy()
             for unit in self._preface:
                 self.event("reprepare", f"the rig sat idle {self._reprepare_idle_s:.0f} s: "
                            f"preparing again with {unit.id}", idle_s=self._reprepare_idle_s)
@@ -290,6 +290,27 @@ class Engine:
         else:
             self.event("safe_state", "rig safe, each instrument confirmed: "
                        + "; ".join(f"{c.instrument} {c.detail}" for c in checks))
+
+    def _configure_by_policy(self) -> None:
+        """Program the generator at the start, as the protocol's policy says when an
+        instrument does not answer then (a lost link suspends like in a unit)."""
+        suspensions = 0
+        while True:
+            try:
+                self._configure()
+                return
+            except RigError as exc:
+                kind = fault_kind(exc)
+                action = action_for(self.plan.on_fault, kind)
+                self.counts["trips"] += 1
+                self.event("fault", f"{kind} at the start of the run: {exc}; policy: "
+                           f"{action}", fault=kind, action=action)
+                if action == "suspend" and suspensions < MAX_SUSPENSIONS_PER_UNIT:
+                    suspensions += 1
+                    self._record_safety(self.safe_state(), final=False)
+                    self._suspend(kind, exc)
+                    continue
+                raise RunFaulted(kind, f"at the start of the run: {exc}") from exc
 
     def _configure(self) -> None:
         settings = self.drive.note_readback(self.inst.generator.configure())
