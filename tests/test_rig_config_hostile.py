@@ -72,7 +72,8 @@ def test_the_filled_in_template_validates(tmp_path, capsys):
 def test_validate_sim_uses_the_simulated_rigs_config(capsys):
     assert main(["validate", str(DEMO), "--sim"]) == 0  # before: no such option
     out = capsys.readouterr().out
-    assert re.search(r"^rig\s+\S*protocols/rigs/sim\.yaml$", out, re.M)
+    # the packaged library (rig/library, the protocols/ folder in a source tree)
+    assert re.search(r"^rig\s+\S*(protocols|rig/library)/rigs/sim\.yaml$", out, re.M)
     assert out.rstrip().endswith("valid")
 
 
