@@ -9,7 +9,8 @@ from typing import Any
 
 from rig.engine.session import RunPaths, new_run_paths, run_plan
 from rig.protocol import load_protocol
-from rig.runcmd import SimHooks, _sim_rig, simulated_rig
+from rig.protocol.rigload import sim_rig_config
+from rig.runcmd import SimHooks, simulated_rig
 
 FAST = """
 protocol: fast
@@ -59,7 +60,7 @@ def run(path: Path, *, on_event: Callable[..., None] | None = None, seed: int = 
     ``on_event(sim, engine, kind, message, data)`` is called for every engine event: the
     test's hand on the simulated rig (fault injection) and on the engine (pause, abort).
     """
-    plan = load_protocol(path, rig=_sim_rig())
+    plan = load_protocol(path, rig=sim_rig_config())
     paths = resume_paths or new_run_paths(out or path.parent / "runs", plan.name)
     events: list[tuple[str, str, dict[str, Any]]] = []
     box: dict[str, Any] = {}

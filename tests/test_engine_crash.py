@@ -16,7 +16,7 @@ import pytest
 from enginekit import FAST, SIM_RIG
 
 from rig.protocol import load_protocol
-from rig.runcmd import _sim_rig
+from rig.protocol.rigload import sim_rig_config
 from rig.storage import Journal, open_run
 
 LONGER = FAST.replace("order: sequential", "order: shuffled\n      repeats: 3")
@@ -44,7 +44,7 @@ def _start_run(tmp_path: Path) -> tuple[set[str], subprocess.Popen, Path]:
     """`rig run --sim` of LONGER in a child: the unit ids, the child, its run file."""
     proto = tmp_path / "p.yaml"
     proto.write_text(LONGER.format(rig=SIM_RIG, policy="default: abort"))
-    expected = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
+    expected = {u.id for u in load_protocol(proto, rig=sim_rig_config()).units}
     out = tmp_path / "runs"
     proc = _rig("run", str(proto), "--sim", "--out", str(out))
     run_file = _wait_for("*.h5", out, proc)

@@ -28,7 +28,7 @@ from faultmatrix import (
 
 from rig.cli import main
 from rig.protocol import load_protocol
-from rig.runcmd import _sim_rig
+from rig.protocol.rigload import sim_rig_config
 from rig.storage import Journal, open_run
 
 IN_PROCESS = [(f.name, p) for f in FAULTS for p in f.phases]
@@ -42,7 +42,7 @@ def _protocol(tmp_path: Path) -> tuple[Path, Path, set[str]]:
     rig = matrix_rig(tmp_path)
     proto = tmp_path / "matrix.yaml"
     proto.write_text(PROTOCOL.format(rig=rig), encoding="utf-8")
-    units = {u.id for u in load_protocol(proto, rig=_sim_rig()).units}
+    units = {u.id for u in load_protocol(proto, rig=sim_rig_config()).units}
     return proto, rig, units
 
 

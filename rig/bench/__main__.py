@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak} [options]``."""
+"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak,pull} [options]``."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ BENCHMARKS = {
     "campaign": "rig.bench.campaign",
     "daemon": "rig.bench.daemon",
     "soak": "rig.bench.soak",
+    "pull": "rig.bench.pull",
 }
 
 

@@ -26,10 +26,11 @@ class RigHandle:
 
     def __enter__(self) -> RigHandle:
         if self.sim_flag:
-            from rig.runcmd import SimHooks, _sim_rig, simulated_rig
+            from rig.protocol.rigload import sim_rig_config
+            from rig.runcmd import SimHooks, simulated_rig
 
             self.sim, self.config = self._stack.enter_context(simulated_rig(self.sim_seed))
-            self.validation = _sim_rig()
+            self.validation = sim_rig_config()
             self._hooks = SimHooks(self.sim)
         else:
             from rig.config import load_rig_config

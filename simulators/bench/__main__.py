@@ -1,4 +1,4 @@
-"""Dispatch ``python -m simulators.bench {stickslip,packing,daq,pull} [options]``."""
+"""Dispatch ``python -m simulators.bench {stickslip,packing,daq} [options]``."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ BENCHMARKS = {
     "stickslip": "simulators.bench.stickslip",
     "packing": "simulators.bench.packing",
     "daq": "simulators.bench.daq",
-    "pull": "simulators.bench.pull",
 }
 
 

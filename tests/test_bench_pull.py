@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from simulators.bench.pull import main
+from rig.bench.pull import main
 
 
 def test_a_short_pull_benchmark_reports_phases_and_physics(tmp_path: Path,

@@ -1,6 +1,6 @@
 """Wall time of a one-hour pull on the simulated rig, driven through the real drivers.
 
-``python -m simulators.bench.pull [--out FILE.json] [--block-s 1,10] [--hours 1]
+``python -m rig.bench.pull [--out FILE.json] [--block-s 1,10] [--hours 1]
 [--velocity 1e-5]``
 
 Workload, per block size: start a `SimulatedRig` (virtual clock), configure the
@@ -36,7 +36,8 @@ start (excluded from run) now includes loading the compiled kernels, 0.36-0.6 s
 with the machine's load. Closing the stage's pyserial socket costs 0.3 s more (a sleep
 inside pyserial), outside "run".
 
-This module imports the drivers: benchmarks, like tests, sit above both layers.
+This module drives the simulators through the real drivers, so it lives in rig.bench,
+above both layers (the simulators import no driver).
 """
 
 from __future__ import annotations
@@ -220,7 +221,7 @@ def _table(results: list[dict[str, Any]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m simulators.bench.pull",
+    parser = argparse.ArgumentParser(prog="python -m rig.bench.pull",
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", help="write the figures as JSON to this file")
     parser.add_argument("--block-s", default="1,10,60",
