@@ -318,6 +318,29 @@ def test_an_answer_before_the_body_is_read_closes_the_connection(daemon):
     assert got.count(b"HTTP/1.1 ") == 1, got  # the body was not answered as a request
 
 
+def test_a_refused_request_still_sending_its_body_gets_the_answer(daemon):
+    """A wrong token seen from the headers: the daemon takes the (small, announced) body
+    before it answers and closes, so a client still sending it reads the 403 instead of
+    a broken pipe (as `rig pause` with a stale token over the Unix socket did)."""
+    import select
+
+    body = json.dumps({"reason": "x" * 2000}).encode()
+    head = (f"POST /api/pause HTTP/1.1\r\nHost: localhost\r\nAuthorization: Bearer wrong"
+            f"\r\nContent-Length: {len(body)}\r\n\r\n").encode()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        s.settimeout(20)
+        s.connect(daemon.info["socket"])
+        s.sendall(head)
+        # The daemon must wait for the body: no answer while it is still on its way.
+        readable, _, _ = select.select([s], [], [], 0.5)
+        assert not readable, s.recv(4096)
+        s.sendall(body)
+        got = b""
+        while chunk := s.recv(65536):
+            got += chunk
+    assert status_code(got) == 403 and b"wrong token" in got, got
+
+
 # ---- the Host header (DNS rebinding) ---------------------------------------------------
 @pytest.mark.parametrize("path", ["/api/status", "/api/logs", "/api/jobs", "/",
                                   "/api/stream", "/openapi.json"])

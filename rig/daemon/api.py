@@ -224,6 +224,22 @@ class Handler(BaseHTTPRequestHandler):
             raise ApiError(413, f"body of {length} bytes: the daemon takes at most "
                                 f"{MAX_BODY} bytes (a protocol is sent as its path)")
 
+    def _drain_refused_body(self) -> None:
+        """Read and drop the body of a refused request when it is announced and small
+        enough to take (within the request deadline): closing on unread bytes would
+        reset a client still sending them, which then sees a broken pipe, not the answer
+        (401, 403, 404...)."""
+        if not self._body_left or self.headers.get("Transfer-Encoding"):
+            return
+        raw = (self.headers.get("Content-Length") or "").strip()
+        if not _CONTENT_LENGTH.fullmatch(raw) or int(raw) > MAX_BODY:
+            return
+        try:
+            got = self.rfile.read(int(raw))
+        except (OSError, ValueError):
+            return  # not arriving: the connection is closed after the answer
+        self._body_left = len(got) < int(raw)
+
     def end_headers(self) -> None:
         if self._body_left:
             # what is left of the body would be read as the next request
@@ -271,6 +287,7 @@ class Handler(BaseHTTPRequestHandler):
                 raise ApiError(405, f"{method} is not allowed on {url.path}")
             raise ApiError(404, f"no such endpoint: {url.path} (see /openapi.json)")
         except ApiError as exc:
+            self._drain_refused_body()
             self._json(exc.status, {"error": exc.message, **exc.extra})
         except (BrokenPipeError, ConnectionResetError, TimeoutError):
             self.close_connection = True
