@@ -1,17 +1,10 @@
-"""Which fault an exception is, in the protocol's ``on_fault`` vocabulary."""
+"""Which fault an exception is, in the protocol's ``on_fault`` vocabulary (the kinds
+and their exceptions are `rig.faults`'s), and the action the protocol gives it."""
 
 from __future__ import annotations
 
-from rig.engine.interlocks import InterlockTrip
-from rig.errors import (
-    DaqError,
-    DiskFull,
-    ForceOverload,
-    InstrumentError,
-    LinkDown,
-    RigError,
-    StageError,
-)
+from rig.errors import RigError
+from rig.faults import fixed_action, kind_of
 
 
 class RunFaulted(RigError):
@@ -23,26 +16,15 @@ class RunFaulted(RigError):
 
 
 def fault_kind(exc: BaseException) -> str:
-    if isinstance(exc, InterlockTrip):
-        return exc.kind
-    if isinstance(exc, ForceOverload):
-        return "overload"
-    if isinstance(exc, LinkDown):
-        return "link_lost"
-    if isinstance(exc, StageError):
-        return "stage_fault"
-    if isinstance(exc, DaqError):
-        return "daq_fault"
-    if isinstance(exc, InstrumentError):
-        return "instrument_fault"
-    if isinstance(exc, DiskFull):
-        return "disk_full"  # always aborts: nothing more can be recorded
-    return "error"
+    return kind_of(exc)
 
 
 def action_for(policy: object, kind: str) -> str:
-    """The protocol's action for ``kind`` (the kind's own, else its default); abort
-    when there is no policy at all."""
+    """The protocol's action for ``kind`` (the kind's own, else its default); a kind
+    with a fixed action (a full disk) gets that; abort when there is no policy at all."""
+    fixed = fixed_action(kind)
+    if fixed is not None:
+        return fixed
     action = getattr(policy, "action", None)
     if callable(action):
         got = action(kind)

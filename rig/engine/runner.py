@@ -38,6 +38,7 @@ from rig.errors import (
     RigError,
     StorageError,
 )
+from rig.faults import clears_at_once, doubts_instruments
 
 log = logging.getLogger("rig.engine")
 
@@ -366,8 +367,7 @@ class Engine:
                 raise
             except (RigError, OSError) as exc:
                 kind = fault_kind(exc)
-                action = "abort" if kind == "disk_full" else action_for(self.plan.on_fault,
-                                                                        kind)
+                action = action_for(self.plan.on_fault, kind)
                 self.counts["trips"] += 1
                 self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
                            action=action, attempt=attempt)
@@ -442,8 +442,7 @@ class Engine:
         except Exception:
             ex.forget_daq()
             self.inst.daq.safe_state()
-        if kind in ("link_lost", "daq_fault", "instrument_fault", "stage_fault",
-                    "disk_full"):
+        if doubts_instruments(kind):
             self._record_safety(self.safe_state(), final=False)
 
     # ---- suspension ----------------------------------------------------------------
@@ -473,7 +472,7 @@ class Engine:
             waited += spent
             if ok:
                 clear_since = waited if clear_since is None else clear_since
-                if waited - clear_since >= settle or kind == "link_lost":
+                if waited - clear_since >= settle or clears_at_once(kind):
                     break
             else:
                 clear_since = None
