@@ -32,8 +32,10 @@ import numpy as np
 from drivers.daq.roles import Block
 from rig.acquisition import Recorder, needed_roles
 from rig.engine import commands as c
+from rig.engine.blocks import BlockListeners
 from rig.engine.interlocks import Interlocks, InterlockTrip
 from rig.engine.motion import MotionCommands
+from rig.engine.pacing import PlateauWatch, SnapshotSchedule, next_read_s, phase_over
 from rig.engine.person import PersonCommands
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.engine.rigstate import Mounted, RigState
@@ -106,7 +108,6 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
                  should_stop: Callable[[], str | None] = lambda: None,
                  operator: Callable[[str], None] | None = None,
                  mount: Callable[[Any], None] | None = None,
-                 on_block: Callable[[str, Block], None] | None = None,
                  return_velocity_m_s: float = 5e-3,
                  on_safety: Callable[[str | None], None] | None = None) -> None:
         self.return_velocity = return_velocity_m_s
@@ -118,11 +119,10 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self.should_stop = should_stop
         self.operator = operator
         self.mount = mount
-        self.on_block = on_block
         self.on_safety = on_safety  # told what was confirmed while a person acts
-        #: More callables(name, block) told of every block, snapshots (name
-        #: "<step>_snapshot") too: displays and the daemon; they must be quick.
-        self.block_listeners: list[Callable[[str, Block], None]] = []
+        #: Told of every block, snapshots too (`rig.engine.blocks`): the engine's
+        #: progress, displays, the daemon; they must be quick.
+        self.blocks = BlockListeners()
         self.t_s = 0.0  # the run's clock: seconds of DAQ time
         self.unit: Any = None  # the storage UnitWriter of the unit running
         self.attrs: dict[str, float | str] = {}
@@ -375,8 +375,6 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def _store(self, phase: Phase, block: Block) -> None:
         phase.recorder.feed(block)
-        if self.on_block is not None:
-            self.on_block(phase.name, block)
         self._tell(phase.name, block)
         if phase.name == "pull" and block.force is not None and block.force.size:
             self._pull_means.append((self.t_s, float(np.mean(block.force)),
@@ -464,53 +462,54 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
               phase: Phase | None = None) -> float:
         """Read blocks for ``duration_s`` of DAQ time, recording and checking; the time
         spent (less when a plateau stops it early). ``phase``: go on with an open one
-        (its recorder is left open for the caller)."""
+        (its recorder is left open for the caller). The pieces: `rig.engine.pacing`."""
         own = phase is None
         if phase is None:
             phase = self._phase(name, record, velocity=velocity)
-        pace_rate = phase.pace_rate
-        accel_policy = (record or {}).get("accel")
-        snap_every = (accel_policy.interval_s if accel_policy is not None
-                      and accel_policy.mode == "snapshot" else None)
-        snap_len = getattr(accel_policy, "length_s", None) or ACCEL_CHECK_LENGTH_S
-        snap_recorder = (Recorder(self.unit, {"accel": accel_policy},
-                                  {"accel": self.rates["accel"]}, prefix=phase.prefix)
-                         if snap_every is not None and "accel" in self.rates else None)
-        phase.snapshots = snap_recorder is not None
+        snaps = self._snapshot_schedule(phase, record)
+        plateau_watch = PlateauWatch(plateau) if plateau is not None else None
         t_start = self.t_s
         t_end = t_start + duration_s
-        next_snap = t_start if snap_recorder is not None else math.inf
-        plateau_ref: list[tuple[float, float]] = []
         try:
-            while self.t_s < t_end - 0.5 / pace_rate:
+            while not phase_over(self.t_s, t_end, phase.pace_rate):
                 self._check_stop()
-                if self.t_s >= next_snap - 0.5 / pace_rate:
-                    snap = self._snapshot(snap_len)
-                    assert snap.accel is not None
-                    if abs(snap.start_s - next_snap) < 1.0 / pace_rate:
-                        # On its schedule to within one pacing sample: stamp it there, so
-                        # the recorder sees snapshots exactly `every` apart.
-                        snap = dataclasses.replace(snap, start_s=next_snap)
-                    rms = snap.accel.rms
-                    snap_recorder.feed(snap)  # type: ignore[union-attr]
-                    self._tell(f"{name}_snapshot", snap)
-                    self.interlocks.check_accel(rms, full_drive=self.drive.full)
-                    next_snap += snap_every  # type: ignore[operator]
-                max_block = self._max_block_s(phase.rates)
-                span = min(max_block, t_end - self.t_s, max(next_snap - self.t_s, 0.0)
-                           if next_snap > self.t_s else max_block)
-                block = self._take(phase, span)
-                if plateau is not None and block.lid is not None and block.lid.size:
-                    if self._plateaued(plateau, plateau_ref, float(np.mean(block.lid))):
-                        self.events("plateau", f"{name}: the lid height settled after "
-                                    f"{self.t_s - t_start:.0f} s", t_s=self.t_s)
-                        break
+                if snaps.due(self.t_s, phase.pace_rate):
+                    self._take_snapshot(name, phase, snaps)
+                block = self._take(phase, next_read_s(self.t_s, t_end, snaps.next_s,
+                                                      self._max_block_s(phase.rates)))
+                if plateau_watch is not None and plateau_watch.settled(self.t_s, block):
+                    self.events("plateau", f"{name}: the lid height settled after "
+                                f"{self.t_s - t_start:.0f} s", t_s=self.t_s)
+                    break
         finally:
             if own:
                 phase.recorder.close()
-            if snap_recorder is not None:
-                snap_recorder.close()
+            snaps.close()
         return self.t_s - t_start
+
+    def _snapshot_schedule(self, phase: Phase, record: Mapping[str, Any]) -> SnapshotSchedule:
+        """The phase's own accelerometer snapshots, when its record asks for them (then
+        the periodic vibration check of `_take` is left to them)."""
+        policy = (record or {}).get("accel")
+        if policy is None or policy.mode != "snapshot" or "accel" not in self.rates:
+            phase.snapshots = False
+            return SnapshotSchedule.none()
+        phase.snapshots = True
+        recorder = Recorder(self.unit, {"accel": policy}, {"accel": self.rates["accel"]},
+                            prefix=phase.prefix)
+        return SnapshotSchedule(every_s=policy.interval_s,
+                                length_s=getattr(policy, "length_s", None)
+                                or ACCEL_CHECK_LENGTH_S,
+                                recorder=recorder, next_s=self.t_s)
+
+    def _take_snapshot(self, name: str, phase: Phase, snaps: SnapshotSchedule) -> None:
+        """The snapshot due: stored, told, then judged against the vibration band."""
+        snap = snaps.on_schedule(self._snapshot(snaps.length_s), phase.pace_rate)
+        assert snap.accel is not None
+        snaps.recorder.feed(snap)
+        self._tell(f"{name}_snapshot", snap)
+        self.interlocks.check_accel(snap.accel.rms, full_drive=self.drive.full)
+        snaps.taken()
 
     def _watch_due(self, now: float) -> bool:
         """Read the watched force at every block on the rig (at most every half wall
@@ -534,16 +533,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         return False
 
     def _tell(self, name: str, block: Block) -> None:
-        for listener in self.block_listeners:
-            listener(name, block)
-
-    def _plateaued(self, plateau: Any, ref: list[tuple[float, float]], lid: float) -> bool:
-        ref.append((self.t_s, lid))
-        window = plateau.window_s
-        while len(ref) > 1 and ref[1][0] <= self.t_s - window:
-            ref.pop(0)
-        t0, h0 = ref[0]
-        return self.t_s - t0 >= window and abs(lid - h0) < plateau.tolerance_m
+        self.blocks.tell(name, block)
 
     # ---- commands -------------------------------------------------------------------
     def _do_setdrive(self, cmd: c.SetDrive) -> Any:

@@ -78,6 +78,7 @@ class Progress:
     last_lid_m: float | None = None
     last_accel_rms_m_s2: float | None = None
     last_pull_force_n: float | None = None  # mean over the second half of the last pull
+    last_pull_unit_id: str | None = None  # the unit whose pull gave last_pull_force_n
     suspended: str | None = None
     #: While a person is asked to act: what the instruments confirmed (drive off, stage
     #: at rest), shown beside the prompt.
@@ -122,30 +123,39 @@ class Engine:
                                    self.event)
         self.executor = Executor(instruments, rates, Interlocks(self.limits), self.drive,
                                  events=self.event, should_stop=lambda: self._abort,
-                                 operator=operator, mount=mount, on_block=self._on_block,
+                                 operator=operator, mount=mount,
                                  return_velocity_m_s=return_velocity_m_s,
                                  on_safety=self._on_safety)
-        self.executor.block_listeners.append(self._on_any_block)
+        self.executor.blocks.add(self._on_block)  # the progress first, then the others
         self._preface: list[Any] = []
         self._wall0 = time.monotonic()
         self._rig0 = 0.0
 
     # ---- control (thread safe: called from signal handlers or the daemon) ---------
-    def request_abort(self, reason: str) -> None:
-        self._abort = self._abort or reason
-        self._resume.set()
-        self._wake.set()
+    # Each request is checked against the state machine and recorded in one step
+    # (`StateMachine.if_live`): True when the run will honour it, False when the run has
+    # already ended (the request then changes nothing).
+    def request_abort(self, reason: str) -> bool:
+        def act() -> None:
+            self._abort = self._abort or reason
+            self._resume.set()
+            self._wake.set()
 
-    def request_pause(self) -> None:
-        self._pause.set()
+        return self.machine.if_live(act)
+
+    def request_pause(self) -> bool:
+        return self.machine.if_live(self._pause.set)
 
     def should_stop(self) -> str | None:
         """The reason of a requested abort, or None (for waits outside the engine)."""
         return self._abort
 
-    def request_resume(self) -> None:
-        self._pause.clear()
-        self._resume.set()
+    def request_resume(self) -> bool:
+        def act() -> None:
+            self._pause.clear()
+            self._resume.set()
+
+        return self.machine.if_live(act)
 
     def prepend_reprepare(self, unit: Any, idle_s: float) -> None:
         """Run ``unit`` (a preparation) again before the first unit not done."""
@@ -180,22 +190,24 @@ class Engine:
 
     def add_block_listener(self, listener: Callable[[str, Any], None]) -> None:
         """``listener(step name, block)`` for every DAQ block and snapshot of the run (in
-        the engine's thread: it must be quick and must not raise)."""
-        self.executor.block_listeners.append(listener)
+        the engine's thread: it must be quick and must not raise). See
+        `rig.engine.blocks.BlockListeners`."""
+        self.executor.blocks.add(listener)
 
     def _on_safety(self, confirmed: str | None) -> None:
         self.progress.safety = confirmed
 
-    def _on_any_block(self, name: str, block: Any) -> None:
-        if block.accel is not None and block.accel.values.size:
-            self.progress.last_accel_rms_m_s2 = block.accel.rms
-
     def _on_block(self, name: str, block: Any) -> None:
+        """The progress a display shows, from every block (a snapshot carries only the
+        accelerometer); the run file flushed about once a wall second."""
+        p = self.progress
+        if block.accel is not None and block.accel.values.size:
+            p.last_accel_rms_m_s2 = block.accel.rms
         if block.force is not None and block.force.size:
-            self.progress.last_force_n = float(np.mean(block.force))
+            p.last_force_n = float(np.mean(block.force))
         if block.lid is not None and block.lid.size:
-            self.progress.last_lid_m = float(np.mean(block.lid))
-        self.progress.rig_time_s = self.executor.t_s
+            p.last_lid_m = float(np.mean(block.lid))
+        p.rig_time_s = self.executor.t_s
         self.run_file.maybe_flush()
 
     # ---- the run -------------------------------------------------------------------
@@ -223,15 +235,13 @@ class Engine:
             outcome = Outcome("faulted", f"{exc.kind}: {exc}",
                               EXIT_ENVIRONMENT if exc.kind == "disk_full" else EXIT_FAULTED)
         except DiskFull as exc:  # outside a unit: the journal or the run file's own writes
-            if self.machine.can("fault"):
-                self.machine.fire("fault")
+            self.machine.fire_if("fault")
             outcome = Outcome("faulted", f"disk_full: {exc}", EXIT_ENVIRONMENT)
         except KeyboardInterrupt:
             self.machine.fire("abort")
             outcome = Outcome("interrupted", "keyboard interrupt", EXIT_INTERRUPTED)
         except BaseException as exc:
-            if self.machine.can("fault"):
-                self.machine.fire("fault")
+            self.machine.fire_if("fault")
             outcome = Outcome("faulted", f"{type(exc).__name__}: {exc}", EXIT_FAULTED)
             log.error("the run failed on an unexpected error (a bug): %s; the details are "
                       "in %s", outcome.reason, crash_report(exc))
@@ -421,6 +431,7 @@ class Engine:
         late = self.executor.attrs.get("late_mean_force")
         if status == "done" and late is not None:
             self.progress.last_pull_force_n = float(late)
+            self.progress.last_pull_unit_id = unit.id
         self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status,
                    **({"late_mean_force_n": float(late)} if late is not None else {}))
 
