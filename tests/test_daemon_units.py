@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 from rig.daemon import token as tokens
 from rig.daemon.api import is_loopback
+from rig.daemon.recovery import recovery_decision
 from rig.daemon.state import StateDB
 from rig.daemon.stream import HISTORY, Broadcaster, encode
-from rig.daemon.worker import recovery_decision
 
 
 def test_queue_and_history_survive_a_reopen(tmp_path):
@@ -146,9 +146,9 @@ def _worker(tmp_path):
 def test_faults_and_suspensions_reach_status_log_and_stream(tmp_path):
     w = _worker(tmp_path)
     sub = w.bus.subscribe()
-    w._listener("fault", "overload: 12 N; policy: skip_unit", {"t_s": 3.0, "kind": "overload"})
-    w._listener("suspended", "suspended on link_lost", {"t_s": 4.0})
-    w._listener("drive", "drive 5 Vpp", {"t_s": 4.5})
+    w.feed.on_event("fault", "overload: 12 N; policy: skip_unit", {"t_s": 3.0, "kind": "overload"})
+    w.feed.on_event("suspended", "suspended on link_lost", {"t_s": 4.0})
+    w.feed.on_event("drive", "drive 5 Vpp", {"t_s": 4.5})
     s = w.status()
     assert [f["kind"] for f in s["recent_faults"]] == ["fault", "suspended"]
     assert [e["kind"] for e in w.db.logs()] == ["fault", "suspended"]  # drive: stream only
@@ -158,7 +158,7 @@ def test_faults_and_suspensions_reach_status_log_and_stream(tmp_path):
 
 
 def test_operator_step_blocks_until_confirmed_or_aborted(tmp_path):
-    from rig.daemon.worker import Refused
+    from rig.daemon.controls import Refused
     from rig.engine.executor import Interrupted
 
     w = _worker(tmp_path)
@@ -166,7 +166,7 @@ def test_operator_step_blocks_until_confirmed_or_aborted(tmp_path):
 
     def engine_thread() -> None:
         try:
-            w._operator("glue the bead")
+            w.prompts.ask("glue the bead")
             result.append("confirmed")
         except Interrupted as exc:
             result.append(exc)
@@ -189,9 +189,9 @@ def test_operator_step_blocks_until_confirmed_or_aborted(tmp_path):
     from rig.engine.runner import Progress
     from rig.engine.states import State
 
-    w.engine = SimpleNamespace(request_abort=lambda reason: None, progress=Progress(),
-                               state=State.RUNNING)
-    w.job_id = 1
+    w.current.engine = SimpleNamespace(request_abort=lambda reason: True,
+                                       progress=Progress(), state=State.RUNNING)
+    w.current.job_id = 1
     w.abort("operator walked away")
     th.join(5)
     assert isinstance(result[-1], Interrupted) and "walked away" in str(result[-1])

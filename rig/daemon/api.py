@@ -33,10 +33,11 @@ from urllib.parse import parse_qs, urlsplit
 from rig import __version__
 from rig.daemon import openapi
 from rig.daemon import token as tokens
+from rig.daemon.controls import Refused, UnknownJob
 from rig.daemon.service import REQUEST_TIMEOUT_S
 from rig.daemon.stream import Broadcaster
 from rig.daemon.validation import ValidatorUnavailable
-from rig.daemon.worker import Refused, UnknownJob, Worker
+from rig.daemon.worker import Worker
 from rig.errors import RigError
 
 log = logging.getLogger("rig.daemon")
