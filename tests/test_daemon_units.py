@@ -196,3 +196,25 @@ def test_operator_step_blocks_until_confirmed_or_aborted(tmp_path):
     th.join(5)
     assert isinstance(result[-1], Interrupted) and "walked away" in str(result[-1])
     assert w.held
+
+
+def test_a_finished_pull_is_shown_with_the_engines_mean_force(tmp_path):
+    """The mu_eff point reads the engine's progress (its late mean force of the pull
+    that just ended), and a unit that ended no pull gives none."""
+    from rig.engine.runner import Progress
+
+    w = _worker(tmp_path)
+    sub = w.bus.subscribe()
+    unit = SimpleNamespace(id="u1", params={"velocity_m_s": 1e-3, "vibration": "50 %",
+                                            "intruder": "wire"})
+    home = SimpleNamespace(id="u0", params={})
+    progress = Progress(last_pull_force_n=0.25, last_pull_unit_id="u1")
+    w.current.engine = SimpleNamespace(progress=progress, plan=SimpleNamespace(
+        units=[home, unit]), state=SimpleNamespace(value="running"))
+    w.feed.on_event("unit_end", "u0 attempt 1: done", {"unit_id": "u0", "status": "done"})
+    w.feed.on_event("unit_end", "u1 attempt 1: done", {"unit_id": "u1", "status": "done"})
+    frames = [sub.queue.get_nowait().decode() for _ in range(sub.queue.qsize())]
+    points = [json.loads(f.split("data: ", 1)[1]) for f in frames
+              if f.startswith("event: point")]
+    assert points == [{"unit_id": "u1", "velocity_m_s": 1e-3, "force_n": 0.25,
+                       "vibration": "50 %", "intruder": "wire"}]

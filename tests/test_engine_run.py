@@ -202,3 +202,20 @@ def test_a_resume_after_a_long_idle_prepares_again_first(tmp_path):
     assert first_unit.startswith("reprepare") and "preparation again" in first_unit
     assert Journal(first.paths.journal).done() == set(units_of(first.paths.run_file)) - {
         "reprepare"}
+
+
+def test_requests_say_whether_the_run_will_honour_them(tmp_path):
+    said: dict[str, bool] = {}
+
+    def ask(sim, engine, kind, message, data):
+        if kind == "unit_start" and not said:
+            said["pause"] = engine.request_pause()
+            said["resume"] = engine.request_resume()  # before the boundary: no pause
+
+    res = run(protocol(tmp_path), on_event=ask)
+    assert res.outcome.status == "done" and "paused" not in res.kinds()
+    assert said == {"pause": True, "resume": True}
+    # the run has ended: a request is refused and changes nothing
+    assert res.engine.request_abort("too late") is False
+    assert res.engine.request_pause() is False and res.engine.request_resume() is False
+    assert res.engine.should_stop() is None

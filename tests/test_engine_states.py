@@ -73,3 +73,42 @@ def test_blocks_shrink_to_half_a_wall_second_on_real_time_hardware():
     inst.daq.config.buffer_s = None
     ex._wall_per_daq = 1e-4
     assert ex._max_block_s(rates) == pytest.approx(0.5 * 10_000 / 1612.9)
+
+
+def test_requests_are_honoured_until_the_run_ends():
+    m = StateMachine()
+    asked: list[str] = []
+    assert m.if_live(lambda: asked.append("before the start"))  # the daemon's hook
+    for ev in ("start", "pause", "resume", "suspend", "recover"):
+        m.fire(ev)
+        assert m.if_live(lambda ev=ev: asked.append(ev))
+    m.fire("abort")  # aborting: the run is ending, a request changes nothing
+    assert not m.if_live(lambda: asked.append("aborting"))
+    m.fire("stopped")  # idle again, but a stopped run is not a run to come
+    assert m.state is State.IDLE and not m.live
+    assert not m.if_live(lambda: asked.append("stopped"))
+    assert asked == ["before the start", "start", "pause", "resume", "suspend", "recover"]
+    done = StateMachine()
+    done.fire("start")
+    done.fire("finish")
+    assert not done.if_live(lambda: asked.append("done"))
+
+
+def test_fire_if_checks_and_moves_in_one_step():
+    m = StateMachine()
+    assert not m.fire_if("fault") and m.state is State.IDLE  # idle takes no fault
+    m.fire("start")
+    assert m.fire_if("fault") and m.state is State.ABORTING
+
+
+def test_the_listener_is_told_outside_the_lock():
+    """A listener may ask the machine (as the daemon does from an engine event): told
+    under the lock, it would deadlock."""
+    import threading
+
+    answers: list[bool] = []
+    m = StateMachine(lambda old, new, ev: answers.append(m.can("finish")))
+    th = threading.Thread(target=m.fire, args=("start",), daemon=True)
+    th.start()
+    th.join(10)
+    assert not th.is_alive() and answers == [True]

@@ -126,7 +126,8 @@ def _spec() -> dict[str, Any]:
             "/api/pause": _control("hold the queue; the running job pauses at its next unit "
                                    "boundary"),
             "/api/resume": _control("release the hold; the paused job and waiting runs go on"),
-            "/api/abort": _control("abort the running job (safe state) and hold the queue",
+            "/api/abort": _control("abort the running job (safe state) and hold the queue; "
+                                   "409 when no job runs or its run has already ended",
                                    {"type": "object", "properties": {
                                        "reason": {"type": "string"}}}),
             "/api/confirm": _control("answer the waiting operator step",
