@@ -3,6 +3,7 @@ layers of pyproject.toml hold on the tree (the same check `lint-imports` makes i
 
 from __future__ import annotations
 
+import importlib
 import subprocess
 import sys
 import textwrap
@@ -26,7 +27,13 @@ def tree(tmp_path, monkeypatch):
         write(f"{pkg}/__init__.py", "")
     write("toppkg/helpers.py", "def _private(): pass\ndef public(): pass\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    return write
+    # Another test's toppkg (another tmp dir) must not answer for this one's.
+    for name in [m for m in sys.modules if m == "toppkg" or m.startswith("toppkg.")]:
+        monkeypatch.delitem(sys.modules, name)
+    importlib.invalidate_caches()
+    yield write
+    for name in [m for m in sys.modules if m == "toppkg" or m.startswith("toppkg.")]:
+        del sys.modules[name]
 
 
 def test_a_private_name_of_another_package_is_flagged(tree):

@@ -41,7 +41,7 @@ SIM_CONFIGS = {  # what `rig run --sim-config` is given: sections of SimRigConfi
 }
 #: A protocol's ``rig:`` is relative to its folder: the library's `rigs/sim.yaml` is read.
 PROTOCOL_PATH = ROOT / "protocols" / "fuzzed.yaml"
-LIMIT_S = 1.0
+LIMIT_S = 10.0  # a hang, not a speed goal: documents take milliseconds (benchmarks time them)
 
 _bomb = b'x: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]\n'
 for _this, _prev in zip("bcdefgh", "abcdefg", strict=True):

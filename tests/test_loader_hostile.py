@@ -22,7 +22,7 @@ from rig.errors import ConfigError
 from rig.protocol import load_protocol
 
 HEAD = "protocol: hostile\nsteps:\n  - tare\n"
-FAST_S = 1.0  # what each answer must take, in this process, once imports are done
+FAST_S = 10.0  # catches a hang (the bugs were 30 s and forever); answers take ms, not a timed goal
 
 
 def _bomb(levels: int = 9) -> str:

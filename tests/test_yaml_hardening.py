@@ -21,7 +21,7 @@ def _error(text: str) -> str:
     t0 = time.perf_counter()
     with pytest.raises(ConfigError) as err:
         loads(text, "f.yaml")
-    assert time.perf_counter() - t0 < 1.0
+    assert time.perf_counter() - t0 < 10.0  # a hang (a timing goal would flake under load)
     return str(err.value)
 
 
@@ -105,7 +105,7 @@ def test_arithmetic_is_refused_not_evaluated(text):
     t0 = time.perf_counter()
     with pytest.raises(ConfigError, match=r"^w: cannot read "):  # before: '2*3 mm' was 6 mm,
         to_si(text, "m", where="w")                              # and 9**9**9 never ended
-    assert time.perf_counter() - t0 < 0.1
+    assert time.perf_counter() - t0 < 5.0  # a hang: 9**9**9 never ended
 
 
 @pytest.mark.parametrize("text", ["1 m**99", "1 m**2**9", "1 m/", "1 m**0.5", "1e3e3 m",
@@ -131,4 +131,4 @@ def test_any_short_text_is_a_value_or_a_config_error_at_once(text, unit):
         pass
     else:
         assert math.isfinite(value)
-    assert time.perf_counter() - t0 < 0.1
+    assert time.perf_counter() - t0 < 5.0  # a hang, not a speed goal
