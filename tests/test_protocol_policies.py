@@ -9,8 +9,7 @@ import pytest
 from labrig import filled_lab_path
 
 from rig.config import load_rig_config
-from rig.protocol import Record, Wait, loads_protocol
-from rig.protocol.model import FAULT_KINDS
+from rig.protocol import FAULT_KINDS, Record, Wait, loads_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 LAB = load_rig_config(filled_lab_path())

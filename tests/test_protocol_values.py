@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from rig.errors import ConfigError
 from rig.protocol import Intruder, Record, Vibration
-from rig.protocol.values import (
+from rig.vocabulary.values import (
     format_intruder,
     format_record,
     format_vibration,

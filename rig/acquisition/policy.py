@@ -1,47 +1,29 @@
 """Recording policies per channel, and what "auto" means.
 
-`Record` is the minimal stand-in for `rig.protocol.Record` (same fields, same meaning) so
-that acquisition does not wait for the protocol module; the two are reconciled there.
+`Record` is the vocabulary's (`rig.vocabulary.values`): the same type the protocol
+writes and the engine passes on; ``auto_rate`` and what "auto" stands for are said
+there once.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 from rig.errors import ConfigError
+from rig.vocabulary.values import Record, RecordMode, auto_rate, resolve_auto
 
-Mode = Literal["off", "raw", "auto", "decimate", "stats", "snapshot"]
+Mode = RecordMode
 MODES = ("off", "raw", "auto", "decimate", "stats", "snapshot")
 
-#: "auto" stores one force sample per this much travel of the stage
-AUTO_TRAVEL_PER_SAMPLE_M = 1e-6
-AUTO_MIN_RATE_HZ = 1.0
-
-
-@dataclass(frozen=True)
-class Record:
-    mode: Mode
-    rate_hz: float | None = None  # raw/decimate: stored rate (S/s)
-    interval_s: float | None = None  # stats: one row per interval; snapshot: every interval_s
-    length_s: float | None = None  # snapshot length
-
-
-def auto_rate(velocity_m_s: float | None, hardware_rate_hz: float) -> float:
-    """Stored rate for "auto": one sample per micrometre of travel, clamped to
-    [1 S/s, hardware rate]; no motion (None or 0) stores 1 S/s."""
-    v = abs(velocity_m_s or 0.0)
-    return min(max(v / AUTO_TRAVEL_PER_SAMPLE_M, AUTO_MIN_RATE_HZ), hardware_rate_hz)
+__all__ = ["MODES", "Mode", "Record", "auto_rate", "auto_record", "check_policy",
+           "needed_roles"]
 
 
 def auto_record(velocity_m_s: float | None, rate_hz: float) -> Record:
     """The concrete policy "auto" stands for at `velocity_m_s` and hardware rate `rate_hz`:
     raw when the hardware rate is not above the auto rate, decimated otherwise."""
-    r = auto_rate(velocity_m_s, rate_hz)
-    if r >= rate_hz:
-        return Record("raw")
-    return Record("decimate", rate_hz=r)
+    return resolve_auto(Record("auto"), velocity_m_s, rate_hz)
 
 
 def check_policy(name: str, rec: Any) -> None:

@@ -31,7 +31,6 @@ import numpy as np
 
 from drivers.daq.roles import Block
 from rig.acquisition import Recorder, needed_roles
-from rig.engine import commands as c
 from rig.engine.interlocks import Interlocks, InterlockTrip
 from rig.engine.motion import MotionCommands
 from rig.engine.person import PersonCommands
@@ -40,6 +39,7 @@ from rig.engine.rigstate import Mounted, RigState
 from rig.engine.tare import TareCommand
 from rig.engine.vibration import DriveResolver
 from rig.errors import ForceOverload, InstrumentRefused, RigError
+from rig.vocabulary import commands as c
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0

@@ -8,9 +8,9 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from rig.engine import commands as c
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.errors import StageError
+from rig.vocabulary import commands as c
 
 #: DAQ seconds per read while following a stage move to rest.
 MOVE_BLOCK_S = 0.1

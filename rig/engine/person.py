@@ -7,11 +7,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from rig.engine import commands as c
 from rig.engine.motion import MOVE_BLOCK_S
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.engine.rigstate import Mounted
 from rig.errors import InstrumentRefused, RigError, StageError
+from rig.vocabulary import commands as c
 
 
 class PersonCommands:

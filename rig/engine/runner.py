@@ -27,7 +27,6 @@ from rig.engine.interlocks import Interlocks, InterlockTrip, Limits
 from rig.engine.rigstate import RigState
 from rig.engine.safety import SafeCheck, safe_state
 from rig.engine.states import State, StateMachine
-from rig.engine.steps import run_step
 from rig.engine.vibration import DriveResolver
 from rig.errors import (
     EXIT_ENVIRONMENT,
@@ -38,6 +37,7 @@ from rig.errors import (
     RigError,
     StorageError,
 )
+from rig.steps.registry import commands_of
 
 log = logging.getLogger("rig.engine")
 
@@ -399,7 +399,7 @@ class Engine:
             return
 
     def _run_step(self, step: Any) -> None:
-        gen = run_step(step)
+        gen = commands_of(step)
         result: Any = None
         try:
             while True:

@@ -299,7 +299,7 @@ def _reprepare(engine: Engine, plan: Any, idle_s: float) -> None:
     if step is None:
         raise RigError(f"{plan.path}: the resume policy asks for a new preparation after "
                        f"{limit:g} s idle but names no prepare step")
-    from rig.protocol.model import Unit
+    from rig.vocabulary.plan import Unit
 
     unit = Unit(id="reprepare", index=-1, label="preparation again after an idle rig",
                 params={"idle_s": idle_s}, steps=(step,), estimated_s=step.duration_s)

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from rig.engine import commands as c
 from rig.engine.interlocks import InterlockTrip
 from rig.engine.phase import MOVE_RECORD, Phase
+from rig.vocabulary import commands as c
 
 #: Before a tare the force must be at rest: windows of this length, a drift below this,
 #: and never longer than this (a probe that never settles is recorded, then tared).

@@ -19,23 +19,23 @@ Orders of a sweep with N points and R repeats:
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from rig.protocol.model import (
-    FrequencyResponse,
-    Intruder,
-    Operator,
-    Prepare,
-    Pull,
-    Step,
-    Tare,
-    Vibration,
-    Wait,
-)
 from rig.protocol.parse import Document, Sweep
-from rig.protocol.values import format_intruder, format_vibration
+from rig.steps import registry
+from rig.vocabulary.plan import Step
+from rig.vocabulary.values import (
+    Intruder,
+    Vibration,
+    format_intruder,
+    format_velocity,
+    format_vibration,
+    vibration_text,
+)
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ def sweep_order(n_points: int, repeats: int, order: str, seed: int | None) -> li
     if order == "sequential":
         return [(p, r) for p in range(n_points) for r in range(repeats)]
     if order == "interleaved":
-        out = []
+        out: list[tuple[int, int]] = []
         for r in range(repeats):
             points = range(n_points) if r % 2 == 0 else range(n_points - 1, -1, -1)
             out.extend((p, r) for p in points)
@@ -75,7 +75,7 @@ def expand(doc: Document, seed: int | None) -> list[Draft]:
     for item in doc.items:
         if not isinstance(item, Sweep):
             slug = _slug_text(item.name) if item.name else _kind(item)
-            drafts.append(Draft(f"u{number:04d}-{slug}", _step_label(item),
+            drafts.append(Draft(f"u{number:04d}-{slug}", registry.kind_of(item).label(item),
                                 {"kind": _kind(item)}, (item,)))
             number += 1
             continue
@@ -96,8 +96,7 @@ def expand(doc: Document, seed: int | None) -> list[Draft]:
 
 
 def _kind(step: Step) -> str:
-    return {Prepare: "prepare", Tare: "tare", Pull: "pull", FrequencyResponse:
-            "frequency_response", Wait: "wait", Operator: "operator"}.get(type(step), "home")
+    return registry.kind_of(step).name
 
 
 def _param(var: str, value: object) -> dict[str, float | str | int]:
@@ -110,42 +109,15 @@ def _param(var: str, value: object) -> dict[str, float | str | int]:
     return {"velocity_m_s": float(value)}  # type: ignore[arg-type]
 
 
-def format_velocity(v: float) -> str:
-    return f"{v * 1e6:.4g} um/s" if v < 1e-3 else f"{v * 1e3:.4g} mm/s"
-
-
-def _vib_text(v: Vibration | None) -> str:
-    return "off" if v is None else format_vibration(v)
-
-
-def _step_label(step: Step) -> str:
-    if isinstance(step, Prepare):
-        return f"prepare {_vib_text(step.vibration)} for {_duration(step.duration_s)}"
-    if isinstance(step, Tare):
-        return f"tare {_duration(step.duration_s)}"
-    if isinstance(step, Pull):
-        return (f"pull {format_intruder(step.intruder)} V={format_velocity(step.velocity_m_s)}"
-                f" vib={_vib_text(step.vibration)} {step.travel_m * 1e3:.4g} mm"
-                + (" and back" if step.return_to_start else ""))
-    if isinstance(step, FrequencyResponse):
-        f = step.frequencies_hz
-        return (f"frequency response {f[0]:g}..{f[-1]:g} Hz ({len(f)} points) "
-                f"at {_vib_text(step.vibration)}")
-    if isinstance(step, Wait):
-        return f"wait {_duration(step.duration_s)} vib={_vib_text(step.vibration)}"
-    if isinstance(step, Operator):
-        return f"operator: {step.message}"
-    return "home"
-
-
-def _point_label(sweep: Sweep, values, steps: tuple[Step, ...], r: int) -> str:
+def _point_label(sweep: Sweep, values: Mapping[str, Any], steps: tuple[Step, ...],
+                 r: int) -> str:
     kinds = "+".join(dict.fromkeys(_kind(s) for s in steps))
     parts = []
     for var, value in values.items():
         if var == "velocity":
             parts.append(f"V={format_velocity(value)}")
         elif var == "vibration":
-            parts.append(f"vib={_vib_text(value)}")
+            parts.append(f"vib={vibration_text(value)}")
         else:
             parts.append(format_intruder(value))
     named = f" ({sweep.name})" if sweep.name else ""
@@ -153,7 +125,7 @@ def _point_label(sweep: Sweep, values, steps: tuple[Step, ...], r: int) -> str:
             f"repeat {r + 1}/{sweep.repeats}")
 
 
-def _point_slug(sweep: Sweep, values, r: int) -> str:
+def _point_slug(sweep: Sweep, values: Mapping[str, Any], r: int) -> str:
     parts = [f"s{sweep.number}"]
     for var, value in values.items():
         if var == "velocity":
@@ -175,10 +147,3 @@ def _num(x: float) -> str:
 
 def _slug_text(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-")[:40] or "step"
-
-
-def _duration(s: float) -> str:
-    for unit, size in (("h", 3600.0), ("min", 60.0)):
-        if s >= size:
-            return f"{s / size:.4g} {unit}"
-    return f"{s:.4g} s"

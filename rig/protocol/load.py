@@ -9,13 +9,16 @@ from pathlib import Path
 
 from rig.config import RigConfig
 from rig.errors import ConfigError
-from rig.protocol.check import Limits, check_units
+from rig.protocol.check import check_units
+from rig.protocol.errors import ProtocolError
 from rig.protocol.estimate import steps_estimate
 from rig.protocol.expand import expand
-from rig.protocol.limits import MAX_SEED
-from rig.protocol.model import Plan, Prepare, ProtocolError, ResumePolicy, Unit
-from rig.protocol.parse import Sweep, parse_document
+from rig.protocol.parse import Document, Sweep, parse_document
 from rig.protocol.rigload import load_rig_for_validation
+from rig.steps.prepare import Prepare
+from rig.vocabulary.bounds import MAX_SEED
+from rig.vocabulary.plan import Plan, ResumePolicy, Unit
+from rig.vocabulary.rig_limits import RigLimits
 from rig.yamlsource import loads, read_text
 
 
@@ -65,7 +68,7 @@ def loads_protocol(text: str, path: str | Path, *, rig: RigConfig | None = None,
                                  f"valid ({len(found)} problems):", *found]
     elif rig is not None:
         rig_path = rig.path
-    limits = Limits.from_rig(rig)
+    limits = RigLimits.from_rig(rig)
     if rig is None and not rig_problems:
         warnings.append(f"{path}: no rig config ('rig: rigs/sim.yaml'): the values were not "
                         "checked against any instrument; estimates assume a 5 mm/s, 100 mm "
@@ -125,7 +128,7 @@ def _line(problem: str) -> int:
     return int(m.group(1)) if m else 0
 
 
-def _resume(doc, units: list[Unit], problems: list[str]) -> ResumePolicy:
+def _resume(doc: Document, units: list[Unit], problems: list[str]) -> ResumePolicy:
     want = doc.resume_prepare
     for unit in units:
         for step in unit.steps:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import re
 import unicodedata
 
-from rig.protocol.limits import MAX_NAME_CHARS
+from rig.vocabulary.bounds import MAX_NAME_CHARS
 
 _FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]*")
 _STEP_NAME = re.compile(r"[\w .,:()+-]*[A-Za-z0-9][\w .,:()+-]*")

@@ -10,80 +10,70 @@ import dataclasses
 import difflib
 import itertools
 import math
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from rig.errors import ConfigError
-from rig.protocol import limits as bounds
-from rig.protocol.check import Limits, check_record, check_velocity, check_vibration
-from rig.protocol.model import (
-    CHANNELS,
-    FAULT_ACTIONS,
-    FAULT_KINDS,
-    ORDERS,
-    RECORD_OFF,
-    WIRE,
-    FaultPolicy,
-    FrequencyResponse,
-    Home,
-    Interlocks,
-    Operator,
-    Plateau,
-    Prepare,
-    Pull,
-    Record,
-    Step,
-    Tare,
-    Vibration,
-    Wait,
-)
+from rig.protocol.check import check_record, check_velocity, check_vibration
 from rig.protocol.names import protocol_name_problem, step_name_problem
-from rig.protocol.values import parse_intruder, parse_record, parse_vibration
+from rig.steps import registry
+from rig.steps.base import SWEEP_VARIABLES as SWEEP_VARIABLE_NAMES
+from rig.steps.base import At, StepKind
 from rig.units import to_si
+from rig.vocabulary import bounds
+from rig.vocabulary.faults import FAULT_ACTIONS, FAULT_KINDS, FaultPolicy, Interlocks
+from rig.vocabulary.plan import ORDERS, Step
+from rig.vocabulary.rig_limits import RigLimits
+from rig.vocabulary.values import (
+    CHANNELS,
+    WIRE,
+    Intruder,
+    Record,
+    Vibration,
+    parse_intruder,
+    parse_record,
+    parse_vibration,
+    shown,
+)
 from rig.yamlsource import Source
 
 Path_ = tuple[Hashable, ...]
 
 TOP_KEYS = ("protocol", "description", "rig", "attended", "seed", "steps", "on_fault",
             "interlocks", "resume", "record")
-STEP_KEYS: dict[str, tuple[str, ...]] = {
-    "prepare": ("vibration", "duration", "until_plateau", "record", "name"),
-    "tare": ("duration", "name"),
-    "pull": ("intruder", "velocity", "distance", "duration", "vibration", "return", "settle",
-             "record", "name"),
-    "sweep": ("over", "repeats", "order", "seed", "each", "name"),
-    "frequency_response": ("frequencies", "vibration", "dwell", "record", "name"),
-    "wait": ("duration", "vibration", "record", "name"),
-    "home": ("name",),
-    "operator": ("message", "name"),
-}
-RECORDING_STEPS = ("prepare", "pull", "frequency_response", "wait")
-SWEEP_VARIABLES = {"vibration": ("prepare", "pull", "wait", "frequency_response"),
-                   "velocity": ("pull",), "intruder": ("pull",)}
+SWEEP_KEYS = ("over", "repeats", "order", "seed", "each", "name")
 CHANNEL_ALIASES = {"accelerometer": "accel"}
-_S = Record("stats", interval_s=1.0)
-_SNAP = Record("snapshot", interval_s=60.0, length_s=1.0)
-# A preparation lasts hours: one accelerometer second every 10 min shows the vibration
-# held (and feeds its interlock) at a tenth of the samples of one a minute.
-_SNAP_PREPARE = Record("snapshot", interval_s=600.0, length_s=1.0)
-AUTO = Record("auto")
-# What each step records unless the protocol says otherwise (docs/protocols.md).
-DEFAULT_RECORD: dict[str, dict[str, Record]] = {
-    "prepare": {"force": RECORD_OFF, "lid": _S, "accel": _SNAP_PREPARE},
-    "pull": {"force": AUTO, "lid": AUTO, "accel": _SNAP},
-    "frequency_response": {"force": RECORD_OFF, "lid": RECORD_OFF, "accel": _S},
-    "wait": {"force": RECORD_OFF, "lid": _S, "accel": RECORD_OFF},
-}
 _STAND_IN: dict[str, Any] = {"vibration": Vibration("fraction", 0.0), "velocity": 1e-5,
                              "intruder": WIRE}
-_KINDS = {Prepare: "prepare", Tare: "tare", Pull: "pull", FrequencyResponse: "frequency_response",
-          Wait: "wait", Home: "home", Operator: "operator"}
-DEFAULT_DWELL_S = 2.0
-DEFAULT_TARE_S = 1.0
 MAX_PROBLEM_CHARS = 400  # a problem quoting a huge value stays one readable line
+
+
+def step_keys() -> dict[str, tuple[str, ...]]:
+    """The words a step may start with and the keys of each: the registered kinds, and
+    ``sweep`` listed after ``pull`` (as the language has always listed it)."""
+    out: dict[str, tuple[str, ...]] = {}
+    for kind in registry.kinds():
+        out[kind.name] = kind.keys
+        if kind.name == "pull":
+            out["sweep"] = SWEEP_KEYS
+    out.setdefault("sweep", SWEEP_KEYS)
+    return out
+
+
+def recording_steps() -> tuple[str, ...]:
+    """The kinds that record (the keys of the top-level ``record``)."""
+    return tuple(k.name for k in registry.kinds() if k.default_record is not None)
+
+
+def sweep_variables() -> dict[str, tuple[str, ...]]:
+    """Each sweep variable -> the kinds it fills."""
+    return {var: tuple(k.name for k in registry.kinds() if var in k.sweep_fields)
+            for var in SWEEP_VARIABLE_NAMES}
+
+
+#: The built-in kinds' keys as they were registered at import (see `step_keys`).
+STEP_KEYS = step_keys()
 
 
 @dataclass(frozen=True)
@@ -145,12 +135,6 @@ class Problems:
             return default
 
 
-def shown(value: object) -> str:
-    """``repr`` of a value for a message, cut to a line (a value can be 1 MiB of YAML)."""
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
 def suggest(key: object, known: Sequence[str]) -> str:
     close = difflib.get_close_matches(str(key), known, n=1, cutoff=0.5)
     hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -158,12 +142,17 @@ def suggest(key: object, known: Sequence[str]) -> str:
 
 
 class Parser:
-    def __init__(self, data: Any, src: Source, limits: Limits) -> None:
+    def __init__(self, data: Any, src: Source, limits: RigLimits) -> None:
         self.data = data
         self.src = src
         self.p = Problems(src)
         self.limits = limits
-        self.record_defaults = {k: dict(v) for k, v in DEFAULT_RECORD.items()}
+        # What each recording kind stores unless a step says otherwise (the kinds'
+        # defaults, as the protocol's top-level 'record' changes them).
+        self.record_defaults = {k.name: dict(k.default_record) for k in registry.kinds()
+                                if k.default_record is not None}
+        self.step_keys = step_keys()
+        self.sweep_variables = sweep_variables()
         self.sweeps = 0
         self.units = 0  # units so far, to refuse a plan too large before it is built
 
@@ -326,8 +315,8 @@ class Parser:
         if raw is None:
             return
         for kind, value in raw.items():
-            if kind not in RECORDING_STEPS:
-                self.p.add(("record", kind), suggest(kind, RECORDING_STEPS))
+            if kind not in self.record_defaults:
+                self.p.add(("record", kind), suggest(kind, list(self.record_defaults)))
                 continue
             got = self.records(value, ("record", kind))
             if got:
@@ -421,25 +410,27 @@ class Parser:
     # -- steps ---------------------------------------------------------------------
     def split(self, raw: Any, path: Path_) -> tuple[str, Any] | None:
         """``- pull: {...}`` -> ("pull", {...}); ``- tare`` -> ("tare", {})."""
+        known = self.step_keys
         if isinstance(raw, str):
             kind, body = raw, {}
         elif isinstance(raw, Mapping) and len(raw) == 1:
             (kind, body), = raw.items()
         else:
             self.p.add(path, "a step is a mapping with one key, the step's kind "
-                             f"({', '.join(STEP_KEYS)}), e.g. '- tare: {{}}'; got {shown(raw)}")
+                             f"({', '.join(known)}), e.g. '- tare: {{}}'; got {shown(raw)}")
             return None
-        if kind not in STEP_KEYS:
-            close = difflib.get_close_matches(str(kind), list(STEP_KEYS), n=1, cutoff=0.5)
+        if kind not in known:
+            close = difflib.get_close_matches(str(kind), list(known), n=1, cutoff=0.5)
             hint = f"; did you mean {close[0]!r}?" if close else ""
-            self.p.add(path, f"unknown step {kind!r}{hint} (known: {', '.join(STEP_KEYS)})")
+            self.p.add(path, f"unknown step {kind!r}{hint} (known: {', '.join(known)})")
             return None
-        if kind == "operator" and isinstance(body, str):
-            body = {"message": body}
+        step_kind = registry.kind_named(kind)
+        if step_kind is not None and step_kind.text_key and isinstance(body, str):
+            body = {step_kind.text_key: body}
         body = self.mapping(body, (*path, kind), f"the {kind} step")
         if body is None:
             return None
-        self.keys(body, STEP_KEYS[kind], (*path, kind))
+        self.keys(body, known[kind], (*path, kind))
         return kind, body
 
     def step(self, raw: Any, path: Path_, *, top: bool) -> Step | Sweep | None:
@@ -457,220 +448,13 @@ class Parser:
     def build(self, kind: str, body: Mapping[str, Any], path: Path_,
               fill: Mapping[str, Any]) -> Step | None:
         """One step; ``fill`` holds sweep values for the parameters the step leaves out."""
-        ok = [True]
-        where = self.where(path)
+        step_kind = registry.kind_named(kind)
+        if step_kind is None:  # split() lets only known words through
+            raise ConfigError(f"{self.where(path)}: no step kind {kind!r}")
         name = self.name(body.get("name"), (*path, "name"))
-
-        def need(key: str, value: Any) -> Any:
-            if value is None:
-                ok[0] = False
-            return value
-
-        def missing(key: str, hint: str) -> None:
-            self.p.add(path, f"{kind} needs '{key}' ({hint})")
-            ok[0] = False
-
-        def duration(key: str, *, default: float | None = None, allow_zero: bool = False):
-            if key not in body:
-                return default
-            v = self.duration_value(body[key], (*path, key), key, positive=not allow_zero)
-            if v is not None and v < 0:
-                self.p.add((*path, key), f"the {key} must be >= 0, got {body[key]!r}")
-                v = None
-            return need(key, v)
-
-        def vibration(required: bool):
-            if "vibration" in body:
-                return need("vibration", self.vibration(body["vibration"],
-                                                        (*path, "vibration")))
-            if "vibration" in fill:
-                return fill["vibration"]
-            if required:
-                missing("vibration", "e.g. 100 %, 3 Vpp or 0.2 g, here or in a sweep")
-            return None
-
-        def record() -> dict[str, Record]:
-            merged = dict(self.record_defaults[kind])
-            if "record" in body:
-                got = self.records(body["record"], (*path, "record"))
-                if got is None:
-                    ok[0] = False
-                else:
-                    merged.update(got)
-            return merged
-
-        if kind == "prepare":
-            vib = vibration(True)
-            dur = duration("duration")
-            if "duration" not in body:
-                missing("duration", "e.g. 4 h")
-            plateau = self.plateau(body.get("until_plateau"), (*path, "until_plateau"), ok)
-            rec = record()
-            if ok[0]:
-                return Prepare(vib, dur, plateau, rec, where, name)
-            return None
-        if kind == "tare":
-            dur = duration("duration", default=DEFAULT_TARE_S)
-            return Tare(dur, where, name) if ok[0] else None
-        if kind == "pull":
-            return self.pull(body, path, fill, vibration(True), duration, record, ok, name)
-        if kind == "frequency_response":
-            freqs = self.frequencies(body.get("frequencies"), (*path, "frequencies"))
-            if freqs is None:
-                ok[0] = False
-            vib = vibration(False)
-            vib = Vibration("fraction", 1.0) if vib is None and ok[0] else vib
-            dwell = duration("dwell", default=DEFAULT_DWELL_S)
-            if freqs is not None and dwell is not None \
-                    and len(freqs) * dwell > bounds.MAX_DURATION_S:
-                self.p.add((*path, "dwell"), f"{len(freqs)} frequencies x {dwell:g} s take "
-                           f"longer than a year ({bounds.MAX_DURATION_S:g} s)")
-                ok[0] = False
-            rec = record()
-            if ok[0]:
-                return FrequencyResponse(freqs, vib, dwell, rec, where, name)
-            return None
-        if kind == "wait":
-            dur = duration("duration")
-            if "duration" not in body:
-                missing("duration", "e.g. 10 min")
-            vib = vibration(False)
-            rec = record()
-            return Wait(dur, vib, where, rec, name) if ok[0] else None
-        if kind == "home":
-            return Home(where, name)
-        message = body.get("message")
-        if not isinstance(message, str) or not message.strip():
-            self.p.add((*path, "message"), f"an operator step needs a message, got "
-                                           f"{shown(message)}")
-            return None
-        return Operator(message.strip(), where, name)
-
-    def pull(self, body, path, fill, vib, duration, record, ok, name) -> Pull | None:
-        if "intruder" in body:
-            intruder = self.p.attempt(
-                lambda: parse_intruder(body["intruder"], self.where((*path, "intruder"))))
-            ok[0] = ok[0] and intruder is not None
-        else:
-            intruder = fill.get("intruder", WIRE)
-        if "velocity" in body:
-            velocity = self.velocity(body["velocity"], (*path, "velocity"))
-            ok[0] = ok[0] and velocity is not None
-        elif "velocity" in fill:
-            velocity = fill["velocity"]
-        else:
-            self.p.add(path, "pull needs 'velocity' (e.g. 33 um/s), here or in a sweep")
-            velocity, ok[0] = None, False
-        distance = pull_duration = None
-        if ("distance" in body) == ("duration" in body):
-            self.p.add(path, "pull needs exactly one of 'distance' (e.g. 20 mm) and "
-                             "'duration' (e.g. 10 min)")
-            ok[0] = False
-        elif "distance" in body:
-            distance = self.length_value(body["distance"], (*path, "distance"), "distance")
-            ok[0] = ok[0] and distance is not None
-        else:
-            pull_duration = duration("duration")
-        back = False
-        if "return" in body:
-            back = self.boolean(body["return"], (*path, "return"))
-            ok[0] = ok[0] and back is not None
-        settle = duration("settle", default=0.0, allow_zero=True)
-        rec = record()
-        if not ok[0]:
-            return None
-        return Pull(intruder, velocity, distance, pull_duration, vib, bool(back), settle, rec,
-                    self.where(path), name)
-
-    def plateau(self, raw: Any, path: Path_, ok: list[bool]) -> Plateau | None:
-        if raw is None:
-            return None
-        raw = self.mapping(raw, path, "until_plateau")
-        if raw is None:
-            ok[0] = False
-            return None
-        self.keys(raw, ("window", "tolerance"), path)
-        window = tolerance = None
-        for key in ("window", "tolerance"):
-            if key not in raw:
-                self.p.add(path, f"until_plateau needs '{key}' (e.g. window: 10 min, "
-                                 "tolerance: 5 um)")
-        if "window" in raw:
-            window = self.duration_value(raw["window"], (*path, "window"), "window")
-        if "tolerance" in raw:
-            tolerance = self.length_value(raw["tolerance"], (*path, "tolerance"), "tolerance")
-        if window is None or tolerance is None:
-            ok[0] = False
-            return None
-        return Plateau(window, tolerance)
-
-    def frequencies(self, raw: Any, path: Path_) -> tuple[float, ...] | None:
-        if raw is None:
-            self.p.add(path, "frequency_response needs 'frequencies': a list, or "
-                             "{from: 50 Hz, to: 1000 Hz, step: 10 Hz} or {..., points: 40, "
-                             "log: true}")
-            return None
-        if isinstance(raw, list):
-            if not raw:
-                self.p.add(path, "the list of frequencies is empty")
-                return None
-            if len(raw) > bounds.MAX_FREQUENCIES:
-                self.p.add(path, f"{len(raw)} frequencies, more than the "
-                                 f"{bounds.MAX_FREQUENCIES} a frequency_response may step "
-                                 "through")
-                return None
-            out = [self.frequency(f, (*path, i)) for i, f in enumerate(raw)]
-            freqs = None if None in out else tuple(out)
-        else:
-            freqs = self.frequency_range(raw, path)
-        if freqs is None:
-            return None
-        nyquist = self.limits.accel_rate_hz / 2
-        if self.limits.known and max(freqs) > nyquist:
-            self.p.add(path, f"{max(freqs):g} Hz is above half the accelerometer's rate "
-                             f"({nyquist:g} Hz): its rms could not be measured")
-            return None
-        return freqs
-
-    def frequency(self, raw: Any, path: Path_, what: str = "frequency") -> float | None:
-        return self.quantity(raw, "Hz", path, what=what, maximum=bounds.MAX_RATE_HZ)
-
-    def frequency_range(self, raw: Any, path: Path_) -> tuple[float, ...] | None:
-        raw = self.mapping(raw, path, "frequencies")
-        if raw is None:
-            return None
-        self.keys(raw, ("from", "to", "step", "points", "log"), path)
-        lo = self.frequency(raw.get("from"), (*path, "from"), "from")
-        hi = self.frequency(raw.get("to"), (*path, "to"), "to")
-        log = bool(self.boolean(raw["log"], (*path, "log"))) if "log" in raw else False
-        if ("step" in raw) == ("points" in raw):
-            self.p.add(path, "give exactly one of 'step' (e.g. 10 Hz) and 'points' (e.g. 40)")
-            return None
-        if lo is None or hi is None:
-            return None
-        if not lo < hi:
-            self.p.add(path, f"'from' ({raw['from']!r}) must be below 'to' ({raw['to']!r})")
-            return None
-        if "points" in raw:
-            n = self.integer(raw["points"], (*path, "points"), 2, bounds.MAX_FREQUENCIES)
-            if n is None:
-                return None
-            grid = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
-            return tuple(float(f) for f in grid)
-        if log:
-            self.p.add((*path, "log"), "log needs 'points', not 'step'")
-            return None
-        step = self.frequency(raw["step"], (*path, "step"), "step")
-        if step is None:
-            return None
-        intervals = (hi - lo) / step * (1 + 1e-12)  # counted before any list is made
-        if not intervals < bounds.MAX_FREQUENCIES:
-            self.p.add(path, f"{lo:g} Hz to {hi:g} Hz in steps of {step:g} Hz makes "
-                             f"{intervals + 1:.4g} frequencies, more than the "
-                             f"{bounds.MAX_FREQUENCIES} a frequency_response may step through")
-            return None
-        n = int(np.floor(intervals)) + 1
-        return tuple(float(lo + k * step) for k in range(n))
+        reader = StepBody(self, step_kind, body, path, fill, name)
+        step = step_kind.parse(reader)
+        return step if reader.ok else None
 
     # -- sweeps --------------------------------------------------------------------
     def sweep(self, body: Mapping[str, Any], path: Path_) -> Sweep | None:
@@ -687,8 +471,8 @@ class Parser:
         raw_lists: list[tuple[str, Path_, list[Any]]] = []
         for var, values in (over or {}).items():
             vpath = (*path, "over", var)
-            if var not in SWEEP_VARIABLES:
-                self.p.add(vpath, suggest(var, list(SWEEP_VARIABLES)))
+            if var not in self.sweep_variables:
+                self.p.add(vpath, suggest(var, list(self.sweep_variables)))
                 ok = False
                 continue
             if not isinstance(values, list) or not values:
@@ -743,28 +527,28 @@ class Parser:
                 else:
                     templates.append((split[0], split[1], (*spath, split[0])))
         for var in variables:  # a variable that fills nothing is a typo or a mistake
-            if not any(kind in SWEEP_VARIABLES[var] and var not in b
-                       for kind, b, _ in templates):
+            fills = self.sweep_variables[var]
+            if not any(kind in fills and var not in b for kind, b, _ in templates):
                 self.p.add((*path, "over", var), f"the sweep over {var} fills no step of "
-                           f"'each' (a {'/'.join(SWEEP_VARIABLES[var])} step without its "
-                           f"own '{var}')")
+                           f"'each' (a {'/'.join(fills)} step without its own '{var}')")
                 ok = False
         # Each step of 'each' is read once, with stand-ins for the sweep's values (so that
         # no step is said to miss what the sweep gives it); each point then only sets them.
         stand_in = {var: _STAND_IN[var] for var in (over or {}) if var in _STAND_IN}
         built = [(self.build(kind, b, spath, stand_in), b) for kind, b, spath in templates]
-        if not ok or any(step is None for step, _ in built):
+        templates_built = [(step, b) for step, b in built if step is not None]
+        if not ok or len(templates_built) != len(built):
             return None
         points = []
         for combo in itertools.product(*lists):
             fill = dict(zip(variables, combo, strict=True))
-            steps = tuple(_filled(step, b, fill) for step, b in built)
-            points.append(SweepPoint(fill, steps))  # type: ignore[arg-type]
+            steps = tuple(_filled(step, b, fill) for step, b in templates_built)
+            points.append(SweepPoint(fill, steps))
         name = self.name(body.get("name"), (*path, "name"))
         return Sweep(number, tuple(variables), tuple(points), repeats, order, seed,
                      self.where(path), name)
 
-    def sweep_value(self, var: str, raw: Any, path: Path_) -> Any:
+    def sweep_value(self, var: str, raw: Any, path: Path_) -> Vibration | float | Intruder | None:
         if var == "vibration":
             return self.vibration(raw, path)
         if var == "velocity":
@@ -772,22 +556,124 @@ class Parser:
         return self.p.attempt(lambda: parse_intruder(raw, self.where(path)))
 
 
-_FILLED_FIELDS = {"vibration": "vibration", "velocity": "velocity_m_s", "intruder": "intruder"}
+class StepBody:
+    """One step's body as its kind reads it (`rig.steps.base.StepReader`): the parser's
+    readers with paths below the step's, every problem recorded in the parser's list."""
+
+    def __init__(self, parser: Parser, kind: StepKind[Any], body: Mapping[str, Any],
+                 path: Path_, fill: Mapping[str, Any], name: str | None) -> None:
+        self._parser = parser
+        self._p = parser.p
+        self._path = path
+        self._ok = True
+        self.kind = kind.name
+        self.body = body
+        self.where = parser.where(path)
+        self.name = name
+        self.fill = fill
+        self.limits = parser.limits
+
+    @property
+    def ok(self) -> bool:
+        return self._ok
+
+    def fail(self) -> None:
+        self._ok = False
+
+    def _at(self, at: Iterable[Hashable]) -> Path_:
+        return (*self._path, *at)
+
+    def add(self, message: str, *at: Hashable) -> None:
+        self._p.add(self._at(at), message)
+
+    def _need(self, value: Any) -> Any:
+        if value is None:
+            self._ok = False
+        return value
+
+    def missing(self, key: str, hint: str) -> None:
+        self.add(f"{self.kind} needs '{key}' ({hint})")
+        self._ok = False
+
+    def duration(self, key: str, *, default: float | None = None,
+                 allow_zero: bool = False) -> float | None:
+        if key not in self.body:
+            return default
+        raw = self.body[key]
+        v = self._parser.duration_value(raw, self._at((key,)), key, positive=not allow_zero)
+        if v is not None and v < 0:
+            self.add(f"the {key} must be >= 0, got {raw!r}", key)
+            v = None
+        return self._need(v)
+
+    def vibration(self, *, required: bool) -> Vibration | None:
+        if "vibration" in self.body:
+            return self._need(self._parser.vibration(self.body["vibration"],
+                                                     self._at(("vibration",))))
+        if "vibration" in self.fill:
+            return self.fill["vibration"]  # type: ignore[no-any-return]
+        if required:
+            self.missing("vibration", "e.g. 100 %, 3 Vpp or 0.2 g, here or in a sweep")
+        return None
+
+    def record(self) -> dict[str, Record]:
+        merged = dict(self._parser.record_defaults[self.kind])
+        if "record" in self.body:
+            got = self._parser.records(self.body["record"], self._at(("record",)))
+            if got is None:
+                self._ok = False
+            else:
+                merged.update(got)
+        return merged
+
+    def attempt(self, read: Callable[[str], Any], *at: Hashable) -> Any:
+        where = self._parser.where(self._at(at))
+        return self._p.attempt(lambda: read(where))
+
+    def quantity(self, raw: Any, unit: str, at: At, *, positive: bool = True,
+                 what: str = "value", maximum: float | None = None) -> float | None:
+        return self._parser.quantity(raw, unit, self._at(at), positive=positive, what=what,
+                                     maximum=maximum)
+
+    def duration_value(self, raw: Any, at: At, what: str, *,
+                       positive: bool = True) -> float | None:
+        return self._parser.duration_value(raw, self._at(at), what, positive=positive)
+
+    def length(self, raw: Any, at: At, what: str) -> float | None:
+        return self._parser.length_value(raw, self._at(at), what)
+
+    def velocity(self, raw: Any, at: At) -> float | None:
+        return self._parser.velocity(raw, self._at(at))
+
+    def intruder(self, raw: Any, at: At) -> Intruder | None:
+        return self.attempt(lambda where: parse_intruder(raw, where), *at)  # type: ignore[no-any-return]
+
+    def boolean(self, raw: Any, at: At) -> bool | None:
+        return self._parser.boolean(raw, self._at(at))
+
+    def integer(self, raw: Any, at: At, minimum: int, maximum: int) -> int | None:
+        return self._parser.integer(raw, self._at(at), minimum, maximum)
+
+    def mapping(self, raw: Any, at: At, what: str) -> Mapping[str, Any] | None:
+        return self._parser.mapping(raw, self._at(at), what)
+
+    def keys(self, raw: Mapping[str, Any], known: Iterable[str], at: At) -> None:
+        self._parser.keys(raw, list(known), self._at(at))
 
 
 def _filled(step: Step, body: Mapping[str, Any], fill: Mapping[str, Any]) -> Step:
     """``step`` (read with stand-ins) with the sweep's values where its body has none."""
-    kind = _KINDS[type(step)]
-    changes = {_FILLED_FIELDS[var]: value for var, value in fill.items()
-               if kind in SWEEP_VARIABLES[var] and var not in body}
-    return dataclasses.replace(step, **changes) if changes else step
+    fields = registry.kind_of(step).sweep_fields
+    changes = {fields[var]: value for var, value in fill.items()
+               if var in fields and var not in body}
+    return dataclasses.replace(step, **changes) if changes else step  # type: ignore[type-var]
 
 
 def _is_sweep(raw: Any) -> bool:
     return isinstance(raw, Mapping) and len(raw) == 1 and "sweep" in raw
 
 
-def parse_document(data: Any, src: Source, limits: Limits) -> tuple[Document, list[str]]:
+def parse_document(data: Any, src: Source, limits: RigLimits) -> tuple[Document, list[str]]:
     """The parsed document and every problem found (empty when valid)."""
     parser = Parser(data, src, limits)
     doc = parser.document()

@@ -11,8 +11,9 @@ from pathlib import Path
 
 from rig.config import RigConfig, load_rig_config
 from rig.errors import ConfigError
+from rig.protocol.errors import ProtocolError
 from rig.protocol.load import load_protocol
-from rig.protocol.model import Plan, ProtocolError
+from rig.vocabulary.plan import Plan
 
 EXIT_OK = 0
 EXIT_INVALID = 2

@@ -3,7 +3,8 @@
 A value past these cannot run (a step longer than a year, a rate no DAQ module
 reaches) or would exhaust the machine while the plan is expanded (a billion repeats, a
 frequency list in nanohertz steps). Each bound is far beyond what an experiment on this
-rig uses, and is documented in docs/protocols.md ("What the loader refuses").
+rig uses, and is documented in docs/protocols.md ("What the loader refuses"). They
+sit in the vocabulary because the step kinds (`rig.steps`) check them too.
 """
 
 from __future__ import annotations

@@ -1,18 +1,100 @@
-"""The value forms of the protocol language: vibration levels, record policies,
-intruders. Each ``parse_*`` takes what YAML gave and raises ConfigError naming
-``where``; each ``format_*`` writes the canonical text that parses back to the same value.
+"""The value types both the protocol and the engine speak, and their text forms.
+
+Vibration levels, recording policies, plateaus and intruders, as frozen dataclasses in
+SI units. Each ``parse_*`` takes what YAML gave and raises ConfigError naming
+``where``; each ``format_*`` writes the canonical text that parses back to the same
+value. ``auto_rate`` / ``resolve_auto`` say what the ``auto`` recording policy stores.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal
 
 from rig.errors import ConfigError
-from rig.protocol import limits as bounds
-from rig.protocol.model import RECORD_OFF, WIRE, Intruder, Record, Vibration
 from rig.units import to_si
+from rig.vocabulary import bounds
+
+CHANNELS = ("force", "lid", "accel")
+
+VibrationKind = Literal["fraction", "volts", "rms"]
+RecordMode = Literal["off", "raw", "auto", "decimate", "stats", "snapshot"]
+
+
+@dataclass(frozen=True)
+class Vibration:
+    """A drive level: ``fraction`` of the rig's max_drive_vpp (0..1), ``volts`` peak to
+    peak at the generator, or ``rms``, a target rms acceleration in m/s^2 that the engine
+    reaches by a calibration against the accelerometer."""
+
+    kind: VibrationKind
+    value: float
+
+    @property
+    def is_off(self) -> bool:
+        return self.value == 0.0
+
+
+OFF = Vibration("fraction", 0.0)
+
+
+@dataclass(frozen=True)
+class Record:
+    """How one channel is stored during one step (see docs/protocols.md)."""
+
+    mode: RecordMode
+    rate_hz: float | None = None  # raw: acquired rate (None: the hardware rate); decimate
+    interval_s: float | None = None  # stats: one row per interval; snapshot: period
+    length_s: float | None = None  # snapshot: length of each snapshot
+
+
+RECORD_OFF = Record("off")
+
+
+@dataclass(frozen=True)
+class Plateau:
+    """Stop a preparation early once the lid height moved less than ``tolerance_m`` over
+    the last ``window_s``."""
+
+    window_s: float
+    tolerance_m: float
+
+
+@dataclass(frozen=True)
+class Intruder:
+    """What is dragged: ``wire`` alone, or ``bead`` (a bead of ``bead_diameter_m`` glued
+    on the wire)."""
+
+    name: Literal["wire", "bead"]
+    bead_diameter_m: float | None = None
+
+
+WIRE = Intruder("wire")
+
+AUTO_SAMPLE_SPACING_M = 1e-6  # "auto" stores one sample per micrometre of travel
+AUTO_MIN_RATE_HZ = 1.0
+
+
+def auto_rate(velocity_m_s: float | None, hardware_rate_hz: float) -> float:
+    """The stored rate of an ``auto`` channel: one sample per 1 um of travel at
+    ``velocity_m_s``, at least 1 S/s, at most the hardware rate. So a 1 um/s pull stores
+    1 S/s for its 5 hours, and a pull at 1 mm/s or faster the full hardware rate; a step
+    that does not move (None or 0) stores 1 S/s."""
+    wanted = abs(velocity_m_s or 0.0) / AUTO_SAMPLE_SPACING_M
+    return min(hardware_rate_hz, max(AUTO_MIN_RATE_HZ, wanted))
+
+
+def resolve_auto(record: Record, velocity_m_s: float | None, hardware_rate_hz: float) -> Record:
+    """What ``auto`` stands for (as rig.acquisition stores it): raw when
+    :func:`auto_rate` reaches the hardware rate, else decimation to it. Other policies are
+    returned unchanged."""
+    if record.mode != "auto":
+        return record
+    rate = auto_rate(velocity_m_s, hardware_rate_hz)
+    return Record("raw") if rate >= hardware_rate_hz else Record("decimate", rate_hz=rate)
+
 
 _SNAPSHOT = re.compile(r"^\s*(?P<length>.+?)\s+every\s+(?P<interval>.+?)\s*$")
 _BARE_NUMBER = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$")
@@ -101,8 +183,7 @@ def parse_intruder(value: Any, where: str) -> Intruder:
             raise ConfigError(f"{where}: the bead diameter must be at most "
                               f"{bounds.MAX_LENGTH_M:g} m, got {value['bead']!r}")
         return Intruder("bead", diameter)
-    shown = repr(value) if len(repr(value)) <= 80 else repr(value)[:77] + "..."
-    raise ConfigError(f"{where}: intruder {shown}: expected 'wire' or {{bead: 2 mm}}")
+    raise ConfigError(f"{where}: intruder {shown(value)}: expected 'wire' or {{bead: 2 mm}}")
 
 
 def format_intruder(i: Intruder) -> str:
@@ -130,3 +211,27 @@ def _interval(value: Any, where: str, what: str) -> float:
         raise ConfigError(f"{where}: the {what} must be in {bounds.MIN_INTERVAL_S:g} .. "
                           f"{bounds.MAX_DURATION_S:g} s, got {value!r}")
     return span
+
+
+def shown(value: object) -> str:
+    """``repr`` of a value for a message, cut to a line (a value can be 1 MiB of YAML)."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def vibration_text(v: Vibration | None) -> str:
+    """A level for a label: its canonical text, or ``off`` (None: the drive is off)."""
+    return "off" if v is None else format_vibration(v)
+
+
+def format_velocity(v: float) -> str:
+    """A velocity for a label: "3.3 um/s" below 1 mm/s, else "1 mm/s"."""
+    return f"{v * 1e6:.4g} um/s" if v < 1e-3 else f"{v * 1e3:.4g} mm/s"
+
+
+def format_duration(s: float) -> str:
+    """A duration for a label: "4 h", "10 min", "30 s"."""
+    for unit, size in (("h", 3600.0), ("min", 60.0)):
+        if s >= size:
+            return f"{s / size:.4g} {unit}"
+    return f"{s:.4g} s"

@@ -1,21 +1,26 @@
 """What steps ask the engine to do. Plans say what; the engine decides how (principle 1).
 
-A step is a generator that yields these commands and receives each one's result; only
-the engine touches instruments, waits, checks interlocks and records.
+A step kind's generator (``rig.steps``) yields these commands and receives each one's
+result (named in each command's docstring); only the engine (``rig.engine.executor``,
+one ``_do_<command>`` each) touches instruments, waits, checks interlocks and records.
+A step kind that needs something no command here does is a new engine capability: a
+command here and its handler in the executor.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+
+from rig.vocabulary.values import Intruder, Plateau, Record, Vibration
 
 
 @dataclass(frozen=True)
 class SetDrive:
-    """Vibrate at ``vibration`` (a protocol `Vibration`; None: outputs off)."""
+    """Vibrate at ``vibration`` (None or 0: outputs off) at ``frequency_hz`` (None: the
+    rig's); returns the generator's read-back of the change, or None."""
 
-    vibration: Any
+    vibration: Vibration | None
     frequency_hz: float | None = None
 
 
@@ -28,18 +33,20 @@ class Acquire:
 
     name: str
     duration_s: float
-    record: Mapping[str, Any] = field(default_factory=dict)
-    plateau: Any = None
+    record: Mapping[str, Record] = field(default_factory=dict)
+    plateau: Plateau | None = None
 
 
 @dataclass(frozen=True)
 class Tare:
+    """Zero the force at rest, averaged over ``duration_s``; returns the tare [N]."""
+
     duration_s: float
 
 
 @dataclass(frozen=True)
 class Home:
-    pass
+    """Move the stage to its reference position; returns None."""
 
 
 @dataclass(frozen=True)
@@ -56,8 +63,8 @@ class Drag:
     velocity_m_s: float
     distance_m: float | None
     duration_s: float | None
-    record: Mapping[str, Any] = field(default_factory=dict)
-    intruder: Any = None
+    record: Mapping[str, Record] = field(default_factory=dict)
+    intruder: Intruder | None = None
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,8 @@ class DragResult:
 
 @dataclass(frozen=True)
 class MoveTo:
+    """Move the stage back to ``position_m`` (a relative move); returns where it is [m]."""
+
     position_m: float
 
 
@@ -85,11 +94,19 @@ class MeasureAccel:
 
 @dataclass(frozen=True)
 class AskOperator:
+    """Ask a person ``message``, the stage stopped and the drive off; returns None once
+    confirmed."""
+
     message: str
 
 
 @dataclass(frozen=True)
 class Mount:
-    """The step needs ``intruder`` on the wire (the engine asks whoever can change it)."""
+    """The step needs ``intruder`` on the wire (the engine asks whoever can change it);
+    returns None."""
 
-    intruder: Any
+    intruder: Intruder
+
+
+Command = (SetDrive | Acquire | Tare | Home | Position | Drag | MoveTo | MeasureAccel
+           | AskOperator | Mount)
