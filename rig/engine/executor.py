@@ -25,12 +25,13 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drivers.daq.roles import Block
 from rig.acquisition import Recorder, needed_roles
+from rig.engine.events import Events
 from rig.engine.interlocks import Interlocks, InterlockTrip
 from rig.engine.motion import MotionCommands
 from rig.engine.person import PersonCommands
@@ -40,6 +41,13 @@ from rig.engine.tare import TareCommand
 from rig.engine.vibration import DriveResolver
 from rig.errors import ForceOverload, InstrumentRefused, RigError
 from rig.vocabulary import commands as c
+from rig.vocabulary.values import Intruder, Plateau, Record
+
+if TYPE_CHECKING:  # the instruments' roles and the run file, for their types only
+    from drivers.daq.roles import Daq
+    from drivers.fgen33500.role import DriveSettings, VibrationSource
+    from drivers.zaber.stage import TranslationStage
+    from rig.storage.runfile import TableWriter, UnitWriter
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0
@@ -85,13 +93,13 @@ def daqmx_buffer(rate: float) -> int:
 class Instruments:
     """The rig's instruments as the engine sees them (real or simulated alike)."""
 
-    generator: Any  # drivers.fgen33500.role.VibrationSource
-    stage: Any  # drivers.zaber.stage.TranslationStage
-    daq: Any  # drivers.daq.roles.Daq: force and lid
-    snap: Any = None  # a second Daq on the same config: accelerometer snapshots
-    identities: dict[str, Any] = field(default_factory=dict)
+    generator: VibrationSource
+    stage: TranslationStage
+    daq: Daq  # force and lid
+    snap: Daq | None = None  # a second Daq on the same config: accelerometer snapshots
+    identities: dict[str, dict[str, object]] = field(default_factory=dict)  # as they answered
 
-    def named(self) -> list[tuple[str, Any]]:
+    def named(self) -> list[tuple[str, VibrationSource | TranslationStage | Daq]]:
         return [(n, i) for n, i in (("generator", self.generator), ("stage", self.stage),
                                     ("daq", self.daq), ("snapshot daq", self.snap))
                 if i is not None]
@@ -102,10 +110,10 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def __init__(self, instruments: Instruments, rates: Mapping[str, float],
                  interlocks: Interlocks, drive: DriveResolver, *,
-                 events: Callable[..., None],
+                 events: Events,
                  should_stop: Callable[[], str | None] = lambda: None,
                  operator: Callable[[str], None] | None = None,
-                 mount: Callable[[Any], None] | None = None,
+                 mount: Callable[[Intruder], None] | None = None,
                  on_block: Callable[[str, Block], None] | None = None,
                  return_velocity_m_s: float = 5e-3,
                  on_safety: Callable[[str | None], None] | None = None) -> None:
@@ -124,9 +132,9 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         #: "<step>_snapshot") too: displays and the daemon; they must be quick.
         self.block_listeners: list[Callable[[str, Block], None]] = []
         self.t_s = 0.0  # the run's clock: seconds of DAQ time
-        self.unit: Any = None  # the storage UnitWriter of the unit running
-        self.attrs: dict[str, float | str] = {}
-        self._tables: dict[str, Any] = {}
+        self._unit: UnitWriter | None = None  # the run file's record of the unit running
+        self.attrs: dict[str, float | str] = {}  # written with the unit's end
+        self._tables: dict[str, TableWriter] = {}
         self._prefixes: dict[str, int] = {}
         self.mounted: Mounted | None = None
         self.last_position_m: float | None = None  # as the stage last reported it
@@ -141,19 +149,51 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self._pull_means: list[tuple[float, float, int]] = []
 
     # ---- dispatch -------------------------------------------------------------------
-    def execute(self, cmd: Any) -> Any:
-        handler = getattr(self, "_do_" + type(cmd).__name__.lower(), None)
-        if handler is None:
-            raise TypeError(f"the engine cannot execute {type(cmd).__name__}")
-        return handler(cmd)
+    def execute(self, cmd: c.Command) -> object:
+        """Carry out one command of a step; its result (see `rig.vocabulary.commands`)."""
+        if isinstance(cmd, c.SetDrive):
+            return self._do_setdrive(cmd)
+        if isinstance(cmd, c.Acquire):
+            return self._do_acquire(cmd)
+        if isinstance(cmd, c.Tare):
+            return self._do_tare(cmd)
+        if isinstance(cmd, c.Home):
+            self._do_home(cmd)
+            return None
+        if isinstance(cmd, c.Position):
+            return self._do_position(cmd)
+        if isinstance(cmd, c.Drag):
+            return self._do_drag(cmd)
+        if isinstance(cmd, c.MoveTo):
+            return self._do_moveto(cmd)
+        if isinstance(cmd, c.MeasureAccel):
+            return self._do_measureaccel(cmd)
+        if isinstance(cmd, c.AskOperator):
+            self._do_askoperator(cmd)
+            return None
+        if isinstance(cmd, c.Mount):
+            self._do_mount(cmd)
+            return None
+        raise TypeError(f"the engine cannot execute {type(cmd).__name__}")
 
-    def begin_unit(self, writer: Any) -> None:
+    @property
+    def unit(self) -> UnitWriter:
+        """The run file's record of the unit running (after `begin_unit`)."""
+        if self._unit is None:
+            raise RigError("no unit is running: nothing can be recorded")
+        return self._unit
+
+    @unit.setter
+    def unit(self, writer: UnitWriter) -> None:
+        self._unit = writer
+
+    def begin_unit(self, writer: UnitWriter) -> None:
         self.unit = writer
-        self.attrs: dict[str, float | str] = {}  # written with the unit's end
-        self._tables: dict[str, Any] = {}
+        self.attrs = {}
+        self._tables = {}
         self._prefixes = {}
 
-    def table(self, name: str, fields: Mapping[str, str]) -> Any:
+    def table(self, name: str, fields: Mapping[str, str]) -> TableWriter:
         """The unit's table ``name``, created at its first row."""
         if name not in self._tables:
             self._tables[name] = self.unit.table(name, fields)
@@ -189,7 +229,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         on = rb is not None and any(ch.output_on for ch in rb.channels)
         return RigState(
             tare_n=float(getattr(self.inst.daq, "tare_n", 0.0)), intruder=self.mounted,
-            drive_vpp=float(rb.amplitude_vpp) if on else 0.0,
+            drive_vpp=float(rb.amplitude_vpp) if on and rb is not None else 0.0,
             drive_frequency_hz=float(rb.frequency) if rb is not None else None,
             calibration=None if cal is None else (tuple(map(float, cal[0])),
                                                   tuple(map(float, cal[1]))),
@@ -251,7 +291,8 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self._daq_rates = {**actual, "_requested": wanted}  # type: ignore[dict-item]
         return self._daq_rates
 
-    def _watched(self, record: Mapping[str, Any], rates: Mapping[str, float]) -> frozenset[str]:
+    def _watched(self, record: Mapping[str, Record],
+                 rates: Mapping[str, float]) -> frozenset[str]:
         """The force is watched (its most recent second each block, for the tension
         interlock) where the phase does not store it and the lid paces the reads."""
         if ("force" in rates and "lid" in rates and WATCH_FORCE
@@ -309,7 +350,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         paced = max(MIN_BLOCK_S, WALL_PER_READ_S / max(self._wall_per_daq, 1e-9))
         return min([MAX_BLOCK_S, paced, *halves])
 
-    def _acquire_rates(self, record: Mapping[str, Any]) -> dict[str, float]:
+    def _acquire_rates(self, record: Mapping[str, Record]) -> dict[str, float]:
         """Hardware rates for a phase: the force always (the tension interlock), the lid
         always (at least PACING_LID_HZ, for the lid-jump interlock), the accelerometer
         when the phase records it continuously (snapshots have their own task)."""
@@ -338,7 +379,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         self._prefixes[name] = n
         return f"{name}_" if n == 1 else f"{name}{n}_"
 
-    def _phase(self, name: str, record: Mapping[str, Any], *,
+    def _phase(self, name: str, record: Mapping[str, Record], *,
                velocity: float | None = None, stage_moving: bool = False) -> Phase:
         rates = self._acquire_rates(record)
         watch = frozenset() if stage_moving else self._watched(record, rates)
@@ -459,8 +500,8 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         # run clock follows the main task, so it is not advanced here.
         return block
 
-    def _loop(self, name: str, duration_s: float, record: Mapping[str, Any], *,
-              velocity: float | None = None, plateau: Any = None,
+    def _loop(self, name: str, duration_s: float, record: Mapping[str, Record], *,
+              velocity: float | None = None, plateau: Plateau | None = None,
               phase: Phase | None = None) -> float:
         """Read blocks for ``duration_s`` of DAQ time, recording and checking; the time
         spent (less when a plateau stops it early). ``phase``: go on with an open one
@@ -487,11 +528,11 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
                 if self.t_s >= next_snap - 0.5 / pace_rate:
                     snap = self._snapshot(snap_len)
                     assert snap.accel is not None
+                    rms = snap.accel.rms
                     if abs(snap.start_s - next_snap) < 1.0 / pace_rate:
                         # On its schedule to within one pacing sample: stamp it there, so
                         # the recorder sees snapshots exactly `every` apart.
                         snap = dataclasses.replace(snap, start_s=next_snap)
-                    rms = snap.accel.rms
                     snap_recorder.feed(snap)  # type: ignore[union-attr]
                     self._tell(f"{name}_snapshot", snap)
                     self.interlocks.check_accel(rms, full_drive=self.drive.full)
@@ -537,7 +578,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         for listener in self.block_listeners:
             listener(name, block)
 
-    def _plateaued(self, plateau: Any, ref: list[tuple[float, float]], lid: float) -> bool:
+    def _plateaued(self, plateau: Plateau, ref: list[tuple[float, float]], lid: float) -> bool:
         ref.append((self.t_s, lid))
         window = plateau.window_s
         while len(ref) > 1 and ref[1][0] <= self.t_s - window:
@@ -546,7 +587,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         return self.t_s - t0 >= window and abs(lid - h0) < plateau.tolerance_m
 
     # ---- commands -------------------------------------------------------------------
-    def _do_setdrive(self, cmd: c.SetDrive) -> Any:
+    def _do_setdrive(self, cmd: c.SetDrive) -> DriveSettings | None:
         settings = self.drive.apply(cmd.vibration, cmd.frequency_hz, self._measure_rms)
         self._drive_event()
         return settings

@@ -5,12 +5,19 @@ is at rest: force and lid stored and judged, the stage's faults raised."""
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING
 
+from drivers.daq.roles import Block
+from rig.engine.events import Events
 from rig.engine.phase import MOVE_RECORD, Phase
+from rig.engine.vibration import DriveResolver
 from rig.errors import StageError
 from rig.vocabulary import commands as c
+from rig.vocabulary.values import Record
+
+if TYPE_CHECKING:
+    from rig.engine.executor import Instruments
 
 #: DAQ seconds per read while following a stage move to rest.
 MOVE_BLOCK_S = 0.1
@@ -22,20 +29,19 @@ class MotionCommands:
     """Position, pull (drag), return (move to) and home."""
 
     # provided by the Executor
-    _phase: Callable[..., Phase]
-    _take: Callable[..., Any]
-    _loop: Callable[..., float]
-    _start_daq: Callable[..., Any]
-    _acquire_rates: Callable[..., Any]
-    _max_block_s: Callable[..., float]
-    inst: Any
-    drive: Any
-    attrs: dict[str, Any]
-    events: Callable[..., None]
+    _phase: Callable[..., Phase]  # (name, record, *, velocity, stage_moving)
+    _take: Callable[[Phase, float], Block]
+    _loop: Callable[..., float]  # (name, duration_s, record, *, velocity, plateau, phase)
+    _start_daq: Callable[..., dict[str, float]]  # (rates, watch)
+    _acquire_rates: Callable[[Mapping[str, Record]], dict[str, float]]
+    _max_block_s: Callable[[Mapping[str, float]], float]
+    inst: Instruments
+    drive: DriveResolver
+    attrs: dict[str, float | str]
+    events: Events
     t_s: float
     last_position_m: float | None
     return_velocity: float
-    unit: Any
     _prefixes: dict[str, int]
     _pull_means: list[tuple[float, float, int]]
     _checked: tuple[float, float]
@@ -59,7 +65,7 @@ class MotionCommands:
         self.last_position_m = float(stage.position())
         return self.last_position_m
 
-    def _move(self, name: str, start: Callable[[], Any], planned_s: float) -> None:
+    def _move(self, name: str, start: Callable[[], object], planned_s: float) -> None:
         """A positioning move, watched like a pull: force and lid acquired (from before
         the move starts), stored and judged, the stage's faults raised, until at rest."""
         phase = self._phase(name, MOVE_RECORD, stage_moving=True)

@@ -5,30 +5,37 @@ instrument; the drive comes back, and settles, only after the confirmation."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
+from rig.engine.events import Events
+from rig.engine.interlocks import Interlocks
 from rig.engine.motion import MOVE_BLOCK_S
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.engine.rigstate import Mounted
+from rig.engine.vibration import DriveResolver
 from rig.errors import InstrumentRefused, RigError, StageError
 from rig.vocabulary import commands as c
+from rig.vocabulary.values import Intruder
+
+if TYPE_CHECKING:
+    from rig.engine.executor import Instruments
 
 
 class PersonCommands:
     """Operator steps and the intruder on the wire."""
 
     # provided by the Executor
-    _phase: Callable[..., Phase]
-    _follow_to_rest: Callable[..., None]
-    _loop: Callable[..., float]
+    _phase: Callable[..., Phase]  # (name, record, *, velocity, stage_moving)
+    _follow_to_rest: Callable[[Phase, float], None]
+    _loop: Callable[..., float]  # (name, duration_s, record, *, velocity, plateau, phase)
     _stop_daq: Callable[[], None]
     _drive_event: Callable[[], None]
-    inst: Any
-    drive: Any
-    interlocks: Any
-    events: Callable[..., None]
+    inst: Instruments
+    drive: DriveResolver
+    interlocks: Interlocks
+    events: Events
     operator: Callable[[str], None] | None
-    mount: Callable[[Any], None] | None
+    mount: Callable[[Intruder], None] | None
     on_safety: Callable[[str | None], None] | None
     mounted: Mounted | None
     last_position_m: float | None

@@ -11,9 +11,12 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rig.errors import ConfigError, DamagedFile, RigError
+
+if TYPE_CHECKING:
+    from rig.engine.session import RunPaths
 
 
 @dataclass(frozen=True)
@@ -21,7 +24,7 @@ class ResumeSources:
     """The protocol (text and the path its ``rig:`` is relative to) and the rig config
     (a file) to resume with, and notes for the operator about where they came from."""
 
-    started: dict[str, Any]  # the journal's run_started record
+    started: dict[str, Any]  # the journal's run_started record (JSON)
     protocol_text: str
     protocol_path: Path
     rig_path: Path | None  # None: the simulated rig's own config
@@ -32,7 +35,7 @@ def _sha(text: str) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def run_started(paths: Any) -> dict[str, Any]:
+def run_started(paths: RunPaths) -> dict[str, Any]:
     """The journal's run_started record; ConfigError / DamagedFile when there is no
     usable journal, the run file is missing, or the run is complete."""
     from rig.storage import Journal
@@ -84,7 +87,7 @@ def _recorded(run_file: Path, group: str) -> tuple[str, str]:
     return text, sha
 
 
-def resume_sources(paths: Any, *, recorded: bool = False) -> ResumeSources:
+def resume_sources(paths: RunPaths, *, recorded: bool = False) -> ResumeSources:
     """Find what to resume ``paths`` with. ``recorded``: use the run file's copies even
     when the originals exist (and were changed)."""
     started = run_started(paths)

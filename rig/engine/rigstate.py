@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from rig.vocabulary.values import Intruder
+
 
 @dataclass(frozen=True)
 class Mounted:
@@ -22,7 +24,7 @@ class Mounted:
     bead_diameter_m: float | None = None
 
     @classmethod
-    def of(cls, intruder: Any) -> Mounted | None:
+    def of(cls, intruder: Intruder | Mounted | None) -> Mounted | None:
         if intruder is None:
             return None
         d = getattr(intruder, "bead_diameter_m", None)
@@ -48,7 +50,7 @@ class RigState:
         return out
 
     @classmethod
-    def from_json(cls, data: Any) -> RigState:
+    def from_json(cls, data: object) -> RigState:
         """From a journal record's ``state``; raises ValueError / TypeError / KeyError
         when it is not one."""
         if not isinstance(data, dict):

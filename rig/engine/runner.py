@@ -17,10 +17,11 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from drivers.daq.roles import Block
 from rig.engine.executor import Executor, Instruments, Interrupted
 from rig.engine.faults import RunFaulted, action_for, fault_kind
 from rig.engine.interlocks import Interlocks, InterlockTrip, Limits
@@ -38,6 +39,15 @@ from rig.errors import (
     StorageError,
 )
 from rig.steps.registry import commands_of
+from rig.vocabulary.plan import Plan, Step, Unit
+from rig.vocabulary.values import Intruder
+
+if TYPE_CHECKING:  # the run file and journal, for their types only
+    from rig.storage import Journal, RunFile
+    from rig.storage.runfile import UnitWriter
+
+#: ``listener(kind, message, data)``: every event of the run, as it is recorded.
+Listener = Callable[[str, str, dict[str, Any]], None]
 
 log = logging.getLogger("rig.engine")
 
@@ -90,12 +100,12 @@ class Progress:
 class Engine:
     """Runs ``plan`` against ``instruments``, writing to ``run`` and ``journal``."""
 
-    def __init__(self, plan: Any, instruments: Instruments, run: Any, journal: Any, *,
+    def __init__(self, plan: Plan, instruments: Instruments, run: RunFile, journal: Journal, *,
                  rates: dict[str, float], max_drive_vpp: float, frequency_hz: float,
                  force_limit_n: float | None, return_velocity_m_s: float = 5e-3,
                  operator: Callable[[str], None] | None = None,
-                 mount: Callable[[Any], None] | None = None,
-                 listener: Callable[[str, str, dict[str, Any]], None] | None = None,
+                 mount: Callable[[Intruder], None] | None = None,
+                 listener: Listener | None = None,
                  skip: Iterable[str] = (), attempts: dict[str, int] | None = None,
                  restore: RigState | None = None,
                  prior_counts: dict[str, int] | None = None) -> None:
@@ -126,7 +136,7 @@ class Engine:
                                  return_velocity_m_s=return_velocity_m_s,
                                  on_safety=self._on_safety)
         self.executor.block_listeners.append(self._on_any_block)
-        self._preface: list[Any] = []
+        self._preface: list[Unit] = []
         self._wall0 = time.monotonic()
         self._rig0 = 0.0
 
@@ -147,7 +157,7 @@ class Engine:
         self._pause.clear()
         self._resume.set()
 
-    def prepend_reprepare(self, unit: Any, idle_s: float) -> None:
+    def prepend_reprepare(self, unit: Unit, idle_s: float) -> None:
         """Run ``unit`` (a preparation) again before the first unit not done."""
         self._preface.append(unit)
         self._reprepare_idle_s = idle_s
@@ -158,7 +168,7 @@ class Engine:
 
     # ---- events --------------------------------------------------------------------
     def event(self, kind: str, message: str, /, *, t_s: float | None = None,
-              unit_id: str | None = None, **data: Any) -> None:
+              unit_id: str | None = None, **data: object) -> None:
         t = self.executor.t_s if t_s is None and hasattr(self, "executor") else (t_s or 0.0)
         uid = unit_id if unit_id is not None else self.progress.unit_id
         if self._events_lost is None:
@@ -178,7 +188,7 @@ class Engine:
             self.event("state", f"{old.value} -> {new.value} ({event})", old=old.value,
                        new=new.value)
 
-    def add_block_listener(self, listener: Callable[[str, Any], None]) -> None:
+    def add_block_listener(self, listener: Callable[[str, Block], None]) -> None:
         """``listener(step name, block)`` for every DAQ block and snapshot of the run (in
         the engine's thread: it must be quick and must not raise)."""
         self.executor.block_listeners.append(listener)
@@ -186,11 +196,11 @@ class Engine:
     def _on_safety(self, confirmed: str | None) -> None:
         self.progress.safety = confirmed
 
-    def _on_any_block(self, name: str, block: Any) -> None:
+    def _on_any_block(self, name: str, block: Block) -> None:
         if block.accel is not None and block.accel.values.size:
             self.progress.last_accel_rms_m_s2 = block.accel.rms
 
-    def _on_block(self, name: str, block: Any) -> None:
+    def _on_block(self, name: str, block: Block) -> None:
         if block.force is not None and block.force.size:
             self.progress.last_force_n = float(np.mean(block.force))
         if block.lid is not None and block.lid.size:
@@ -334,7 +344,7 @@ class Engine:
         self.machine.fire("resume")
         self.event("resumed", "resumed")
 
-    def _run_unit(self, unit: Any, *, count: bool = True) -> None:
+    def _run_unit(self, unit: Unit, *, count: bool = True) -> None:
         suspensions = 0
         while True:
             attempt = self._attempts.get(unit.id, 0) + 1
@@ -398,9 +408,9 @@ class Engine:
                 self.progress.units_done += 1
             return
 
-    def _run_step(self, step: Any) -> None:
+    def _run_step(self, step: Step) -> None:
         gen = commands_of(step)
-        result: Any = None
+        result: object = None
         try:
             while True:
                 cmd = gen.send(result)
@@ -408,7 +418,7 @@ class Engine:
         except StopIteration:
             return
 
-    def _end_unit(self, unit: Any, writer: Any, status: str, attempt: int) -> None:
+    def _end_unit(self, unit: Unit, writer: UnitWriter, status: str, attempt: int) -> None:
         try:
             writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
         except StorageError:
@@ -421,10 +431,13 @@ class Engine:
         late = self.executor.attrs.get("late_mean_force")
         if status == "done" and late is not None:
             self.progress.last_pull_force_n = float(late)
-        self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status,
-                   **({"late_mean_force_n": float(late)} if late is not None else {}))
+        message = f"{unit.id} attempt {attempt}: {status}"
+        if late is None:
+            self.event("unit_end", message, status=status)
+        else:
+            self.event("unit_end", message, status=status, late_mean_force_n=float(late))
 
-    def _journal_end(self, unit: Any, status: str, attempt: int, kind: str | None) -> None:
+    def _journal_end(self, unit: Unit, status: str, attempt: int, kind: str | None) -> None:
         self.journal.append({"event": f"unit_{status}", "unit": unit.id, "attempt": attempt,
                              "fault": kind, "wall": time.time(), "t_s": self.executor.t_s,
                              "state": self.executor.rig_state().to_json()})
@@ -502,7 +515,7 @@ class Engine:
                                                recovering=True), spent
         return True, spent
 
-    def _update_eta(self, unit: Any) -> None:
+    def _update_eta(self, unit: Unit) -> None:
         remaining = sum(u.estimated_s for u in self.plan.units[unit.index:]
                         if u.id not in self._skip)
         self.progress.remaining_rig_s = remaining
@@ -525,7 +538,7 @@ def crash_report(exc: BaseException) -> str:
     return str(path)
 
 
-def _limits(plan: Any, force_limit_n: float | None) -> Limits:
+def _limits(plan: Plan, force_limit_n: float | None) -> Limits:
     il = getattr(plan, "interlocks", None)
     if il is None:
         return Limits(force_limit_n=force_limit_n)

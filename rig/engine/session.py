@@ -17,13 +17,20 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rig.engine.executor import Instruments
 from rig.engine.rigstate import RigState
-from rig.engine.runner import Engine, Outcome
+from rig.engine.runner import Engine, Listener, Outcome
 from rig.engine.safety import safe_state
 from rig.errors import ConfigError, DiskFull, RigError, StorageError
+from rig.vocabulary.plan import Plan
+from rig.vocabulary.values import Intruder
+
+if TYPE_CHECKING:  # for their types only: the rig config, the run file and journal
+    from drivers.daq.config import DaqConfig
+    from rig.config import RigConfig
+    from rig.storage import Journal, RunLock, RunMeta
 
 log = logging.getLogger("rig.session")
 
@@ -36,7 +43,7 @@ class RunPaths:
     journal: Path
     #: The run's `rig.storage.RunLock`, when this process already holds it (a new run's
     #: reserved name); `run_plan` takes it otherwise.
-    lock: Any = field(default=None, compare=False, repr=False)
+    lock: RunLock | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def of(cls, run: str | Path) -> RunPaths:
@@ -91,23 +98,32 @@ def open_instruments(rig: Any) -> Iterator[Instruments]:
                 closer()
 
 
-def _plain(obj: Any) -> dict[str, Any]:
-    return asdict(obj) if is_dataclass(obj) else {"value": str(obj)}
+def _plain(obj: object) -> dict[str, object]:
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return asdict(obj)
+    return {"value": str(obj)}
 
 
-def rig_rates(rig: Any) -> dict[str, float]:
-    return {role: s.rate_hz for role, s in rig.daq.roles().items()}
+def _daq(rig: RigConfig) -> DaqConfig:
+    if rig.daq is None:
+        raise ConfigError(f"{rig.path}: the rig config has no daq section; a run needs "
+                          "the generator, the stage and the DAQ")
+    return rig.daq
 
 
-def calibrations(rig: Any) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for role, s in rig.daq.roles().items():
-        out[role] = {k: v for k, v in (asdict(s) if is_dataclass(s) else {}).items()
-                     if k != "curve"}
+def rig_rates(rig: RigConfig) -> dict[str, float]:
+    return {role: s.rate_hz for role, s in _daq(rig).roles().items()}
+
+
+def calibrations(rig: RigConfig) -> dict[str, dict[str, object]]:
+    out: dict[str, dict[str, object]] = {}
+    for role, s in _daq(rig).roles().items():
+        out[role] = {k: v for k, v in asdict(s).items() if k != "curve"}
     return out
 
 
-def _meta(plan: Any, rig: Any, paths: RunPaths, inst: Instruments, extra: dict[str, Any]):
+def _meta(plan: Plan, rig: RigConfig, paths: RunPaths, inst: Instruments,
+          extra: dict[str, object]) -> RunMeta:
     from rig.storage import RunMeta
 
     rig_text = Path(rig.path).read_text(encoding="utf-8") if rig.path else ""
@@ -143,7 +159,7 @@ class Resumed:
     idle_s: float  # wall seconds since the journal's last record
 
 
-def resumed_from(journal: Any, wall_clock: Callable[[], float] = time.time) -> Resumed:
+def resumed_from(journal: Journal, wall_clock: Callable[[], float] = time.time) -> Resumed:
     """Read what the earlier sessions of a run did from its journal."""
     records = journal.records()
     attempts: dict[str, int] = {}
@@ -201,12 +217,12 @@ def reconcile_attempts(run_file: Path, done: set[str]) -> list[tuple[str, int]]:
     return marked
 
 
-def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
+def run_plan(plan: Plan, rig: RigConfig, paths: RunPaths, *, resume: bool = False,
              operator: Callable[[str], None] | None = None,
-             mount: Callable[[Any], None] | None = None,
-             listener: Callable[[str, str, dict[str, Any]], None] | None = None,
+             mount: Callable[[Intruder], None] | None = None,
+             listener: Listener | None = None,
              engine_hook: Callable[[Engine], None] | None = None,
-             extra: dict[str, Any] | None = None,
+             extra: dict[str, object] | None = None,
              wall_clock: Callable[[], float] = time.time,
              restore_world: Callable[[RigState], None] | None = None) -> Outcome:
     """Run (or continue) ``plan`` on the rig of ``rig``, recording into ``paths``.
@@ -226,9 +242,12 @@ def run_plan(plan: Any, rig: Any, paths: RunPaths, *, resume: bool = False,
         lock.release()
 
 
-def _run_locked(plan: Any, rig: Any, paths: RunPaths, resume: bool, operator: Any,
-                mount: Any, listener: Any, engine_hook: Any, extra: dict[str, Any] | None,
-                wall_clock: Callable[[], float], restore_world: Any) -> Outcome:
+def _run_locked(plan: Plan, rig: RigConfig, paths: RunPaths, resume: bool,
+                operator: Callable[[str], None] | None,
+                mount: Callable[[Intruder], None] | None, listener: Listener | None,
+                engine_hook: Callable[[Engine], None] | None, extra: dict[str, object] | None,
+                wall_clock: Callable[[], float],
+                restore_world: Callable[[RigState], None] | None) -> Outcome:
     from rig.storage import Journal, RunFile, check_space
 
     journal = Journal(paths.journal)
@@ -262,11 +281,13 @@ def _run_locked(plan: Any, rig: Any, paths: RunPaths, resume: bool, operator: An
                         "seed": plan.seed, "rig": str(Path(rig.path).resolve()),
                         "rig_sha256": sha256_of(rig.path), "wall": time.time(),
                         **(extra or {})})
+        generator, stage = rig.generator, rig.stage
+        assert generator is not None and stage is not None  # open_instruments checked
         engine = Engine(plan, inst, run, journal, rates=rig_rates(rig),
-                        max_drive_vpp=rig.generator.max_drive_vpp,
-                        frequency_hz=rig.generator.frequency,
+                        max_drive_vpp=generator.max_drive_vpp,
+                        frequency_hz=generator.frequency,
                         force_limit_n=rig.cell.force_limit,
-                        return_velocity_m_s=rig.stage.max_velocity_m_s, operator=operator,
+                        return_velocity_m_s=stage.max_velocity_m_s, operator=operator,
                         mount=mount, listener=listener,
                         skip=before.done if before else (),
                         attempts=before.attempts if before else None,
@@ -289,7 +310,7 @@ def _run_locked(plan: Any, rig: Any, paths: RunPaths, resume: bool, operator: An
     return outcome
 
 
-def _reprepare(engine: Engine, plan: Any, idle_s: float) -> None:
+def _reprepare(engine: Engine, plan: Plan, idle_s: float) -> None:
     """After a long idle, run the protocol's preparation again before going on."""
     policy = getattr(plan, "resume", None)
     limit = getattr(policy, "reprepare_after_idle_s", None)

@@ -5,13 +5,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from rig.engine.interlocks import InterlockTrip
+from drivers.daq.roles import Block
+from rig.engine.events import Events
+from rig.engine.interlocks import Interlocks, InterlockTrip
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.vocabulary import commands as c
+
+if TYPE_CHECKING:
+    from rig.engine.executor import Instruments
 
 #: Before a tare the force must be at rest: windows of this length, a drift below this,
 #: and never longer than this (a probe that never settles is recorded, then tared).
@@ -24,12 +29,12 @@ class TareCommand:
     """The executor's tare (a mixin: it uses the executor's read path and state)."""
 
     # provided by the Executor
-    _phase: Callable[..., Phase]
-    _take: Callable[..., Any]
-    inst: Any
-    interlocks: Any
-    attrs: dict[str, Any]
-    events: Callable[..., None]
+    _phase: Callable[..., Phase]  # (name, record, *, velocity, stage_moving)
+    _take: Callable[[Phase, float], Block]
+    inst: Instruments
+    interlocks: Interlocks
+    attrs: dict[str, float | str]
+    events: Events
     t_s: float
 
     def _do_tare(self, cmd: c.Tare) -> float:

@@ -8,11 +8,21 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
+from rig.engine.events import Events
 from rig.errors import ConfigError
+from rig.vocabulary.values import Vibration
+
+if TYPE_CHECKING:
+    from drivers.fgen33500.role import DriveSettings, VibrationSource
+
+    #: A read-back, or None from a generator that gives none (a stand-in).
+    Readback = TypeVar("Readback", DriveSettings, DriveSettings | None)
+else:
+    Readback = TypeVar("Readback")
 
 CALIBRATION_FRACTIONS = (0.1, 0.25, 0.5, 0.75, 1.0)
 CALIBRATION_SNAPSHOT_S = 1.0
@@ -21,8 +31,8 @@ CALIBRATION_SNAPSHOT_S = 1.0
 class DriveResolver:
     """Holds the drive now and turns vibration levels into generator commands."""
 
-    def __init__(self, generator: Any, max_drive_vpp: float, frequency_hz: float,
-                 events: Callable[..., None]) -> None:
+    def __init__(self, generator: VibrationSource, max_drive_vpp: float, frequency_hz: float,
+                 events: Events) -> None:
         self.generator = generator
         self.max_vpp = float(max_drive_vpp)
         self.default_frequency = float(frequency_hz)
@@ -32,7 +42,7 @@ class DriveResolver:
         self.calibration: tuple[np.ndarray, np.ndarray] | None = None  # (vpp, rms m/s^2)
         #: The generator's last read-back (DriveSettings) and its wall time: what the
         #: instrument said, for the record and for a safe state it cannot confirm.
-        self.readback: Any = None
+        self.readback: DriveSettings | None = None
         self.readback_wall: float | None = None
 
     @property
@@ -46,7 +56,7 @@ class DriveResolver:
         return (f"{self.vpp:.4g} Vpp ({self.vpp / self.max_vpp:.0%} of the maximum) at "
                 f"{self.frequency_hz:g} Hz")
 
-    def amplitude(self, vibration: Any, measure: Callable[[float], float]) -> float:
+    def amplitude(self, vibration: Vibration | None, measure: Callable[[float], float]) -> float:
         if vibration is None:
             return 0.0
         kind, value = vibration.kind, float(vibration.value)
@@ -58,8 +68,8 @@ class DriveResolver:
             return self._vpp_for_rms(value, measure)
         raise ConfigError(f"unknown vibration kind {kind!r}")
 
-    def apply(self, vibration: Any, frequency_hz: float | None,
-              measure: Callable[[float], float]) -> Any:
+    def apply(self, vibration: Vibration | None, frequency_hz: float | None,
+              measure: Callable[[float], float]) -> DriveSettings | None:
         """Drive at ``vibration`` (None or 0: outputs off); the generator's read-back of
         the change (also kept in ``readback``), or None when nothing changed."""
         vpp = self.amplitude(vibration, measure)
@@ -77,20 +87,20 @@ class DriveResolver:
         self.vpp, self.frequency_hz = vpp, freq
         return settings
 
-    def off(self) -> Any:
+    def off(self) -> DriveSettings:
         """Outputs off, confirmed by the generator's read-back (returned)."""
         settings = self.note_readback(self.generator.output(False))
         self.vpp = 0.0
         return settings
 
-    def restore(self, vpp: float, frequency_hz: float) -> Any:
+    def restore(self, vpp: float, frequency_hz: float) -> DriveSettings:
         """Back to ``vpp`` at ``frequency_hz`` (after an operator step, or on resume)."""
         self.note_readback(self.generator.set_drive(vpp, frequency_hz))
         settings = self.note_readback(self.generator.output(True))
         self.vpp, self.frequency_hz = float(vpp), float(frequency_hz)
         return settings
 
-    def note_readback(self, settings: Any) -> Any:
+    def note_readback(self, settings: Readback) -> Readback:
         """Keep ``settings`` (a read-back) as what the generator last said; returned."""
         if settings is not None:
             self.readback = settings
@@ -130,6 +140,8 @@ class DriveResolver:
                               f"({', '.join(f'{x:.3g}' for x in r)} m/s^2 at "
                               f"{', '.join(f'{x:.3g}' for x in v)} Vpp): a level in g cannot "
                               "be reached; check the accelerometer and the piezos")
-        self.events("calibration", "accelerometer rms against drive measured",
-                    **{f"rms_at_{x:.4g}_vpp": float(y) for x, y in zip(v, r, strict=True)})
+        # one event datum per level (JSON numbers; Any: none of them is t_s or unit_id)
+        levels: dict[str, Any] = {f"rms_at_{x:.4g}_vpp": float(y)
+                                  for x, y in zip(v, r, strict=True)}
+        self.events("calibration", "accelerometer rms against drive measured", **levels)
         return v, r
