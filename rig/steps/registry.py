@@ -1,14 +1,19 @@
 """The registry of step kinds: the one list the parser, the expander, the estimator,
 the checks across steps and the engine read.
 
-The built-in kinds are registered when this module is imported, in the order the
-protocol language lists them; `register` adds one (a module of its own, see
-docs/steps.md).
+Every module of this package that defines ``KIND`` (a `StepKind` instance) is
+registered when this module is imported: the language's first seven in the order its
+messages have always listed them, then any other in the order of its module's name. So
+a new kind is one new file, ``rig/steps/<kind>.py`` (see docs/steps.md); `register` adds
+one from elsewhere (a test, a lab's own package).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import pkgutil
+from collections.abc import Iterable
 from typing import Any
 
 from rig.errors import ConfigError
@@ -95,6 +100,25 @@ def commands_of(step: Step) -> StepRun:
     return kind_of(step).commands(step)
 
 
+#: The package's modules that are not kinds.
+NOT_KINDS = ("base", "registry")
+
+
+def discover(paths: Iterable[str], package: str = "rig.steps") -> list[StepKind[Any]]:
+    """Register the ``KIND`` of every module of ``package`` found in ``paths`` (by name
+    order) that is not registered yet; the kinds registered."""
+    found = []
+    for info in sorted(pkgutil.iter_modules(list(paths)), key=lambda m: m.name):
+        if info.name in NOT_KINDS or info.name.startswith("_"):
+            continue
+        module = importlib.import_module(f"{package}.{info.name}")
+        kind = getattr(module, "KIND", None)
+        if isinstance(kind, StepKind) and kind_named(kind.name) is not kind:
+            found.append(register(kind))
+    return found
+
+
 for _kind in (prepare.KIND, tare.KIND, pull.KIND, frequency_response.KIND, wait.KIND,
               home.KIND, operator.KIND):
     register(_kind)
+discover(importlib.import_module("rig.steps").__path__)
