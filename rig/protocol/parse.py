@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import itertools
 import math
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
@@ -253,7 +254,7 @@ class Parser:
                 self.p.add((*path, key), suggest(key, [*CHANNELS, *CHANNEL_ALIASES]))
                 continue
             where = self.where((*path, key))
-            r = self.p.attempt(lambda v=value, w=where: parse_record(v, w))
+            r = self.p.attempt(functools.partial(parse_record, value, where))
             if r is None:
                 continue
             problem = check_record(channel, r, self.limits)
@@ -411,6 +412,7 @@ class Parser:
     def split(self, raw: Any, path: Path_) -> tuple[str, Any] | None:
         """``- pull: {...}`` -> ("pull", {...}); ``- tare`` -> ("tare", {})."""
         known = self.step_keys
+        body: Any
         if isinstance(raw, str):
             kind, body = raw, {}
         elif isinstance(raw, Mapping) and len(raw) == 1:
