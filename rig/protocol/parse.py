@@ -1,7 +1,10 @@
 """Protocol YAML -> a parsed document, collecting every problem with its file:line key.
 
 A problem never stops the parse: each is recorded and the parse goes on with what it
-can read, so that ``rig validate`` lists them all at once.
+can read, so that ``rig validate`` lists them all at once. The document's structure
+(top level, sweeps, on_fault, interlocks, resume) is read here; each step's body is read
+by its kind (`rig.steps`, through the registry) with a `StepBody`: this parser's
+readers, with paths below the step's.
 """
 
 from __future__ import annotations
@@ -60,11 +63,6 @@ def step_keys() -> dict[str, tuple[str, ...]]:
             out["sweep"] = SWEEP_KEYS
     out.setdefault("sweep", SWEEP_KEYS)
     return out
-
-
-def recording_steps() -> tuple[str, ...]:
-    """The kinds that record (the keys of the top-level ``record``)."""
-    return tuple(k.name for k in registry.kinds() if k.default_record is not None)
 
 
 def sweep_variables() -> dict[str, tuple[str, ...]]:
