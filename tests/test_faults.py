@@ -1,4 +1,4 @@
-"""rig.faults: one class per condition, read by the parser, the engine and the docs."""
+"""rig.vocabulary.faults: one class per condition, read by the parser, the engine and the docs."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rig import faults
 from rig.errors import (
     DaqBufferOverflow,
     DiskFull,
@@ -17,6 +16,7 @@ from rig.errors import (
     RigError,
     StageStalled,
 )
+from rig.vocabulary import faults
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "protocols.md"
 
@@ -25,7 +25,7 @@ def test_the_docs_table_is_the_generated_one():
     text = DOCS.read_text(encoding="utf-8")
     m = re.search(r"<!-- faults-table[^>]*-->\n(.*?)<!-- /faults-table -->", text, re.S)
     assert m, "docs/protocols.md lost its faults-table markers"
-    assert m.group(1) == faults.markdown_table(), "run: python -m rig.faults"
+    assert m.group(1) == faults.markdown_table(), "run: python -m rig.vocabulary.faults"
 
 
 @pytest.mark.parametrize(("exc", "kind"), [

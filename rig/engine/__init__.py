@@ -1,1 +1,5 @@
-"""The engine: runs an expanded plan on the instruments, step by step, unit by unit."""
+"""The engine: runs a plan's units on the instruments (see README, "The engine").
+
+It reads the plan through the vocabulary (`rig.vocabulary`) and each step's commands
+through the step kinds' registry (`rig.steps`); it imports no protocol parsing.
+"""

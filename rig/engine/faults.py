@@ -1,10 +1,10 @@
 """Which fault an exception is, in the protocol's ``on_fault`` vocabulary (the kinds
-and their exceptions are `rig.faults`'s), and the action the protocol gives it."""
+and their exceptions are `rig.vocabulary.faults`'s), and the action the protocol gives it."""
 
 from __future__ import annotations
 
 from rig.errors import RigError
-from rig.faults import fixed_action, kind_of
+from rig.vocabulary.faults import fixed_action, kind_of
 
 
 class RunFaulted(RigError):

@@ -1,6 +1,6 @@
 """Interlocks: conditions on what the sensors read that stop a unit (principle 5).
 
-The conditions themselves (what trips, what clears, their messages) are `rig.faults`'s;
+The conditions themselves (what trips, what clears, their messages) are `rig.vocabulary.faults`'s;
 here they are armed with the limits of one run. A trip is an `InterlockTrip` carrying its
 fault kind; the engine applies the protocol's policy for that kind (suspend, skip the
 unit, retry, abort) and records it.
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.faults import InterlockTrip, LidJump, Tension, VibrationBand
+from rig.vocabulary.faults import InterlockTrip, LidJump, Tension, VibrationBand
 
 __all__ = ["InterlockTrip", "Interlocks", "Limits"]
 

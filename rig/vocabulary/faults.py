@@ -1,11 +1,12 @@
-"""Every fault condition of the rig, one class each: the one source of truth.
+"""Faults, the one room: every fault condition of the rig (one class each), the actions,
+the protocol's policy and interlock settings.
 
 A condition says what trips it (a reading past a limit, or an exception a driver
 raises), when it clears, how long it must stay clear before the unit starts again, and
 the action taken when the protocol's ``on_fault`` does not name it. The protocol parser
 takes its ``on_fault`` keys from here, the engine its checks and the exception -> kind
-mapping, and docs/protocols.md its table (``python -m rig.faults`` prints it; a test
-keeps the two equal). In the manner of Bluesky's suspenders, the conditions that watch a
+mapping, and docs/protocols.md its table (``python -m rig.vocabulary.faults`` prints
+it; a test keeps the two equal). In the manner of Bluesky's suspenders, the conditions that watch a
 signal (`Tension`, `LidJump`, `VibrationBand`) are small objects holding their limit.
 
 Several conditions may share a kind (the ``on_fault`` key): a tension above (M2 - M1) g
@@ -16,6 +17,8 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -287,6 +290,30 @@ def markdown_table() -> str:
                       f"the policy's `default` (`{DEFAULT_ACTION}`)")
             rows.append(f"| {c.title} | {key} | {c.trips} | {c.clears} | {action} |")
     return "\n".join(rows) + "\n"
+
+
+# ---- what a protocol sets -------------------------------------------------------------
+@dataclass(frozen=True)
+class FaultPolicy:
+    by_kind: Mapping[str, FaultAction]
+    default: FaultAction = DEFAULT_ACTION
+    max_retries: int = 1  # "retry" re-runs the unit this many times, then skips it
+
+    def action(self, kind: str) -> FaultAction:
+        return self.by_kind.get(kind, self.default)
+
+
+@dataclass(frozen=True)
+class Interlocks:
+    """Conditions that trip a fault (kinds accel_out_of_band, lid_jump). A tripped
+    condition clears once back inside its limit narrowed by ``hysteresis`` (a fraction)
+    for ``settle_s``."""
+
+    accel_rms_min_m_s2: float | None = None  # checked while the drive is on
+    accel_rms_max_m_s2: float | None = None
+    lid_jump_m: float | None = None  # a lid step larger than this within one block
+    settle_s: float = 10.0
+    hysteresis: float = 0.1
 
 
 if __name__ == "__main__":
