@@ -21,6 +21,7 @@ import h5py
 import numpy as np
 
 from rig.errors import StorageError
+from rig.storage.schema import UNITS, safe_name
 
 if TYPE_CHECKING:
     from rig.storage.runfile import RunFile
@@ -49,15 +50,11 @@ def attr_value(value: Any) -> Any:
     """An attribute value h5py stores natively; anything else as JSON text."""
     if value is None:
         return "none"
+    if isinstance(value, str):
+        return str(value)  # a schema name is a str subclass, which h5py cannot store
     if isinstance(value, bool | int | float | str | np.integer | np.floating):
         return value
     return json.dumps(value, default=str, sort_keys=True)
-
-
-def safe_name(name: str) -> str:
-    if not name or name in (".", ".."):
-        raise StorageError(f"invalid HDF5 name {name!r}")
-    return name.replace("/", "_")
 
 
 def chunk_length(rate_hz: float | None, itemsize: int = 8) -> int:
@@ -197,7 +194,7 @@ def create_dataset(group: h5py.Group, name: str, *, units: str, dtype: Any, chun
     opts = COMPRESSION[compression] if np.dtype(dtype).kind != "O" else {}
     ds = group.create_dataset(safe_name(name), shape=(0,), maxshape=(None,), dtype=dtype,
                               chunks=(chunk,), shuffle=False, **opts)
-    ds.attrs["units"] = units
+    ds.attrs[UNITS] = units
     for k, v in attrs.items():
         ds.attrs[k] = attr_value(v)
     return ds

@@ -26,6 +26,7 @@ from __future__ import annotations
 import getpass
 import hashlib
 import json
+import logging
 import os
 import platform
 import socket
@@ -53,10 +54,43 @@ from rig.storage.datasets import (
     attr_value,
     chunk_length,
     create_dataset,
-    safe_name,
 )
 from rig.storage.lock import RunLock, holder_is_this_process
+from rig.storage.schema import (
+    NX_CLASS,
+    TIME_SUFFIX,
+    UNITS,
+    Attempt,
+    Calibrations,
+    Channel,
+    Data,
+    Entry,
+    Events,
+    Exit,
+    Identity,
+    Instrument,
+    Kind,
+    Node,
+    Note,
+    Plan,
+    Protocol,
+    RigConfig,
+    Root,
+    Software,
+    Status,
+    Summary,
+    Table,
+    Unit,
+    Units,
+    attempt_name,
+    attempt_number,
+    default_signal_rank,
+    safe_name,
+    unit_path,
+)
 from rig.storage.superblock import clear_status
+
+log = logging.getLogger(__name__)
 
 FLUSH_INTERVAL_S = 1.0
 #: Bytes the writer keeps free for a clean close (the buffered chunks, at most 512 KiB
@@ -70,7 +104,7 @@ STR = h5py.string_dtype("utf-8")  # only in datasets written once, before SWMR
 #: appendable text is fixed-length UTF-8 bytes: variable-length strings live in HDF5's
 #: global heap, which SWMR does not protect (a reopened crashed file had dangling heap
 #: references in the crash test); longer text is cut at a character boundary
-EVENT_WIDTHS = {"kind": 32, "message": 512, "wall_time": 32, "unit_id": 128, "data": 2048}
+EVENT_WIDTHS = {f: f.width for f in Events.fields() if f.dtype.startswith("S")}
 
 
 def now_iso() -> str:
@@ -106,6 +140,7 @@ class UnitWriter:
         self.unit_id = unit_id
         self.attempt = attempt
         self._writers: list[ChannelWriter | TableWriter] = []
+        self._channels: list[tuple[str, str]] = []  # (name, kind), for the default plot
         self.ended = False
 
     def channel(self, name: str, units: str, *, rate_hz: float | None, t0_s: float,
@@ -115,20 +150,22 @@ class UnitWriter:
         chunk = chunk_length(rate_hz, np.dtype(dtype).itemsize)
         with self._run._structure() as h5:
             g = h5[self.path]
-            extra = {"t0_s": t0_s, "kind": kind, **attrs}
+            extra = {Channel.T0_S: t0_s, Channel.KIND: kind, **attrs}
             if rate_hz is not None:
-                extra["rate_hz"] = float(rate_hz)
+                extra[Channel.RATE_HZ] = float(rate_hz)
             else:
-                extra["time"] = f"{safe_name(name)}_time"
+                extra[Channel.TIME] = f"{safe_name(name)}{TIME_SUFFIX}"
             create_dataset(g, name, units=units, dtype=dtype, chunk=chunk,
                             compression=self._run.compression, **extra)
             time_path = None
             if rate_hz is None:
-                create_dataset(g, f"{name}_time", units="s", dtype="f8", chunk=chunk,
-                                compression=self._run.compression, kind="time")
-                time_path = f"{self.path}/{safe_name(name)}_time"
+                create_dataset(g, f"{name}{TIME_SUFFIX}", units="s", dtype="f8",
+                                chunk=chunk, compression=self._run.compression,
+                                **{Channel.KIND: Kind.TIME})
+                time_path = f"{self.path}/{safe_name(name)}{TIME_SUFFIX}"
         w = ChannelWriter(self._run, f"{self.path}/{safe_name(name)}", time_path)
         self._writers.append(w)
+        self._channels.append((safe_name(name), kind))
         return w
 
     def table(self, name: str, fields: Mapping[str, str], *,
@@ -139,9 +176,9 @@ class UnitWriter:
         dtypes = dtypes or {}
         with self._run._structure() as h5:
             g = h5[self.path].create_group(safe_name(name))
-            g.attrs["NX_class"] = "NXcollection"
-            g.attrs["kind"] = "table"
-            g.attrs["fields"] = json.dumps(list(fields))
+            g.attrs[NX_CLASS] = Table.NX_CLASS
+            g.attrs[Table.KIND] = Kind.TABLE
+            g.attrs[Table.FIELDS] = json.dumps(list(fields))
             for k, v in attrs.items():
                 g.attrs[k] = attr_value(v)
             for f, units in fields.items():
@@ -163,12 +200,52 @@ class UnitWriter:
             w.close()
         with self._run._structure(grow=False) as h5:  # an end is kept even when full
             g = h5[self.path]
-            g.attrs["status"] = status
-            g.attrs["end_time"] = now_iso()
+            g.attrs[Attempt.STATUS] = status
+            g.attrs[Attempt.END_TIME] = now_iso()
             for k, v in summary.items():
-                g.attrs[f"summary_{k}"] = attr_value(v)
+                g.attrs[Summary.attr(k)] = attr_value(v)
+            if status == Status.DONE:
+                try:
+                    self._show(h5)
+                except (KeyError, ValueError, TypeError) as exc:  # the plot never costs the end
+                    log.warning("%s: the default plot was not updated: %s", self.path, exc)
         self.ended = True
         self._run._units_ended += 1
+
+    def _show(self, h5: h5py.File) -> None:
+        """Link this attempt's best channel as the run's default plot (/entry/data),
+        unless the plot already shows a better kind of channel (a pull's force stays
+        the plot through a later tare)."""
+        ranked = [(r, name) for name, kind in self._channels
+                  if (r := default_signal_rank(name, kind)) is not None
+                  and Channel.RATE_HZ in h5[f"{self.path}/{name}"].attrs]
+        if not ranked:
+            return
+        rank, name = min(ranked)
+        entry = h5[Entry.PATH]
+        data = entry.get(_child(entry, Data.PATH))
+        if data is None:
+            data = _group(entry, Data)
+        shown = _text_of(data.attrs, Data.SIGNAL)
+        if shown in data:
+            now = default_signal_rank(shown, _text_of(data[shown].attrs, Channel.KIND))
+            if now is not None and now < rank:
+                return
+            del data[shown]
+        ds = h5[f"{self.path}/{name}"]
+        data[name] = ds  # a hard link: the same dataset, not a copy
+        n, rate = ds.shape[0], float(ds.attrs[Channel.RATE_HZ])
+        t = float(ds.attrs.get(Channel.T0_S, 0.0)) + np.arange(n) / rate
+        axis = data.get(Data.TIME)
+        if axis is None:  # resizable and unfiltered: rewritten in place at the next link
+            axis = data.create_dataset(Data.TIME, shape=(0,), maxshape=(None,), dtype="f8",
+                                       chunks=(chunk_length(rate),))
+            axis.attrs[UNITS] = Data.TIME.units
+        axis.resize((n,))
+        axis[:] = t
+        data.attrs[Data.SIGNAL] = name
+        data.attrs[Data.AXES] = str(Data.TIME)
+        entry.attrs[Entry.DEFAULT] = _child(entry, Data.PATH)
 
 
 class RunFile:
@@ -182,7 +259,7 @@ class RunFile:
     that same `DiskFull` again without calling HDF5.
     """
 
-    ENTRY = "/entry"
+    ENTRY = Entry.PATH
     reserve_bytes = RESERVE_BYTES
 
     def __init__(self, path: Path, h5: h5py.File, compression: str,
@@ -204,9 +281,7 @@ class RunFile:
         self.closed = False
         #: the DiskFull (or other failed write) that ended writing, if one did
         self.failure: StorageError | None = None
-        self._events = {
-            f: Appendable(self, f"{self.ENTRY}/events/{f}") for f in _EVENT_FIELDS
-        }
+        self._events = {f: Appendable(self, f"{Events.PATH}/{f}") for f in _EVENT_FIELDS}
 
     # ---- opening ------------------------------------------------------------------
     @staticmethod
@@ -310,11 +385,11 @@ class RunFile:
             raise diskfull.open_error(p, exc, "reopen") from exc
         run = cls(p, h5, "gzip1", reserve, lock)
         with run._io("reopening the run file"):
-            entry = h5[cls.ENTRY]
-            run.compression = str(entry.attrs.get("compression", "gzip1"))
-            n = int(entry.attrs.get("resumes", 0)) + 1
-            entry.attrs["resumes"] = n
-            entry.attrs["status"] = "running"
+            entry = h5[Entry.PATH]
+            run.compression = str(entry.attrs.get(Entry.COMPRESSION, "gzip1"))
+            n = int(entry.attrs.get(Entry.RESUMES, 0)) + 1
+            entry.attrs[Entry.RESUMES] = n
+            entry.attrs[Entry.STATUS] = Status.RUNNING
         return run, recovered, n
 
     # ---- a full disk ----------------------------------------------------------------
@@ -387,37 +462,36 @@ class RunFile:
              label: str = "", index: int | None = None) -> UnitWriter:
         """A new attempt group of unit `unit_id` with its parameters as attributes."""
         with self._structure() as h5:
-            units = h5[f"{self.ENTRY}/units"]
-            name = safe_name(unit_id)
-            if name in units:
-                ug = units[name]
+            path = unit_path(unit_id)
+            if path in h5:
+                ug = h5[path]
             else:
-                ug = units.create_group(name)
-                ug.attrs["NX_class"] = "NXcollection"
-                ug.attrs["unit_id"] = unit_id
-            attempt = sum(1 for k in ug if k.startswith("attempt")) + 1
-            g = ug.create_group(f"attempt{attempt}")
-            g.attrs["NX_class"] = "NXsubentry"
-            g.attrs["unit_id"] = unit_id
-            g.attrs["attempt"] = attempt
-            g.attrs["label"] = label
+                ug = h5[Units.PATH].create_group(path.rsplit("/", 1)[-1])
+                ug.attrs[NX_CLASS] = Unit.NX_CLASS
+                ug.attrs[Unit.UNIT_ID] = unit_id
+            attempt = sum(1 for k in ug if attempt_number(k) is not None) + 1
+            g = ug.create_group(attempt_name(attempt))
+            g.attrs[NX_CLASS] = Attempt.NX_CLASS
+            g.attrs[Attempt.UNIT_ID] = unit_id
+            g.attrs[Attempt.ATTEMPT] = attempt
+            g.attrs[Attempt.LABEL] = label
             if index is not None:
-                g.attrs["index"] = index
-            g.attrs["start_time"] = now_iso()
-            g.attrs["status"] = "running"
-            g.attrs["params"] = json.dumps(dict(params), default=str, sort_keys=True)
+                g.attrs[Attempt.INDEX] = index
+            g.attrs[Attempt.START_TIME] = now_iso()
+            g.attrs[Attempt.STATUS] = Status.RUNNING
+            g.attrs[Attempt.PARAMS] = json.dumps(dict(params), default=str, sort_keys=True)
             for k, v in params.items():
-                g.attrs[f"param_{k}"] = attr_value(v)
-            ug.attrs["attempts"] = attempt
+                g.attrs[Attempt.param(k)] = attr_value(v)
+            ug.attrs[Unit.ATTEMPTS] = attempt
         return UnitWriter(self, g.name, unit_id, attempt)
 
     def event(self, kind: str, message: str, *, t_s: float, unit_id: str | None = None,
               **data: Any) -> None:
         """One row of /entry/events: a trip, recovery, retry or decision."""
         self._check_open()
-        row = {"kind": kind, "message": message, "t_s": t_s, "wall_time": now_iso(),
-               "unit_id": unit_id or "", "data": json.dumps(data, default=str,
-                                                            sort_keys=True)}
+        row = {Events.KIND_FIELD: kind, Events.MESSAGE: message, Events.T_S: t_s,
+               Events.WALL_TIME: now_iso(), Events.UNIT_ID: unit_id or "",
+               Events.DATA: json.dumps(data, default=str, sort_keys=True)}
         for f, a in self._events.items():
             a.append([row[f]])
 
@@ -447,105 +521,145 @@ class RunFile:
         for a in list(self._live):
             a.close()
         with self._structure(grow=False) as h5:
-            e = h5[self.ENTRY]
-            e.attrs["status"] = status
-            e.attrs["reason"] = reason
-            e.attrs["end_time"] = now_iso()
-            g = e.require_group("exit")
-            g.attrs["NX_class"] = "NXcollection"
-            g.attrs["status"] = status
-            g.attrs["reason"] = reason
-            g.attrs["end_time"] = now_iso()
+            e = h5[Entry.PATH]
+            e.attrs[Entry.STATUS] = status
+            e.attrs[Entry.REASON] = reason
+            e.attrs[Entry.END_TIME] = now_iso()
+            _entry_fields(e)
+            g = e.require_group(Exit.PATH.rsplit("/", 1)[-1])
+            g.attrs[NX_CLASS] = Exit.NX_CLASS
+            g.attrs[Exit.STATUS] = status
+            g.attrs[Exit.REASON] = reason
+            g.attrs[Exit.END_TIME] = now_iso()
             for k, v in counts.items():
-                g.attrs[f"count_{k}"] = int(v)
-            g.attrs["counts"] = json.dumps({k: int(v) for k, v in counts.items()})
+                g.attrs[Exit.count(k)] = int(v)
+            g.attrs[Exit.COUNTS] = json.dumps({k: int(v) for k, v in counts.items()})
         with self._io("closing the run file"):
             self._h5.close()
         self.closed = True
         self._release()
 
 
-_EVENT_FIELDS = ("kind", "message", "t_s", "wall_time", "unit_id", "data")
+_EVENT_FIELDS = tuple(Events.fields())
 
 
-def _text(group: h5py.Group, key: str, text: str, **attrs: Any) -> None:
-    note = group.create_group(key)
-    note.attrs["NX_class"] = "NXnote"
-    note.attrs["type"] = attrs.pop("type", "text/plain")
-    note.create_dataset("data", data=text, dtype=STR).attrs["units"] = ""
+def _child(parent: h5py.Group, path: str) -> str:
+    """The name, in ``parent``, of the schema's group at ``path``."""
+    name = path.rsplit("/", 1)[-1]
+    if f"{parent.name.rstrip('/')}/{name}" != path:
+        raise StorageError(f"{path} is not a child of {parent.name}")
+    return name
+
+
+def _set_text(group: h5py.Group, name: str, text: str, **attrs: Any) -> None:
+    """A scalar text dataset (written outside SWMR, never appended), replaced when it
+    exists."""
+    if name in group:
+        del group[name]
+    ds = group.create_dataset(name, data=text, dtype=STR)
+    ds.attrs[UNITS] = ""
+    for k, v in attrs.items():
+        ds.attrs[k] = attr_value(v)
+
+
+def _text_of(attrs: h5py.AttributeManager, name: str) -> str:
+    v = attrs.get(name, "")
+    return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+
+
+def _entry_fields(e: h5py.Group) -> None:
+    """The NeXus fields of NXentry, from the entry's attributes (so that a file of an
+    earlier version gets them when it is closed again)."""
+    values = {Entry.TITLE_FIELD: Entry.TITLE, Entry.START_TIME_FIELD: Entry.START_TIME,
+              Entry.END_TIME_FIELD: Entry.END_TIME, Entry.ENTRY_IDENTIFIER: Entry.RUN_ID}
+    for fld, attr in values.items():
+        if attr in e.attrs and (fld not in e or fld == Entry.END_TIME_FIELD):
+            _set_text(e, fld, _text_of(e.attrs, attr))
+    if Entry.PROGRAM_NAME not in e:
+        _set_text(e, Entry.PROGRAM_NAME, "sonorig", version=rig.__version__)
+
+
+def _note(group: h5py.Group, node: type[Note], text: str, *, media: str = "text/plain",
+          file_name: str = "", **attrs: Any) -> None:
+    note = _group(group, node)
+    note.attrs[Note.TYPE] = media
+    note.attrs[Note.FILE_NAME] = file_name
+    _set_text(note, Note.DATA, text)
+    _set_text(note, Note.TYPE_FIELD, media)
+    _set_text(note, Note.FILE_NAME_FIELD, file_name)
     for k, v in attrs.items():
         note.attrs[k] = attr_value(v)
 
 
+def _group(parent: h5py.Group, node: type[Node], name: str | None = None) -> h5py.Group:
+    g = parent.create_group(name if name is not None else _child(parent, node.PATH))
+    g.attrs[NX_CLASS] = node.NX_CLASS
+    return g
+
+
 def _write_header(h5: h5py.File, meta: RunMeta) -> None:
     sha = meta.protocol_sha256 or hashlib.sha256(meta.protocol_text.encode()).hexdigest()
-    h5.attrs["default"] = "entry"
-    h5.attrs["creator"] = f"sonorig {rig.__version__}"
-    h5.attrs["HDF5_Version"] = h5py.version.hdf5_version
-    h5.attrs["h5py_version"] = h5py.version.version
-    h5.attrs["file_time"] = now_iso()
-    e = h5.create_group("entry")
-    e.attrs["NX_class"] = "NXentry"
-    e.attrs["run_id"] = meta.run_id
-    e.attrs["title"] = meta.protocol_name
-    e.attrs["start_time"] = now_iso()
-    e.attrs["status"] = "running"
-    e.attrs["compression"] = meta.compression
-    e.attrs["resumes"] = 0
+    h5.attrs[Root.DEFAULT] = _child(h5, Entry.PATH)
+    h5.attrs[Root.CREATOR] = f"sonorig {rig.__version__}"
+    h5.attrs[Root.HDF5_VERSION] = h5py.version.hdf5_version
+    h5.attrs[Root.H5PY_VERSION] = h5py.version.version
+    h5.attrs[Root.FILE_TIME] = now_iso()
+    e = _group(h5, Entry)
+    e.attrs[Entry.RUN_ID] = meta.run_id
+    e.attrs[Entry.TITLE] = meta.protocol_name
+    e.attrs[Entry.START_TIME] = now_iso()
+    e.attrs[Entry.STATUS] = Status.RUNNING
+    e.attrs[Entry.COMPRESSION] = meta.compression
+    e.attrs[Entry.RESUMES] = 0
     for k, v in meta.extra.items():
         e.attrs[k] = attr_value(v)
-    _text(e, "protocol", meta.protocol_text, type="text/yaml", sha256=sha,
-          name=meta.protocol_name, file_name=meta.protocol_path)
-    prog = e.create_group("software")
-    prog.attrs["NX_class"] = "NXcollection"
-    prog.attrs["program_name"] = "sonorig"
-    prog.attrs["version"] = rig.__version__
-    prog.attrs["python"] = sys.version.split()[0]
-    prog.attrs["python_implementation"] = platform.python_implementation()
-    prog.attrs["numpy"] = np.__version__
-    prog.attrs["h5py"] = h5py.version.version
-    prog.attrs["hdf5"] = h5py.version.hdf5_version
-    prog.attrs["host"] = socket.gethostname()
-    prog.attrs["platform"] = platform.platform()
+    _entry_fields(e)
+    _note(e, Protocol, meta.protocol_text, media="text/yaml", file_name=meta.protocol_path,
+          **{Protocol.SHA256: sha, Protocol.NAME: meta.protocol_name})
+    prog = _group(e, Software)
+    prog.attrs[Software.PROGRAM_NAME] = "sonorig"
+    prog.attrs[Software.VERSION] = rig.__version__
+    prog.attrs[Software.PYTHON] = sys.version.split()[0]
+    prog.attrs[Software.PYTHON_IMPLEMENTATION] = platform.python_implementation()
+    prog.attrs[Software.NUMPY] = np.__version__
+    prog.attrs[Software.H5PY] = h5py.version.version
+    prog.attrs[Software.HDF5] = h5py.version.hdf5_version
+    prog.attrs[Software.HOST] = socket.gethostname()
+    prog.attrs[Software.PLATFORM] = platform.platform()
     try:
-        prog.attrs["user"] = getpass.getuser()
+        prog.attrs[Software.USER] = getpass.getuser()
     except (KeyError, OSError):  # no passwd entry in some containers
-        prog.attrs["user"] = ""
-    prog.attrs["pid"] = os.getpid()
-    inst = e.create_group("instrument")
-    inst.attrs["NX_class"] = "NXinstrument"
-    _text(inst, "rig_config", meta.rig_config_text, type="text/yaml",
+        prog.attrs[Software.USER] = ""
+    prog.attrs[Software.PID] = os.getpid()
+    inst = _group(e, Instrument)
+    _note(inst, RigConfig, meta.rig_config_text, media="text/yaml",
           file_name=meta.rig_config_path)
     for role, ident in meta.instruments.items():
-        g = inst.create_group(safe_name(role))
-        g.attrs["NX_class"] = "NXcollection"
+        g = _group(inst, Identity, safe_name(role))
         for k, v in ident.items():
             g.attrs[k] = attr_value(v)
-    cal = inst.create_group("calibrations")
-    cal.attrs["NX_class"] = "NXcollection"
+    cal = _group(inst, Calibrations)
     for k, v in meta.calibrations.items():
         cal.attrs[k] = json.dumps(v, default=str, sort_keys=True)
-    plan = e.create_group("plan")
-    plan.attrs["NX_class"] = "NXcollection"
-    plan.attrs["seed"] = attr_value(meta.seed)
-    plan.attrs["order"] = meta.order
-    plan.attrs["n_units"] = len(meta.units)
-    plan.create_dataset("unit_id", data=[str(u.get("id", "")) for u in meta.units], dtype=STR)
-    plan.create_dataset("index", data=np.array([int(u.get("index", i)) for i, u in
-                                                enumerate(meta.units)], dtype="i8"))
-    plan.create_dataset("label", data=[str(u.get("label", "")) for u in meta.units], dtype=STR)
-    plan.create_dataset("params", data=[json.dumps(dict(u.get("params", {})), default=str,
-                                                   sort_keys=True) for u in meta.units],
+    plan = _group(e, Plan)
+    plan.attrs[Plan.SEED] = attr_value(meta.seed)
+    plan.attrs[Plan.ORDER] = meta.order
+    plan.attrs[Plan.N_UNITS] = len(meta.units)
+    plan.create_dataset(Plan.UNIT_ID, data=[str(u.get("id", "")) for u in meta.units],
                         dtype=STR)
-    for name in ("unit_id", "index", "label", "params"):
-        plan[name].attrs["units"] = ""
-    units = e.create_group("units")
-    units.attrs["NX_class"] = "NXcollection"
-    ev = e.create_group("events")
-    ev.attrs["NX_class"] = "NXcollection"
-    ev.attrs["kind"] = "table"
-    ev.attrs["fields"] = json.dumps(list(_EVENT_FIELDS))
+    plan.create_dataset(Plan.INDEX, data=np.array([int(u.get("index", i)) for i, u in
+                                                   enumerate(meta.units)], dtype="i8"))
+    plan.create_dataset(Plan.LABEL, data=[str(u.get("label", "")) for u in meta.units],
+                        dtype=STR)
+    plan.create_dataset(Plan.PARAMS, data=[json.dumps(dict(u.get("params", {})), default=str,
+                                                      sort_keys=True) for u in meta.units],
+                        dtype=STR)
+    for name in Plan.fields():
+        plan[name].attrs[UNITS] = name.units
+    _group(e, Units)
+    ev = _group(e, Events)
+    ev.attrs[Events.KIND] = Kind.TABLE
+    ev.attrs[Events.FIELDS] = json.dumps(list(_EVENT_FIELDS))
     for f in _EVENT_FIELDS:
-        create_dataset(ev, f, units="s" if f == "t_s" else "",
-                        dtype="f8" if f == "t_s" else f"S{EVENT_WIDTHS[f]}", chunk=256,
+        create_dataset(ev, f, units=f.units, dtype=f.dtype, chunk=256,
                         compression=meta.compression)
