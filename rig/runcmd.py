@@ -262,6 +262,7 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     them as `rig <verb>: ...` with their exit code."""
     from rig.config import load_rig_config
     from rig.engine.session import run_plan
+    from rig.storage.schema import Entry  # /entry attributes (and the journal's keys)
     from simulators.simrig.config import SimConfigError
 
     progress: ProgressLog = (ProgressDisplay() if sys.stdout.isatty() else ProgressLog())
@@ -290,8 +291,8 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
                                mount=hooks.mount if hooks else None,
                                restore_world=hooks.restore_world if hooks else None,
                                listener=progress, engine_hook=hook,
-                               extra={"sim": sim, "sim_seed": sim_seed,
-                                      "sim_config": str(sim_config.resolve())
+                               extra={Entry.SIM: sim, Entry.SIM_SEED: sim_seed,
+                                      Entry.SIM_CONFIG: str(sim_config.resolve())
                                       if sim_config else ""})
     except KeyboardInterrupt:
         if box:

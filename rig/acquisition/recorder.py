@@ -17,9 +17,21 @@ import numpy as np
 from rig.acquisition.policy import auto_record, check_policy
 from rig.errors import RigError
 from rig.storage import ChannelWriter, TableWriter, UnitWriter
+from rig.storage.schema import (
+    MAX_SUFFIX,
+    MIN_SUFFIX,
+    ROLE_UNITS,
+    SNAPSHOTS_SUFFIX,
+    STATS_SUFFIX,
+    Channel,
+    Kind,
+    SnapshotsTable,
+    StatsTable,
+    channel_name,
+)
 
 #: SI units of the DAQ's calibrated channels
-CHANNEL_UNITS = {"force": "N", "lid": "m", "accel": "m/s^2"}
+CHANNEL_UNITS = ROLE_UNITS
 
 
 class AcquisitionError(RigError):
@@ -88,7 +100,7 @@ class _Sink:
 
     def __init__(self, rec: Recorder, name: str, rate: float) -> None:
         self.rec, self.name, self.rate = rec, name, rate
-        self.base = f"{rec.prefix}{name}"
+        self.base = channel_name(rec.prefix, name)
         self.units = CHANNEL_UNITS.get(name, "")
         self.t0: float | None = None
         self.k0 = 0
@@ -125,7 +137,8 @@ class _Raw(_Sink):
         super().start(start_s)
         t0 = self.t0
         self.ch = self.rec.unit.channel(self.base, self.units, rate_hz=self.rate, t0_s=t0,
-                                        kind="raw", hardware_rate_hz=self.rate)
+                                        kind=Kind.RAW,
+                                        **{Channel.HARDWARE_RATE_HZ: self.rate})
 
     def feed(self, start_s: float, x: np.ndarray) -> None:
         self.check_contiguous(start_s)
@@ -144,13 +157,17 @@ class _Decimate(_Sink):
         super().start(start_s)
         t0 = self.t0
         u, r = self.rec.unit, self.rate / self.m
-        common = dict(rate_hz=r, t0_s=t0, decimation=self.m, hardware_rate_hz=self.rate,
-                      requested_rate_hz=self.requested, interval_s=self.m / self.rate,
-                      time_reference="interval start")
+        attrs = {Channel.DECIMATION: self.m, Channel.HARDWARE_RATE_HZ: self.rate,
+                 Channel.REQUESTED_RATE_HZ: self.requested,
+                 Channel.INTERVAL_S: self.m / self.rate,
+                 Channel.TIME_REFERENCE: "interval start"}
         self.ch: dict[str, ChannelWriter] = {
-            "mean": u.channel(self.base, self.units, kind="mean", **common),
-            "min": u.channel(f"{self.base}_min", self.units, kind="min", **common),
-            "max": u.channel(f"{self.base}_max", self.units, kind="max", **common),
+            "mean": u.channel(self.base, self.units, rate_hz=r, t0_s=t0, kind=Kind.MEAN,
+                              **attrs),
+            "min": u.channel(self.base + MIN_SUFFIX, self.units, rate_hz=r, t0_s=t0,
+                             kind=Kind.MIN, **attrs),
+            "max": u.channel(self.base + MAX_SUFFIX, self.units, rate_hz=r, t0_s=t0,
+                             kind=Kind.MAX, **attrs),
         }
 
     def _store(self, red: Reduced) -> None:
@@ -169,11 +186,12 @@ class _Decimate(_Sink):
             return
         red = self.iv.finish()
         self._store(red)
-        self.ch["mean"].set_attrs(last_interval_n=int(red.n[0]) if len(red.n) else self.m)
+        self.ch["mean"].set_attrs(
+            **{Channel.LAST_INTERVAL_N: int(red.n[0]) if len(red.n) else self.m})
 
 
 class _Stats(_Sink):
-    FIELDS = ("t", "mean", "rms", "min", "max", "n")
+    FIELDS = tuple(StatsTable.fields())
 
     def __init__(self, rec: Recorder, name: str, rate: float, m: int,
                  interval_s: float) -> None:
@@ -184,20 +202,23 @@ class _Stats(_Sink):
     def start(self, start_s: float) -> None:
         super().start(start_s)
         t0 = self.t0
-        fields = {"t": "s", "mean": self.units, "rms": self.units, "min": self.units,
-                  "max": self.units, "n": ""}
+        st = StatsTable
+        fields = {st.T: st.T.units, st.MEAN: self.units, st.RMS: self.units,
+                  st.MIN: self.units, st.MAX: self.units, st.N: st.N.units}
         self.tab: TableWriter = self.rec.unit.table(
-            f"{self.base}_stats", fields, dtypes={"n": "i8"}, t0_s=t0,
-            hardware_rate_hz=self.rate, interval_s=self.m / self.rate,
-            requested_interval_s=self.interval, samples_per_interval=self.m,
-            time_reference="interval start")
+            self.base + STATS_SUFFIX, fields, dtypes={st.N: st.N.dtype},
+            **{st.T0_S: t0, st.HARDWARE_RATE_HZ: self.rate,
+               st.INTERVAL_S: self.m / self.rate, st.REQUESTED_INTERVAL_S: self.interval,
+               st.SAMPLES_PER_INTERVAL: self.m, st.TIME_REFERENCE: "interval start"})
 
     def _store(self, red: Reduced) -> None:
         if len(red.n):
             assert self.t0 is not None
             k = red.first + np.arange(len(red.n))
-            self.tab.append(t=self.t0 + k * (self.m / self.rate), mean=red.mean,
-                            rms=red.rms, min=red.min, max=red.max, n=red.n)
+            st = StatsTable
+            self.tab.append(**{st.T: self.t0 + k * (self.m / self.rate), st.MEAN: red.mean,
+                               st.RMS: red.rms, st.MIN: red.min, st.MAX: red.max,
+                               st.N: red.n})
 
     def feed(self, start_s: float, x: np.ndarray) -> None:
         self.check_contiguous(start_s)
@@ -230,19 +251,23 @@ class _Snapshot(_Sink):
         super().start(start_s)
         t0 = self.t0
         u = self.rec.unit
+        every, length = self.n_every / self.rate, self.n_len / self.rate
         self.ch = u.channel(self.base, self.units, rate_hz=self.rate, t0_s=t0,
-                            kind="snapshot", segments=f"{self.base}_snapshots",
-                            every_s=self.n_every / self.rate,
-                            length_s=self.n_len / self.rate, hardware_rate_hz=self.rate)
-        self.tab = u.table(f"{self.base}_snapshots",
-                           {"t_s": "s", "index": "", "n": "", "rms": self.units},
-                           dtypes={"index": "i8", "n": "i8"}, data=self.base,
-                           every_s=self.n_every / self.rate, length_s=self.n_len / self.rate)
+                            kind=Kind.SNAPSHOT,
+                            **{Channel.SEGMENTS: self.base + SNAPSHOTS_SUFFIX,
+                               Channel.EVERY_S: every, Channel.LENGTH_S: length,
+                               Channel.HARDWARE_RATE_HZ: self.rate})
+        sn = SnapshotsTable
+        self.tab = u.table(self.base + SNAPSHOTS_SUFFIX,
+                           {sn.T_S: sn.T_S.units, sn.INDEX: "", sn.N: "", sn.RMS: self.units},
+                           dtypes={sn.INDEX: sn.INDEX.dtype, sn.N: sn.N.dtype},
+                           **{sn.DATA: self.base, sn.EVERY_S: every, sn.LENGTH_S: length})
 
     def _end_segment(self) -> None:
         if self.seg is not None and self.seg_n:
-            self.tab.append(t_s=self.seg_t, index=self.seg_first, n=self.seg_n,
-                            rms=float(np.sqrt(self.seg_ss / self.seg_n)))
+            sn = SnapshotsTable
+            self.tab.append(**{sn.T_S: self.seg_t, sn.INDEX: self.seg_first, sn.N: self.seg_n,
+                               sn.RMS: float(np.sqrt(self.seg_ss / self.seg_n))})
         self.seg = None
 
     def feed(self, start_s: float, x: np.ndarray) -> None:

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from rig.storage import Journal, open_run
+from rig.storage.schema import Units
 
 GOAL_SPEEDUP = 10_000.0
 GOAL_PEAK_MB = 500.0
@@ -42,7 +43,7 @@ def run_campaign(protocol: Path, out: Path, seed: int) -> dict[str, Any]:
     journal = Journal(run_file.with_name(run_file.stem + ".journal.jsonl"))
     rig_s = max(float(r.get("t_s", 0.0)) for r in journal.records())
     with open_run(run_file) as f:
-        units = len(f["/entry/units"])
+        units = len(f[Units.PATH])
     size = run_file.stat().st_size
     return {"protocol": str(protocol), "wall_s": wall, "rig_s": rig_s,
             "speedup": rig_s / wall, "units": units, "done": len(journal.done()),

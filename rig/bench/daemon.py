@@ -259,12 +259,13 @@ def _runaway(d: Any, proto: Path, bomb: Path) -> dict[str, Any]:
 
 def _force_samples(run_file: str) -> int:
     from rig.storage import open_run
+    from rig.storage.schema import PULL_FORCE
 
     n = 0
     with open_run(run_file) as f:
         def visit(name: str, obj: Any) -> None:
             nonlocal n
-            if name.endswith("pull_force") and hasattr(obj, "shape"):
+            if name.endswith(PULL_FORCE) and hasattr(obj, "shape"):
                 n += int(obj.shape[0])
         f.visititems(visit)
     return n

@@ -40,6 +40,16 @@ from rig.engine.rigstate import Mounted, RigState
 from rig.engine.tare import TareCommand
 from rig.engine.vibration import DriveResolver
 from rig.errors import ForceOverload, InstrumentRefused, RigError
+from rig.storage.schema import (
+    INTERLOCK_ACCEL,
+    ROLE_UNITS,
+    FrequencyResponse,
+    InterlockAccel,
+    Kind,
+    Summary,
+    fault_channel,
+    phase_prefix,
+)
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
 MAX_BLOCK_S = 60.0
@@ -336,7 +346,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         """``name_`` for the first phase of that name in the unit, then ``name2_`` ..."""
         n = self._prefixes.get(name, 0) + 1
         self._prefixes[name] = n
-        return f"{name}_" if n == 1 else f"{name}{n}_"
+        return phase_prefix(name, n)
 
     def _phase(self, name: str, record: Mapping[str, Any], *,
                velocity: float | None = None, stage_moving: bool = False) -> Phase:
@@ -418,7 +428,9 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         assert snap.accel is not None
         rms = snap.accel.rms
         self._next_accel_check = self.t_s + ACCEL_CHECK_EVERY_S
-        self.table("interlock_accel", {"t": "s", "rms": "m/s^2"}).append(t=self.t_s, rms=rms)
+        ia = InterlockAccel
+        self.table(INTERLOCK_ACCEL, {ia.T: ia.T.units, ia.RMS: ia.RMS.units}).append(
+            **{ia.T: self.t_s, ia.RMS: rms})
         self._tell("check_snapshot", snap)
         self.interlocks.check_accel(rms, full_drive=True)
 
@@ -432,10 +444,9 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
             if x is None or not x.size or role in phase.recorded:
                 continue
             try:
-                ch = self.unit.channel(f"{phase.prefix}fault_{role}",
-                                       "N" if role == "force" else "m",
+                ch = self.unit.channel(fault_channel(phase.prefix, role), ROLE_UNITS[role],
                                        rate_hz=block.rates[role], t0_s=t0,
-                                       kind="fault evidence")
+                                       kind=Kind.FAULT_EVIDENCE)
                 ch.append(x)
                 ch.close()
             except RigError as exc:  # the fault in flight is the one to report
@@ -574,9 +585,11 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def _do_measureaccel(self, cmd: c.MeasureAccel) -> float:
         rms = self._measure_rms(cmd.length_s)
-        self.attrs.update(drive_vpp=self.drive.vpp,
-                          drive_fraction=self.drive.vpp / self.drive.max_vpp)
-        fields = {k: "Hz" if k == "frequency" else "" for k in cmd.row} | {"rms": "m/s^2"}
-        self.table(cmd.table, fields).append(**cmd.row, rms=rms)
+        self.attrs.update({Summary.DRIVE_VPP: self.drive.vpp,
+                           Summary.DRIVE_FRACTION: self.drive.vpp / self.drive.max_vpp})
+        fr = FrequencyResponse
+        fields = ({k: fr.FREQUENCY.units if k == fr.FREQUENCY else "" for k in cmd.row}
+                  | {fr.RMS: fr.RMS.units})
+        self.table(cmd.table, fields).append(**cmd.row, **{fr.RMS: rms})
         return rms
 

@@ -11,6 +11,7 @@ from typing import Any
 from rig.engine import commands as c
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.errors import StageError
+from rig.storage.schema import Summary as S
 
 #: DAQ seconds per read while following a stage move to rest.
 MOVE_BLOCK_S = 0.1
@@ -104,12 +105,12 @@ class MotionCommands:
         intruder = cmd.intruder
         self._pull_means = []
         self._checked = (time.monotonic(), self.t_s)
-        self.attrs.update(
-            commanded_velocity=v, start_position=start,
-            intruder=getattr(intruder, "name", "wire"),
-            bead_diameter=getattr(intruder, "bead_diameter_m", None) or 0.0,
-            drive_vpp=self.drive.vpp, drive_fraction=self.drive.vpp / self.drive.max_vpp,
-            drive_frequency=self.drive.frequency_hz if self.drive.vpp > 0 else 0.0)
+        self.attrs.update({
+            S.COMMANDED_VELOCITY: v, S.START_POSITION: start,
+            S.INTRUDER: getattr(intruder, "name", "wire"),
+            S.BEAD_DIAMETER: getattr(intruder, "bead_diameter_m", None) or 0.0,
+            S.DRIVE_VPP: self.drive.vpp, S.DRIVE_FRACTION: self.drive.vpp / self.drive.max_vpp,
+            S.DRIVE_FREQUENCY: self.drive.frequency_hz if self.drive.vpp > 0 else 0.0})
         t0 = self.t_s
         try:
             self._loop(cmd.name, planned, cmd.record, velocity=v, phase=phase)
@@ -126,11 +127,11 @@ class MotionCommands:
         end = float(stage.position())
         self.last_position_m = end
         result = c.DragResult(v, start, end, self.t_s - t0)
-        self.attrs.update(end_position=end, travel=end - start,
-                          pull_duration=result.duration_s)
+        self.attrs.update({S.END_POSITION: end, S.TRAVEL: end - start,
+                           S.PULL_DURATION: result.duration_s})
         late = [(m, n) for t, m, n in self._pull_means if t > t0 + 0.5 * planned]
         if late:  # a quick look for displays; the analysis finds the steady window itself
-            self.attrs["late_mean_force"] = (sum(m * n for m, n in late)
+            self.attrs[S.LATE_MEAN_FORCE] = (sum(m * n for m, n in late)
                                              / sum(n for _, n in late))
         return result
 

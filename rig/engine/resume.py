@@ -70,13 +70,14 @@ def run_started(paths: Any) -> dict[str, Any]:
 def _recorded(run_file: Path, group: str) -> tuple[str, str]:
     """(text, sha256 recorded) of a text copy in the run file (protocol, rig config)."""
     from rig.storage import open_run
+    from rig.storage.schema import Note, Protocol
 
     try:
         with open_run(run_file) as f:
             node = f[group]
-            text = node["data"][()]
+            text = node[Note.DATA][()]
             text = text.decode("utf-8") if isinstance(text, bytes) else str(text)
-            sha = str(node.attrs.get("sha256", "")) or _sha(text)
+            sha = str(node.attrs.get(Protocol.SHA256, "")) or _sha(text)
     except RigError:
         raise
     except (OSError, KeyError, ValueError) as exc:
@@ -87,6 +88,8 @@ def _recorded(run_file: Path, group: str) -> tuple[str, str]:
 def resume_sources(paths: Any, *, recorded: bool = False) -> ResumeSources:
     """Find what to resume ``paths`` with. ``recorded``: use the run file's copies even
     when the originals exist (and were changed)."""
+    from rig.storage.schema import Protocol, RigConfig
+
     started = run_started(paths)
     want = str(started.get("sha256", ""))
     notes: list[str] = []
@@ -107,7 +110,7 @@ def resume_sources(paths: Any, *, recorded: bool = False) -> ResumeSources:
                 f"{_sha(original)[:12]} now): restore it, or resume with the copy the run "
                 f"file recorded: rig resume {paths.run_file} --recorded")
     if text is None:
-        copy, sha = _recorded(paths.run_file, "/entry/protocol")
+        copy, sha = _recorded(paths.run_file, Protocol.PATH)
         if _sha(copy) != want or (sha and sha != want):
             raise DamagedFile(f"{paths.run_file}: its copy of the protocol does not match "
                               f"the journal's sha256 {want[:12]}: the run file or journal "
@@ -123,7 +126,7 @@ def resume_sources(paths: Any, *, recorded: bool = False) -> ResumeSources:
                                      hashlib.sha256(rig_path.read_bytes()).hexdigest()
                                      == rig_sha)
         if not ok or recorded:
-            copy, _ = _recorded(paths.run_file, "/entry/instrument/rig_config")
+            copy, _ = _recorded(paths.run_file, RigConfig.PATH)
             if rig_sha and _sha(copy) != rig_sha:
                 raise DamagedFile(f"{paths.run_file}: its copy of the rig config does not "
                                   f"match the journal's sha256 {rig_sha[:12]}")

@@ -38,6 +38,7 @@ from rig.errors import (
     RigError,
     StorageError,
 )
+from rig.storage.schema import Summary
 
 log = logging.getLogger("rig.engine")
 
@@ -410,7 +411,7 @@ class Engine:
 
     def _end_unit(self, unit: Any, writer: Any, status: str, attempt: int) -> None:
         try:
-            writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
+            writer.end(status, {**self.executor.attrs, Summary.T_END_S: self.executor.t_s})
         except StorageError:
             if status == "done":  # never journal done what the file could not record
                 raise
@@ -418,7 +419,7 @@ class Engine:
                       unit.id)
         except Exception as exc:
             log.error("could not close the record of %s: %s", unit.id, exc)
-        late = self.executor.attrs.get("late_mean_force")
+        late = self.executor.attrs.get(Summary.LATE_MEAN_FORCE)
         if status == "done" and late is not None:
             self.progress.last_pull_force_n = float(late)
         self.event("unit_end", f"{unit.id} attempt {attempt}: {status}", status=status,

@@ -109,6 +109,7 @@ def calibrations(rig: Any) -> dict[str, Any]:
 
 def _meta(plan: Any, rig: Any, paths: RunPaths, inst: Instruments, extra: dict[str, Any]):
     from rig.storage import RunMeta
+    from rig.storage.schema import Entry
 
     rig_text = Path(rig.path).read_text(encoding="utf-8") if rig.path else ""
     units = [{"id": u.id, "index": u.index, "label": u.label, "params": dict(u.params),
@@ -118,8 +119,8 @@ def _meta(plan: Any, rig: Any, paths: RunPaths, inst: Instruments, extra: dict[s
                    protocol_path=str(plan.path), rig_config_text=rig_text,
                    rig_config_path=str(rig.path), calibrations=calibrations(rig),
                    instruments=inst.identities, units=units, seed=plan.seed,
-                   order=plan.order, extra={"host": socket.gethostname(),
-                                            "python": platform.python_version(), **extra})
+                   order=plan.order, extra={Entry.HOST: socket.gethostname(),
+                                            Entry.PYTHON: platform.python_version(), **extra})
 
 
 def sha256_of(path: str | Path | None) -> str:
@@ -181,23 +182,25 @@ def reconcile_attempts(run_file: Path, done: set[str]) -> list[tuple[str, int]]:
     (unit id, attempt) pairs marked."""
     import h5py
 
+    from rig.storage.schema import Attempt, Status, Units, attempt_number
     from rig.storage.superblock import clear_status
 
     marked: list[tuple[str, int]] = []
     clear_status(run_file)  # a killed writer's flags; nobody else writes (we hold the lock)
     with h5py.File(run_file, "r+", locking=False) as f:
-        units = f.get("/entry/units")
+        units = f.get(Units.PATH)
         for uid, group in (units.items() if units is not None else ()):
             if uid in done:
                 continue
             for name, attempt in group.items():
-                status = str(attempt.attrs.get("status", ""))
-                if status in ("done", "running"):
-                    attempt.attrs["status"] = "interrupted"
-                    attempt.attrs["superseded"] = (f"was {status!r}: the unit's end was not "
-                                                   "journalled before the process stopped")
-                    marked.append((uid, int(attempt.attrs.get("attempt", 0)) or
-                                   int(name.removeprefix("attempt") or 0)))
+                status = str(attempt.attrs.get(Attempt.STATUS, ""))
+                if status in (Status.DONE, Status.RUNNING):
+                    attempt.attrs[Attempt.STATUS] = Status.INTERRUPTED
+                    attempt.attrs[Attempt.SUPERSEDED] = (
+                        f"was {status!r}: the unit's end was not journalled before the "
+                        "process stopped")
+                    marked.append((uid, int(attempt.attrs.get(Attempt.ATTEMPT, 0)) or
+                                   (attempt_number(name) or 0)))
     return marked
 
 

@@ -12,6 +12,7 @@ import numpy as np
 from rig.engine import commands as c
 from rig.engine.interlocks import InterlockTrip
 from rig.engine.phase import MOVE_RECORD, Phase
+from rig.storage.schema import Summary as S
 
 #: Before a tare the force must be at rest: windows of this length, a drift below this,
 #: and never longer than this (a probe that never settles is recorded, then tared).
@@ -50,8 +51,8 @@ class TareCommand:
         tare = float(daq.tare_n) + held
         daq.tare_n = tare
         n = block.force.size
-        self.attrs.update(tare_n=tare, tare_duration=n / phase.rates["force"],
-                          tare_settle=settled_after)
+        self.attrs.update({S.TARE_N: tare, S.TARE_DURATION: n / phase.rates["force"],
+                           S.TARE_SETTLE: settled_after})
         self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
                     f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
                     settle_s=settled_after)

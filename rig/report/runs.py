@@ -36,6 +36,34 @@ import numpy as np
 from rig.analysis import AnalysisError, Cell, analyse_pull, packing_fraction, wire_mu
 from rig.analysis.derived import pressure
 from rig.errors import ConfigError, RigError
+from rig.storage.schema import (
+    FREQUENCY_RESPONSE,
+    PREPARE_ACCEL_SNAPSHOTS,
+    PREPARE_LID,
+    PREPARE_LID_STATS,
+    PULL_ACCEL_SNAPSHOTS,
+    PULL_FORCE,
+    PULL_LID,
+    Attempt,
+    Channel,
+    Entry,
+    Events,
+    FrequencyResponse,
+    Instrument,
+    Kind,
+    Note,
+    Plan,
+    Protocol,
+    RigConfig,
+    SnapshotsTable,
+    Software,
+    StatsTable,
+    Status,
+    Summary,
+    Units,
+    attempt_name,
+    attempt_names,
+)
 from rig.units import to_si
 from rig.yamlsource import loads
 
@@ -217,13 +245,13 @@ def _dataset_text(group: h5py.Group, name: str) -> str:
 
 def _times(ds: h5py.Dataset) -> np.ndarray:
     """Sample times (s) of a channel: t0 + i / rate, mid-interval for decimated means."""
-    rate = _float(_attr(ds, "rate_hz", math.nan))
-    t0 = _float(_attr(ds, "t0_s", 0.0), 0.0)
+    rate = _float(_attr(ds, Channel.RATE_HZ, math.nan))
+    t0 = _float(_attr(ds, Channel.T0_S, 0.0), 0.0)
     n = ds.shape[0]
     if math.isfinite(rate) and rate > 0:
-        half = 0.5 if _text(_attr(ds, "kind", "raw")) == "mean" else 0.0
+        half = 0.5 if _text(_attr(ds, Channel.KIND, Kind.RAW)) == Kind.MEAN else 0.0
         return t0 + (np.arange(n) + half) / rate
-    tname = _text(_attr(ds, "time", ""))
+    tname = _text(_attr(ds, Channel.TIME, ""))
     parent = ds.parent
     if tname and tname in parent:
         return np.asarray(parent[tname][:n], dtype=float)
@@ -311,12 +339,13 @@ def _guarded(what: str, damage: list[str], read: Any, default: Any) -> Any:
 
 def _events(e: h5py.Group, truncated_at: int | None) -> list[tuple[str, str, float, str]]:
     events: list[tuple[str, str, float, str]] = []
-    ev = _table(e, "events", truncated_at)
-    if ev is not None and "kind" in ev:
-        for i in range(ev["kind"].shape[0]):
-            events.append((_text(ev["kind"][i]), _text(ev.get("message", ev["kind"])[i]),
-                           _float(ev["t_s"][i]) if "t_s" in ev else math.nan,
-                           _text(ev["unit_id"][i]) if "unit_id" in ev else ""))
+    ev = _table(e, Events.basename(), truncated_at)
+    kind = Events.KIND_FIELD
+    if ev is not None and kind in ev:
+        for i in range(ev[kind].shape[0]):
+            events.append((_text(ev[kind][i]), _text(ev.get(Events.MESSAGE, ev[kind])[i]),
+                           _float(ev[Events.T_S][i]) if Events.T_S in ev else math.nan,
+                           _text(ev[Events.UNIT_ID][i]) if Events.UNIT_ID in ev else ""))
     return events
 
 
@@ -324,43 +353,46 @@ def _run_info(path: Path, f: h5py.File, damage: list[str],
               truncated_at: int | None) -> RunInfo:
     from rig.storage.reader import units_done
 
-    e = f["entry"]
-    plan = _guarded("the plan", damage, lambda: e.get("plan"), None)
-    n_planned = int(_attr(plan, "n_units", 0)) if plan is not None else 0
-    prot = _guarded("the protocol", damage, lambda: e.get("protocol"), None)
-    inst = _guarded("the instrument group", damage, lambda: e.get("instrument"), None)
-    rigc = inst.get("rig_config") if inst is not None else None
-    soft = _guarded("the software group", damage, lambda: e.get("software"), None)
+    e = f[Entry.PATH]
+    plan = _guarded("the plan", damage, lambda: f.get(Plan.PATH), None)
+    n_planned = int(_attr(plan, Plan.N_UNITS, 0)) if plan is not None else 0
+    prot = _guarded("the protocol", damage, lambda: f.get(Protocol.PATH), None)
+    inst = _guarded("the instrument group", damage, lambda: f.get(Instrument.PATH), None)
+    rigc = inst.get(RigConfig.basename()) if inst is not None else None
+    soft = _guarded("the software group", damage, lambda: f.get(Software.PATH), None)
     events = _guarded("the events table", damage, lambda: _events(e, truncated_at), [])
     planned = [uid for uid, _, _ in _guarded("the plan", damage, lambda: _planned(f), [])]
     n_done = _guarded("the units", damage, lambda: units_done(f, planned or None), -1)
     return RunInfo(
-        path=str(path), run_id=_text(_attr(e, "run_id", path.stem)),
-        title=_text(_attr(e, "title", "")), status=_text(_attr(e, "status", "unknown")),
-        reason=_text(_attr(e, "reason", "")), start_time=_text(_attr(e, "start_time", "")),
-        end_time=_text(_attr(e, "end_time", "")),
-        protocol_file=_text(_attr(prot, "file_name", "")) if prot is not None else "",
-        protocol_sha256=_text(_attr(prot, "sha256", "")) if prot is not None else "",
-        protocol_text=_dataset_text(prot, "data") if prot is not None else "",
-        rig_config_file=_text(_attr(rigc, "file_name", "")) if rigc is not None else "",
-        software_version=_text(_attr(soft, "version", "")) if soft is not None else "",
-        host=_text(_attr(soft, "host", "")) if soft is not None else "",
-        sim=bool(_attr(e, "sim", False)), sim_config=_text(_attr(e, "sim_config", "")),
-        sim_seed=_text(_attr(e, "sim_seed", "")), n_planned=n_planned, n_done=n_done,
-        order=_text(_attr(plan, "order", "")) if plan is not None else "",
-        seed=_text(_attr(plan, "seed", "")) if plan is not None else "",
+        path=str(path), run_id=_text(_attr(e, Entry.RUN_ID, path.stem)),
+        title=_text(_attr(e, Entry.TITLE, "")),
+        status=_text(_attr(e, Entry.STATUS, "unknown")),
+        reason=_text(_attr(e, Entry.REASON, "")),
+        start_time=_text(_attr(e, Entry.START_TIME, "")),
+        end_time=_text(_attr(e, Entry.END_TIME, "")),
+        protocol_file=_text(_attr(prot, Note.FILE_NAME, "")) if prot is not None else "",
+        protocol_sha256=_text(_attr(prot, Protocol.SHA256, "")) if prot is not None else "",
+        protocol_text=_dataset_text(prot, Note.DATA) if prot is not None else "",
+        rig_config_file=_text(_attr(rigc, Note.FILE_NAME, "")) if rigc is not None else "",
+        software_version=_text(_attr(soft, Software.VERSION, "")) if soft is not None else "",
+        host=_text(_attr(soft, Software.HOST, "")) if soft is not None else "",
+        sim=bool(_attr(e, Entry.SIM, False)), sim_config=_text(_attr(e, Entry.SIM_CONFIG, "")),
+        sim_seed=_text(_attr(e, Entry.SIM_SEED, "")), n_planned=n_planned, n_done=n_done,
+        order=_text(_attr(plan, Plan.ORDER, "")) if plan is not None else "",
+        seed=_text(_attr(plan, Plan.SEED, "")) if plan is not None else "",
         events=tuple(events), damage="; ".join(dict.fromkeys(damage)),
     )
 
 
 def _planned(f: h5py.File) -> list[tuple[str, str, dict[str, Any]]]:
-    plan = f["entry"].get("plan")
-    if plan is None or "unit_id" not in plan:
+    plan = f.get(Plan.PATH)
+    if plan is None or Plan.UNIT_ID not in plan:
         return []
-    ids = [_text(x) for x in plan["unit_id"][()]]
-    labels = [_text(x) for x in plan["label"][()]] if "label" in plan else [""] * len(ids)
+    ids = [_text(x) for x in plan[Plan.UNIT_ID][()]]
+    labels = ([_text(x) for x in plan[Plan.LABEL][()]] if Plan.LABEL in plan
+              else [""] * len(ids))
     params: list[dict[str, Any]] = []
-    raw = plan["params"][()] if "params" in plan else [b"{}"] * len(ids)
+    raw = plan[Plan.PARAMS][()] if Plan.PARAMS in plan else [b"{}"] * len(ids)
     for p in raw:
         try:
             params.append(json.loads(_text(p)))
@@ -370,18 +402,17 @@ def _planned(f: h5py.File) -> list[tuple[str, str, dict[str, Any]]]:
 
 
 def _attempts(group: h5py.Group) -> list[h5py.Group]:
-    out = [(int(k[len("attempt"):]), group[k]) for k in group
-           if k.startswith("attempt") and k[len("attempt"):].isdigit()]
-    return [g for _, g in sorted(out, key=lambda kv: kv[0])]
+    return [group[k] for k in attempt_names(group)]
 
 
 def _lid_mean(att: h5py.Group) -> float:
-    for name in ("pull_lid", "prepare_lid"):
+    for name in (PULL_LID, PREPARE_LID):
         if name in att and att[name].shape[0]:
             return float(np.mean(att[name][()]))
-    st = _table(att, "prepare_lid_stats")
-    if st is not None and st["mean"].size:
-        return float(np.mean(st["mean"][-max(1, st["mean"].size // 10):]))
+    st = _table(att, PREPARE_LID_STATS)
+    mean = StatsTable.MEAN
+    if st is not None and st[mean].size:
+        return float(np.mean(st[mean][-max(1, st[mean].size // 10):]))
     return math.nan
 
 
@@ -400,31 +431,33 @@ def _phi(h_lid: float, geometry: Geometry | None, rho: float) -> float:
 def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
           options: Options) -> PullRecord | str:
     """The pull of one done attempt, or why there is none."""
-    if "pull_force" not in att:
-        return "no force recorded (pull_force missing)"
+    if PULL_FORCE not in att:
+        return f"no force recorded ({PULL_FORCE} missing)"
     a = att.attrs
     params: dict[str, Any] = {}
     try:
-        params = json.loads(_text(_attr(att, "params", "{}")))
+        params = json.loads(_text(_attr(att, Attempt.PARAMS, "{}")))
     except json.JSONDecodeError:
         pass
-    ds = att["pull_force"]
+    ds = att[PULL_FORCE]
     force = np.asarray(ds[()], dtype=float)
     if force.size == 0:
         return "no force samples"
     t = _times(ds)
-    t0 = _float(_attr(ds, "t0_s", 0.0), 0.0)
-    v = _float(_attr(att, "summary_commanded_velocity", params.get("velocity_m_s")))
+    t0 = _float(_attr(ds, Channel.T0_S, 0.0), 0.0)
+    velocity = Summary.attr(Summary.COMMANDED_VELOCITY)
+    v = _float(_attr(att, velocity, params.get("velocity_m_s")))
     if not (math.isfinite(v) and v > 0):
-        return "no commanded velocity (summary_commanded_velocity missing)"
-    travel = _float(_attr(att, "summary_travel", math.nan))
+        return f"no commanded velocity ({velocity} missing)"
+    travel = _float(_attr(att, Summary.attr(Summary.TRAVEL), math.nan))
     x = v * (t - t0)
     if math.isfinite(travel) and travel > 0:
         x = np.minimum(x, travel)  # the stage stopped: samples after it are at rest
     else:
         travel = float(x[-1])
-    intruder = _text(_attr(att, "summary_intruder", params.get("intruder", "wire"))) or "wire"
-    diameter = _float(_attr(att, "summary_bead_diameter",
+    intruder = _text(_attr(att, Summary.attr(Summary.INTRUDER),
+                           params.get("intruder", "wire"))) or "wire"
+    diameter = _float(_attr(att, Summary.attr(Summary.BEAD_DIAMETER),
                             params.get("bead_diameter_m", 0.0)), 0.0)
     if intruder == "bead":
         scale = options.bead_scale_m or (cell.d / 3.0)
@@ -446,16 +479,17 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
     phi_used = phi if math.isfinite(phi) else cell.phi
     p = pressure(cell, phi=phi_used)
     mu = wire_mu(res.force, cell, phi=phi_used) if intruder != "bead" else None
-    snaps = _table(att, "pull_accel_snapshots")
-    accel = float(np.mean(snaps["rms"])) if snaps is not None and snaps["rms"].size else math.nan
+    snaps = _table(att, PULL_ACCEL_SNAPSHOTS)
+    rms = SnapshotsTable.RMS
+    accel = float(np.mean(snaps[rms])) if snaps is not None and snaps[rms].size else math.nan
     return PullRecord(
-        run_id=run_id, unit_id=uid, attempt=int(_attr(att, "attempt", 1)),
-        index=int(_attr(att, "index", -1)) if "index" in a else -1, label=label,
+        run_id=run_id, unit_id=uid, attempt=int(_attr(att, Attempt.ATTEMPT, 1)),
+        index=int(_attr(att, Attempt.INDEX, -1)) if Attempt.INDEX in a else -1, label=label,
         intruder=intruder, bead_diameter_m=diameter,
         vibration=_vibration_label(params, att),
         vibration_kind=str(params.get("vibration_kind", "")),
         vibration_value=_float(params.get("vibration_value")),
-        drive_fraction=_float(_attr(att, "summary_drive_fraction", math.nan)),
+        drive_fraction=_float(_attr(att, Summary.attr(Summary.DRIVE_FRACTION), math.nan)),
         velocity_m_s=v, repeat=int(params.get("repeat", 1) or 1), travel_m=travel,
         window_start_m=float(x[w.start_index] - x[0]),
         window_end_m=float(x[w.end_index - 1] - x[0]), steady=bool(w.steady),
@@ -471,21 +505,21 @@ def _vibration_label(params: Mapping[str, Any], att: h5py.Group) -> str:
     """The level as the protocol wrote it, else from the drive fraction the unit used."""
     if params.get("vibration"):
         return str(params["vibration"])
-    frac = _float(_attr(att, "summary_drive_fraction", math.nan))
+    frac = _float(_attr(att, Summary.attr(Summary.DRIVE_FRACTION), math.nan))
     return f"{frac * 100:.3g} %" if math.isfinite(frac) else "unknown"
 
 
 def _prepare(run_id: str, uid: str, att: h5py.Group, cell: Cell,
              geometry: Geometry | None) -> PrepareRecord | None:
-    st = _table(att, "prepare_lid_stats")
+    st = _table(att, PREPARE_LID_STATS)
     lid_t = lid = None
-    if st is not None and "mean" in st and st["mean"].size:
-        g = att["prepare_lid_stats"]
-        dt = _float(_attr(g, "interval_s", 0.0), 0.0)
-        lid_t = st["t"].astype(float) + dt / 2  # rows are stamped at the interval start
-        lid = st["mean"].astype(float)
-    elif "prepare_lid" in att and att["prepare_lid"].shape[0]:
-        lid_t, lid = _times(att["prepare_lid"]), np.asarray(att["prepare_lid"][()], float)
+    if st is not None and StatsTable.MEAN in st and st[StatsTable.MEAN].size:
+        g = att[PREPARE_LID_STATS]
+        dt = _float(_attr(g, StatsTable.INTERVAL_S, 0.0), 0.0)
+        lid_t = st[StatsTable.T].astype(float) + dt / 2  # rows are stamped at the start
+        lid = st[StatsTable.MEAN].astype(float)
+    elif PREPARE_LID in att and att[PREPARE_LID].shape[0]:
+        lid_t, lid = _times(att[PREPARE_LID]), np.asarray(att[PREPARE_LID][()], float)
     if lid is None or lid_t is None:
         return None
     phi = None
@@ -496,9 +530,9 @@ def _prepare(run_id: str, uid: str, att: h5py.Group, cell: Cell,
                                    width_m=geometry.cell_width_m, offset_m=geometry.lid_offset_m)
         except AnalysisError:
             phi = None
-    snaps = _table(att, "prepare_accel_snapshots")
-    at = snaps["t_s"].astype(float) if snaps is not None else np.zeros(0)
-    ar = snaps["rms"].astype(float) if snaps is not None else np.zeros(0)
+    snaps = _table(att, PREPARE_ACCEL_SNAPSHOTS)
+    at = snaps[SnapshotsTable.T_S].astype(float) if snaps is not None else np.zeros(0)
+    ar = snaps[SnapshotsTable.RMS].astype(float) if snaps is not None else np.zeros(0)
     return PrepareRecord(run_id, uid, lid_t, lid, phi, at, ar)
 
 
@@ -531,13 +565,13 @@ def read_run(path: str | os.PathLike[str], campaign: Campaign, options: Options)
 def _read_open_run(p: Path, f: h5py.File, state: FileState, campaign: Campaign,
                    options: Options) -> None:
     try:
-        sound = "entry" in f and "units" in f["entry"]
+        sound = Entry.PATH in f and Units.PATH in f
     except (OSError, RuntimeError, KeyError) as exc:
         raise ReportError(f"{p}: cannot be read as a run file: damaged, "
-                          f"{state.damage or 'its metadata'}: /entry/units cannot be "
+                          f"{state.damage or 'its metadata'}: {Units.PATH} cannot be "
                           f"read ({exc})") from exc
     if not sound:
-        raise ReportError(f"{p}: not a sonorig run file (no /entry/units)")
+        raise ReportError(f"{p}: not a sonorig run file (no {Units.PATH})")
     damage = [state.damage] if state.damage else []
     size = state.size if state.missing_bytes else None
     info = _run_info(p, f, damage, size)
@@ -546,11 +580,10 @@ def _read_open_run(p: Path, f: h5py.File, state: FileState, campaign: Campaign,
         campaign.notes.append(f"{info.run_id}: {p} is damaged: {info.damage}. Units "
                               "that cannot be read whole are listed as gaps")
     rig_text = ""
-    inst = _guarded("the instrument group", [], lambda: f["entry"].get("instrument"),
-                    None)
-    if inst is not None and "rig_config" in inst:
+    inst = _guarded("the instrument group", [], lambda: f.get(Instrument.PATH), None)
+    if inst is not None and RigConfig.basename() in inst:
         rig_text = _guarded("the rig config", [],
-                            lambda: _dataset_text(inst["rig_config"], "data"), "")
+                            lambda: _dataset_text(inst[RigConfig.basename()], Note.DATA), "")
     cell, geometry, notes = cell_from_rig_text(rig_text, where=f"{info.run_id} rig config")
     if len(campaign.runs) == 1:
         campaign.cell = cell
@@ -566,7 +599,7 @@ def _read_open_run(p: Path, f: h5py.File, state: FileState, campaign: Campaign,
     campaign.notes.extend(n for n in notes if n not in campaign.notes)
     opts = Options(geometry, options.wire_scale_m, options.bead_scale_m)
     listing: list[str] = []
-    units = _guarded("/entry/units", listing, lambda: f["entry"]["units"], None)
+    units = _guarded(Units.PATH, listing, lambda: f[Units.PATH], None)
     planned = _guarded("the plan", listing, lambda: _planned(f), [])
     names = (_guarded("the list of units", listing, lambda: list(units), [])
              if units is not None else [])
@@ -623,20 +656,22 @@ def _unit(run_id: str, uid: str, label: str, group: h5py.Group | None, cell: Cel
     if not attempts:
         campaign.gaps.append(Gap(run_id, uid, label, "not run (no attempt recorded)"))
         return
-    done = [a for a in attempts if _text(_attr(a, "status", "")) == "done"]
+    done = [a for a in attempts if _text(_attr(a, Attempt.STATUS, "")) == Status.DONE]
     att = done[-1] if done else attempts[-1]
-    label = label or _text(_attr(att, "param_label", "")) or _text(_attr(att, "label", ""))
-    status = _text(_attr(att, "status", "")) or "running (no status yet)"
-    if "prepare_lid_stats" in att or "prepare_lid" in att:
+    label = (label or _text(_attr(att, Attempt.param("label"), ""))
+             or _text(_attr(att, Attempt.LABEL, "")))
+    status = _text(_attr(att, Attempt.STATUS, "")) or "running (no status yet)"
+    if PREPARE_LID_STATS in att or PREPARE_LID in att:
         rec = _prepare(run_id, uid, att, cell, options.geometry)
         if rec is not None:
             campaign.prepares.append(rec)
-    fr = _table(att, "frequency_response")
-    if fr is not None and "frequency" in fr and fr["frequency"].size:
-        campaign.responses.append(ResponseRecord(run_id, uid, fr["frequency"].astype(float),
-                                                 fr["rms"].astype(float)))
-    is_pull = "pull_force" in att or "summary_intruder" in att.attrs
-    if status != "done":
+    fr = _table(att, FREQUENCY_RESPONSE)
+    freq = FrequencyResponse.FREQUENCY
+    if fr is not None and freq in fr and fr[freq].size:
+        campaign.responses.append(ResponseRecord(run_id, uid, fr[freq].astype(float),
+                                                 fr[FrequencyResponse.RMS].astype(float)))
+    is_pull = PULL_FORCE in att or Summary.attr(Summary.INTRUDER) in att.attrs
+    if status != Status.DONE:
         earlier = f" ({len(attempts)} attempts)" if len(attempts) > 1 else ""
         campaign.gaps.append(Gap(run_id, uid, label, f"{status}{earlier}"))
         return
@@ -670,11 +705,11 @@ def read_trace(campaign: Campaign, rec: PullRecord) -> tuple[np.ndarray, np.ndar
         return None
     try:
         with open_run(path) as f:
-            att = f["entry"]["units"][rec.unit_id][f"attempt{rec.attempt}"]
-            ds = att["pull_force"]
+            att = f[Units.PATH][rec.unit_id][attempt_name(rec.attempt)]
+            ds = att[PULL_FORCE]
             force = np.asarray(ds[()], dtype=float)
             t = _times(ds)
-            x = np.minimum(rec.velocity_m_s * (t - _float(_attr(ds, "t0_s", 0.0), 0.0)),
+            x = np.minimum(rec.velocity_m_s * (t - _float(_attr(ds, Channel.T0_S, 0.0), 0.0)),
                            rec.travel_m)
     except (KeyError, OSError, RuntimeError, RigError):  # gone or damaged since
         return None

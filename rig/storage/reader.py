@@ -29,6 +29,7 @@ from pathlib import Path
 import h5py
 
 from rig.errors import DamagedFile, StorageError
+from rig.storage.schema import Attempt, Entry, Status, Units, attempt_number
 from rig.storage.superblock import (
     SIGNATURE,
     Superblock,
@@ -184,8 +185,8 @@ def open_run(path: str | os.PathLike[str]) -> Iterator[h5py.File]:
         stack.enter_context(f)
         try:
             list(f.attrs)
-            if "entry" in f:
-                list(f["entry"].attrs)
+            if Entry.PATH in f:
+                list(f[Entry.PATH].attrs)
         except (OSError, RuntimeError, KeyError) as exc:
             state = file_state(p)
             raise DamagedFile(f"{p}: damaged, {state.damage or 'its metadata'}: its root "
@@ -313,7 +314,7 @@ def units_done(f: h5py.File, planned: Iterable[str] | None = None) -> int:
     """Units with a done attempt, over every session of the run (the exit counts of a
     resumed run hold only its last session): the planned ones, or all without a plan.
     A unit whose group cannot be read (a damaged file) is not counted."""
-    units = f["entry"].get("units")
+    units = f.get(Units.PATH)
     if units is None:
         return 0
     wanted = set(planned) if planned is not None else None
@@ -324,7 +325,8 @@ def units_done(f: h5py.File, planned: Iterable[str] | None = None) -> int:
         try:
             group = units[uid]
             done = isinstance(group, h5py.Group) and any(
-                k.startswith("attempt") and _status(group[k]) == "done" for k in group)
+                attempt_number(k) is not None and _status(group[k]) == Status.DONE
+                for k in group)
         except (OSError, RuntimeError, KeyError):  # a damaged unit: not counted
             continue
         n += done
@@ -332,5 +334,5 @@ def units_done(f: h5py.File, planned: Iterable[str] | None = None) -> int:
 
 
 def _status(group: h5py.HLObject) -> str:
-    v = group.attrs.get("status", "")
+    v = group.attrs.get(Attempt.STATUS, "")
     return v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)

@@ -217,8 +217,7 @@ class UnitWriter:
         unless the plot already shows a better kind of channel (a pull's force stays
         the plot through a later tare)."""
         ranked = [(r, name) for name, kind in self._channels
-                  if (r := default_signal_rank(name, kind)) is not None
-                  and Channel.RATE_HZ in h5[f"{self.path}/{name}"].attrs]
+                  if (r := default_signal_rank(name, kind)) is not None]
         if not ranked:
             return
         rank, name = min(ranked)
@@ -227,24 +226,21 @@ class UnitWriter:
         if data is None:
             data = _group(entry, Data)
         shown = _text_of(data.attrs, Data.SIGNAL)
-        if shown in data:
-            now = default_signal_rank(shown, _text_of(data[shown].attrs, Channel.KIND))
+        if shown and data.get(shown, getlink=True) is not None:
+            target = data.get(shown)  # None when the link dangles
+            kind = _text_of(target.attrs, Channel.KIND) if target is not None else ""
+            now = default_signal_rank(shown, kind)
             if now is not None and now < rank:
                 return
             del data[shown]
         ds = h5[f"{self.path}/{name}"]
-        data[name] = ds  # a hard link: the same dataset, not a copy
-        n, rate = ds.shape[0], float(ds.attrs[Channel.RATE_HZ])
-        t = float(ds.attrs.get(Channel.T0_S, 0.0)) + np.arange(n) / rate
-        axis = data.get(Data.TIME)
-        if axis is None:  # resizable and unfiltered: rewritten in place at the next link
-            axis = data.create_dataset(Data.TIME, shape=(0,), maxshape=(None,), dtype="f8",
-                                       chunks=(chunk_length(rate),))
-            axis.attrs[UNITS] = Data.TIME.units
-        axis.resize((n,))
-        axis[:] = t
+        # A soft link: the dataset keeps one name (a hard link would be walked, by
+        # h5py's visititems, under whichever name sorts first)
+        data[name] = h5py.SoftLink(ds.name)
         data.attrs[Data.SIGNAL] = name
-        data.attrs[Data.AXES] = str(Data.TIME)
+        # no axis dataset: a time axis would double a long raw channel; the signal's
+        # time is t0_s + i / rate_hz (NeXus: "." for a dimension without an axis)
+        data.attrs[Data.AXES] = "."
         entry.attrs[Entry.DEFAULT] = _child(entry, Data.PATH)
 
 

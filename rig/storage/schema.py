@@ -87,6 +87,11 @@ class Node:
     MEANING: ClassVar[str]
 
     @classmethod
+    def basename(cls) -> str:
+        """The group's name in its parent (the last part of its path)."""
+        return cls.PATH.rsplit("/", 1)[-1]
+
+    @classmethod
     def names(cls) -> list[Name]:
         return [v for v in vars(cls).values() if isinstance(v, Name)]
 
@@ -422,11 +427,11 @@ class Data(Node):
     MEANING = ("the default plot: the force of the last pull that ended done (else the "
                "best channel of the last attempt that ended done), linked, not copied")
     SIGNAL = Attr("signal", "the name of the linked channel", nexus="NXdata")
-    AXES = Attr("axes", "'time'", nexus="NXdata")
-    LINK = Field("<channel>", "a hard link to the channel (e.g. pull_force): the same "
+    AXES = Attr("axes", "'.': plotted against the sample index, no axis dataset (a time "
+                "axis would double a long raw channel); sample i is at t0_s + i / rate_hz",
+                nexus="NXdata")
+    LINK = Field("<channel>", "a soft link to the channel (e.g. pull_force): the same "
                  "dataset, with its attributes", "<channel's>", nexus="NXdata")
-    TIME = Field("time", "the signal's sample times, t0_s + i / rate_hz (DAQ time); "
-                 "resizable, rewritten at each new link", "s", nexus="NXdata")
 
 
 #: The layout, in the order the docs show it.
