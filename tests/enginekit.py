@@ -107,9 +107,11 @@ def stored(path: Path, suffix: str) -> int:
     (e.g. "_force": pull_force, tare_force, return_force, pull_fault_force ...)."""
     import h5py
 
+    from rig.storage.schema import Units
+
     total = 0
     with h5py.File(path, "r") as f:
-        for unit in f["/entry/units"].values():
+        for unit in f[Units.PATH].values():
             for attempt in unit.values():
                 for name, ds in attempt.items():
                     if name.endswith(suffix) and isinstance(ds, h5py.Dataset):

@@ -192,15 +192,16 @@ def stored_before(path: Path, suffix: str, t_s: float) -> int:
     import h5py
 
     from rig.storage import open_run
+    from rig.storage.schema import Channel, Units
 
     total = 0
     with open_run(path) as f:  # in whatever state its writer left it
-        for unit in f["/entry/units"].values():
+        for unit in f[Units.PATH].values():
             for attempt in unit.values():
                 for name, ds in attempt.items():
                     if (name.endswith(suffix) and isinstance(ds, h5py.Dataset)
-                            and float(ds.attrs.get("t0_s", math.inf))
-                            < t_s - 1.5 / float(ds.attrs.get("rate_hz", 1e9))):
+                            and float(ds.attrs.get(Channel.T0_S, math.inf))
+                            < t_s - 1.5 / float(ds.attrs.get(Channel.RATE_HZ, 1e9))):
                         total += ds.shape[0]
     return total
 

@@ -8,6 +8,15 @@ from pathlib import Path
 import h5py
 
 from rig.bench import acquisition as bench
+from rig.storage.schema import (
+    PULL_LID,
+    STATS_SUFFIX,
+    Entry,
+    StatsTable,
+    Units,
+    attempt_name,
+    channel_name,
+)
 
 
 def test_run_once_counts_samples_and_writes_units(tmp_path: Path) -> None:
@@ -16,10 +25,11 @@ def test_run_once_counts_samples_and_writes_units(tmp_path: Path) -> None:
     r = bench.run_once(p, "decimated", "lzf", 1.0, 1300.0, pool)
     assert r["units"] == 3  # 600 s units: 600 + 600 + 100
     with h5py.File(p, "r") as h5:
-        units = h5["entry/units"]
-        n_force = sum(units[u]["attempt1/pull_stats_force_stats/n"][:].sum() for u in units)
-        n_lid = sum(units[u]["attempt1/pull_lid"].shape[0] for u in units)
-        assert h5["entry"].attrs["status"] == "done"
+        units = h5[Units.PATH]
+        stats = channel_name("pull_stats_", "force") + STATS_SUFFIX  # the bench's prefixes
+        n_force = sum(units[u][attempt_name(1)][stats][StatsTable.N][:].sum() for u in units)
+        n_lid = sum(units[u][attempt_name(1)][PULL_LID].shape[0] for u in units)
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == "done"
     assert n_force + n_lid == r["samples"]
     assert n_force == round(r["rig_seconds"] * bench.FORCE_HZ)
 

@@ -23,6 +23,17 @@ from rig.acquisition import (
 )
 from rig.errors import ConfigError
 from rig.storage import RunFile, RunMeta
+from rig.storage.schema import (
+    MAX_SUFFIX,
+    MIN_SUFFIX,
+    SNAPSHOTS_SUFFIX,
+    STATS_SUFFIX,
+    UNITS,
+    Channel,
+    SnapshotsTable,
+    StatsTable,
+    attempt_path,
+)
 
 META = RunMeta(run_id="t", protocol_name="t", protocol_text="steps: []\n")
 
@@ -68,7 +79,7 @@ def record(policies, rates, feed, *, velocity=None):
                     out[name] = (obj[:], dict(obj.attrs))
                 else:
                     out[name] = (np.empty(0), dict(obj.attrs))  # type: ignore[attr-defined]
-            h5["entry/units/u/attempt1"].visititems(visit)
+            h5[attempt_path("u", 1)].visititems(visit)
         return out
 
 
@@ -114,17 +125,17 @@ def test_decimate_in_run_file_equals_whole_signal(sig, out_hz, k0) -> None:
     m = round(rate / out_hz)
     k = -(-n // m)
     mean, attrs = got["s_force"]
-    assert attrs["rate_hz"] == pytest.approx(rate / m, rel=1e-15)
-    assert attrs["t0_s"] == pytest.approx(t0, abs=1e-9)
-    assert attrs["decimation"] == m and attrs["units"] == "N"
-    assert attrs["last_interval_n"] == (n % m or m)
+    assert attrs[Channel.RATE_HZ] == pytest.approx(rate / m, rel=1e-15)
+    assert attrs[Channel.T0_S] == pytest.approx(t0, abs=1e-9)
+    assert attrs[Channel.DECIMATION] == m and attrs[UNITS] == "N"
+    assert attrs[Channel.LAST_INTERVAL_N] == (n % m or m)
     assert len(mean) == k
     pad = np.full(k * m, np.nan)
     pad[:n] = x
     r = pad.reshape(k, m)
     np.testing.assert_allclose(mean, np.nanmean(r, axis=1), rtol=1e-12, atol=1e-15)
-    np.testing.assert_array_equal(got["s_force_min"][0], np.nanmin(r, axis=1))
-    np.testing.assert_array_equal(got["s_force_max"][0], np.nanmax(r, axis=1))
+    np.testing.assert_array_equal(got["s_force" + MIN_SUFFIX][0], np.nanmin(r, axis=1))
+    np.testing.assert_array_equal(got["s_force" + MAX_SUFFIX][0], np.nanmax(r, axis=1))
 
 
 @settings(max_examples=25, deadline=None)
@@ -136,16 +147,16 @@ def test_stats_rows_equal_numpy_on_the_whole(sig, interval) -> None:
     got = record({"lid": Record("stats", interval_s=interval)}, {"lid": rate},
                  blocks(rate, t0, cuts(sizes, n), lid=x))
     m = round(interval * rate)
-    col = {f: got[f"s_lid_stats/{f}"][0] for f in ("t", "mean", "rms", "min", "max", "n")}
+    col = {f: got[f"s_lid{STATS_SUFFIX}/{f}"][0] for f in StatsTable.fields()}
     starts = np.arange(0, n, m)
-    assert col["n"].tolist() == [min(m, n - s) for s in starts]
-    np.testing.assert_allclose(col["t"], t0 + starts / rate, rtol=1e-15)
+    assert col[StatsTable.N].tolist() == [min(m, n - s) for s in starts]
+    np.testing.assert_allclose(col[StatsTable.T], t0 + starts / rate, rtol=1e-15)
     for i, s in enumerate(starts):
         seg = x[s : s + m]
-        assert col["mean"][i] == pytest.approx(seg.mean(), rel=1e-12)
-        assert col["rms"][i] == pytest.approx(np.sqrt(np.mean(seg**2)), rel=1e-12)
-        assert col["min"][i] == seg.min() and col["max"][i] == seg.max()
-    assert got["s_lid_stats/mean"][1]["units"] == "m"
+        assert col[StatsTable.MEAN][i] == pytest.approx(seg.mean(), rel=1e-12)
+        assert col[StatsTable.RMS][i] == pytest.approx(np.sqrt(np.mean(seg**2)), rel=1e-12)
+        assert col[StatsTable.MIN][i] == seg.min() and col[StatsTable.MAX][i] == seg.max()
+    assert got[f"s_lid{STATS_SUFFIX}/{StatsTable.MEAN}"][1][UNITS] == "m"
 
 
 def test_raw_keeps_the_hardware_time_base_and_refuses_gaps() -> None:
@@ -155,7 +166,8 @@ def test_raw_keeps_the_hardware_time_base_and_refuses_gaps() -> None:
                  blocks(rate, 3.0, cuts([7, 130, 1, 400], n), force=x))
     data, attrs = got["s_force"]
     np.testing.assert_array_equal(data, x)
-    assert attrs["t0_s"] == 3.0 and attrs["rate_hz"] == rate and attrs["kind"] == "raw"
+    assert attrs[Channel.T0_S] == 3.0 and attrs[Channel.RATE_HZ] == rate
+    assert attrs[Channel.KIND] == "raw"
     assert "s_lid" not in got
     feed = list(blocks(rate, 0.0, [(0, 10), (20, 30)], force=x))
     with pytest.raises(AcquisitionError, match="contiguous"):
@@ -177,8 +189,8 @@ def test_a_slower_channel_keeps_its_own_clock_mid_stream() -> None:
     got = record({"force": Record("raw"), "lid": Record("raw")}, {"force": fr, "lid": lr},
                  feed)
     np.testing.assert_array_equal(got["s_lid"][0], lid[n_lid[0]:])
-    assert got["s_lid"][1]["t0_s"] == pytest.approx(n_lid[0] / lr, abs=1e-12)
-    assert got["s_force"][1]["t0_s"] == pytest.approx(1000 / fr, abs=1e-12)
+    assert got["s_lid"][1][Channel.T0_S] == pytest.approx(n_lid[0] / lr, abs=1e-12)
+    assert got["s_force"][1][Channel.T0_S] == pytest.approx(1000 / fr, abs=1e-12)
 
 
 def test_snapshots_store_segments_with_start_time_and_rms() -> None:
@@ -195,17 +207,18 @@ def test_snapshots_store_segments_with_start_time_and_rms() -> None:
     got = record({"accel": Record("snapshot", interval_s=every, length_s=length)},
                  {"accel": rate}, feed)
     t0 = 100.0  # first block: t = 100 s is the reference of the snapshot clock
-    seg = {f: got[f"s_accel_snapshots/{f}"][0] for f in ("t_s", "index", "n", "rms")}
+    seg = {f: got[f"s_accel{SNAPSHOTS_SUFFIX}/{f}"][0] for f in SnapshotsTable.fields()}
     data = got["s_accel"][0]
     n_len = int(length * rate)
-    assert seg["n"].tolist() == [n_len] * 5
-    np.testing.assert_allclose(seg["t_s"], t0 + np.arange(5) * every, rtol=0, atol=1e-9)
-    assert seg["index"].tolist() == [k * n_len for k in range(5)]
+    assert seg[SnapshotsTable.N].tolist() == [n_len] * 5
+    np.testing.assert_allclose(seg[SnapshotsTable.T_S], t0 + np.arange(5) * every, rtol=0,
+                               atol=1e-9)
+    assert seg[SnapshotsTable.INDEX].tolist() == [k * n_len for k in range(5)]
     for k in range(5):
         ref = x[int(k * every * rate) : int(k * every * rate) + n_len]
         np.testing.assert_array_equal(data[k * n_len : (k + 1) * n_len], ref)
-        assert seg["rms"][k] == pytest.approx(np.sqrt(np.mean(ref**2)), rel=1e-12)
-    assert got["s_accel"][1]["units"] == "m/s^2"
+        assert seg[SnapshotsTable.RMS][k] == pytest.approx(np.sqrt(np.mean(ref**2)), rel=1e-12)
+    assert got["s_accel"][1][UNITS] == "m/s^2"
 
 
 def test_auto_is_one_sample_per_micrometre_clamped() -> None:
@@ -222,7 +235,7 @@ def test_auto_is_one_sample_per_micrometre_clamped() -> None:
     x = np.random.default_rng(1).normal(size=n)
     got = record({"force": Record("auto")}, {"force": hw},
                  blocks(hw, 0.0, cuts([1613] * 10, n), force=x), velocity=1e-5)
-    assert got["s_force"][1]["rate_hz"] == pytest.approx(hw / round(hw / 10.0))
+    assert got["s_force"][1][Channel.RATE_HZ] == pytest.approx(hw / round(hw / 10.0))
 
 
 @given(st.floats(0, 1), st.floats(0, 1), st.floats(1.0, 1e5))
@@ -277,7 +290,7 @@ def test_snapshot_segments_match_a_per_sample_selection(every, length, sizes, ga
     np.testing.assert_array_equal(got["s_accel"][0], x[g])
     seg = g // every
     starts = np.flatnonzero(np.r_[True, np.diff(seg) != 0])
-    table = {f: got[f"s_accel_snapshots/{f}"][0] for f in ("t_s", "index", "n", "rms")}
-    np.testing.assert_array_equal(table["index"], starts)
-    np.testing.assert_array_equal(table["n"], np.diff(np.r_[starts, len(g)]))
-    np.testing.assert_allclose(table["t_s"], 5.0 + g[starts] / rate, rtol=0, atol=1e-9)
+    table = {f: got[f"s_accel{SNAPSHOTS_SUFFIX}/{f}"][0] for f in SnapshotsTable.fields()}
+    np.testing.assert_array_equal(table[SnapshotsTable.INDEX], starts)
+    np.testing.assert_array_equal(table[SnapshotsTable.N], np.diff(np.r_[starts, len(g)]))
+    np.testing.assert_allclose(table[SnapshotsTable.T_S], 5.0 + g[starts] / rate, rtol=0, atol=1e-9)

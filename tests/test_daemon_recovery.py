@@ -13,6 +13,7 @@ import pytest
 from rig.daemon import client_cmd
 from rig.daemon.testing import DaemonProcess
 from rig.storage import Journal, open_run
+from rig.storage.schema import Attempt, Entry, Units, unit_path
 
 CRASH = """\
 protocol: crash
@@ -31,7 +32,7 @@ def datasets(path) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     with open_run(path) as f:
         def visit(name, obj):
-            if hasattr(obj, "shape") and name.startswith("entry/units/"):
+            if hasattr(obj, "shape") and ("/" + name).startswith(Units.PATH + "/"):
                 out[name] = obj[()]
         f.visititems(visit)
     return out
@@ -105,9 +106,9 @@ def test_kill9_then_restart_resumes_or_waits_as_the_policy_says(tmp_path, protoc
         restart = len(logs) - 1 - logs[::-1].index("daemon_start")
         assert logs[restart + 1] == "recovery" and "start" in logs[restart + 2:]
         with open_run(job["run_file"]) as f:
-            assert f["/entry"].attrs["status"] == "done"
+            assert f[Entry.PATH].attrs[Entry.STATUS] == "done"
             for uid in done:
-                statuses = [g.attrs.get("status") for g in f[f"/entry/units/{uid}"].values()]
+                statuses = [g.attrs.get(Attempt.STATUS) for g in f[unit_path(uid)].values()]
                 assert statuses.count("done") == 1, (uid, statuses)
         assert_kept(before, datasets(job["run_file"]))
 

@@ -18,6 +18,7 @@ from enginekit import FAST, SIM_RIG
 from rig.protocol import load_protocol
 from rig.runcmd import _sim_rig
 from rig.storage import Journal, open_run
+from rig.storage.schema import PULL_FORCE, Attempt, Entry, Events, Units, unit_path
 
 LONGER = FAST.replace("order: sequential", "order: shuffled\n      repeats: 3")
 
@@ -64,11 +65,11 @@ def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
     # Every unit the journal calls done is complete in the file, as written then.
     with open_run(run_file) as f:
         for uid in done_before:
-            attempts = f[f"/entry/units/{uid}"]
-            assert any(attempts[a].attrs.get("status") == "done" for a in attempts)
+            attempts = f[unit_path(uid)]
+            assert any(attempts[a].attrs.get(Attempt.STATUS) == "done" for a in attempts)
             for a in attempts.values():
-                if a.attrs.get("status") == "done" and "pull_force" in a:
-                    assert len(a["pull_force"]) > 0
+                if a.attrs.get(Attempt.STATUS) == "done" and PULL_FORCE in a:
+                    assert len(a[PULL_FORCE]) > 0
     if done_before == expected:
         return  # the kill came after the last unit: nothing to resume
     resumed = _rig("resume", str(run_file))
@@ -76,11 +77,11 @@ def test_kill_9_then_resume_finishes_the_same_units(tmp_path, seed):
     assert resumed.returncode == 0, text
     assert journal.done() == expected
     with h5py.File(run_file, "r") as f:
-        assert set(f["/entry/units"]) == expected
+        assert set(f[Units.PATH]) == expected
         for uid in expected:
-            statuses = [g.attrs.get("status") for g in f[f"/entry/units/{uid}"].values()]
+            statuses = [g.attrs.get(Attempt.STATUS) for g in f[unit_path(uid)].values()]
             assert statuses.count("done") == 1, (uid, statuses)
-        assert f["/entry"].attrs["status"] == "done"
+        assert f[Entry.PATH].attrs[Entry.STATUS] == "done"
 
 
 def test_sigint_stops_in_the_safe_state_with_exit_130_and_resume_finishes(tmp_path):
@@ -98,8 +99,8 @@ def test_sigint_stops_in_the_safe_state_with_exit_130_and_resume_finishes(tmp_pa
     records = journal.records()
     assert records[-1]["event"] == "run_end" and records[-1]["status"] == "interrupted"
     with open_run(run_file) as f:
-        assert f["/entry"].attrs["status"] == "interrupted"
-        kinds = [k.decode() for k in f["/entry/events/kind"][:]]
+        assert f[Entry.PATH].attrs[Entry.STATUS] == "interrupted"
+        kinds = [k.decode() for k in f[Events.at(Events.KIND_FIELD)][:]]
         assert kinds[-1] == "safe_state"
     resumed = _rig("resume", str(run_file))
     assert resumed.wait(timeout=120) == 0, resumed.communicate()[0]

@@ -8,6 +8,24 @@ import pytest
 from enginekit import SIM_RIG, protocol, run
 
 from rig.storage import Journal
+from rig.storage.schema import (
+    FREQUENCY_RESPONSE,
+    MIN_SUFFIX,
+    PREPARE_ACCEL_SNAPSHOTS,
+    PULL_FORCE,
+    PULL_LID,
+    STATS_SUFFIX,
+    Attempt,
+    Channel,
+    Events,
+    FrequencyResponse,
+    SnapshotsTable,
+    StatsTable,
+    Summary,
+    attempt_name,
+    attempt_path,
+    unit_path,
+)
 
 G = 9.80665
 
@@ -46,12 +64,13 @@ def test_a_sagging_amplifier_suspends_until_the_vibration_is_back(tmp_path):
     rec = [d for k, _, d in res.events if k == "recovered"]
     assert rec and rec[0]["waited_s"] >= 30.0  # in band for the settle time first
     with h5py.File(res.paths.run_file, "r") as f:
-        prep = f["/entry/units/u0000-prepare"]
-        assert prep["attempt1"].attrs["status"] == "failed: accel_out_of_band"
-        assert prep["attempt2"].attrs["status"] == "done"
-        rms = prep["attempt2/prepare_accel_snapshots/rms"][:] / G
+        prep = f[unit_path("u0000-prepare")]
+        assert prep[attempt_name(1)].attrs[Attempt.STATUS] == "failed: accel_out_of_band"
+        assert prep[attempt_name(2)].attrs[Attempt.STATUS] == "done"
+        snaps = prep[attempt_name(2)][PREPARE_ACCEL_SNAPSHOTS]
+        rms = snaps[SnapshotsTable.RMS][:] / G
         assert len(rms) == 5 and np.all((rms > 0.25) & (rms < 0.6))
-        kinds = [k.decode() for k in f["/entry/events/kind"][:]]
+        kinds = [k.decode() for k in f[Events.at(Events.KIND_FIELD)][:]]
         assert kinds.count("suspended") == 1 and kinds.count("recovered") == 1
 
 
@@ -101,22 +120,21 @@ def test_every_other_step_and_recording_policy(tmp_path):
     assert "operator" in kinds and "operator_confirmed" in kinds and "calibration" in kinds
     assert mounted and mounted[0][0] == 3e-3  # the simulated operator mounted the bead
     with h5py.File(res.paths.run_file, "r") as f:
-        units = f["/entry/units"]
-        fr = units["u0002-frequency_response/attempt1/frequency_response"]
-        freqs, rms = fr["frequency"][:], fr["rms"][:]
+        fr = f[attempt_path("u0002-frequency_response", 1)][FREQUENCY_RESPONSE]
+        freqs, rms = fr[FrequencyResponse.FREQUENCY][:], fr[FrequencyResponse.RMS][:]
         assert list(freqs) == [300.0, 400.0, 500.0]
         assert rms[1] > rms[0] and rms[1] > rms[2]  # the packing resonates near 400 Hz
-        raw = units["u0005-pull/attempt1"]
-        assert raw["pull_force"].attrs["kind"] == "raw"
-        assert raw["pull_force"].attrs["rate_hz"] > 1000
-        assert raw["pull_lid"].attrs["rate_hz"] == 10.0 and "pull_lid_min" in raw
-        assert raw.attrs["summary_intruder"] == "bead"
-        stats = units["u0006-pull/attempt1"]
-        assert "pull_force_stats" in stats and "pull_lid" not in stats
-        t = stats["pull_force_stats/t"][:]
+        raw = f[attempt_path("u0005-pull", 1)]
+        assert raw[PULL_FORCE].attrs[Channel.KIND] == "raw"
+        assert raw[PULL_FORCE].attrs[Channel.RATE_HZ] > 1000
+        assert raw[PULL_LID].attrs[Channel.RATE_HZ] == 10.0 and PULL_LID + MIN_SUFFIX in raw
+        assert raw.attrs[Summary.attr(Summary.INTRUDER)] == "bead"
+        stats = f[attempt_path("u0006-pull", 1)]
+        assert PULL_FORCE + STATS_SUFFIX in stats and PULL_LID not in stats
+        t = stats[PULL_FORCE + STATS_SUFFIX][StatsTable.T][:]
         assert np.allclose(np.diff(t), 0.1, rtol=0.02)
         # A level in g was reached through the accelerometer calibration.
-        assert 0 < stats.attrs["summary_drive_fraction"] < 1
+        assert 0 < stats.attrs[Summary.attr(Summary.DRIVE_FRACTION)] < 1
 
 
 CREEP = """

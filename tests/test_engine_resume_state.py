@@ -9,6 +9,7 @@ import pytest
 from enginekit import SIM_RIG, protocol, run
 
 from rig.storage import Journal
+from rig.storage.schema import PULL_FORCE, Attempt, Exit, Units
 
 ONE_TARE = """
 protocol: onetare
@@ -30,10 +31,10 @@ def pull_forces(path) -> dict[str, float]:
     """Mean force over the second half of each unit's done pull [N]."""
     out = {}
     with h5py.File(path, "r") as f:
-        for uid, g in f["/entry/units"].items():
+        for uid, g in f[Units.PATH].items():
             for a in g.values():
-                if a.attrs.get("status") == "done" and "pull_force" in a:
-                    x = a["pull_force"][:]
+                if a.attrs.get(Attempt.STATUS) == "done" and PULL_FORCE in a:
+                    x = a[PULL_FORCE][:]
                     out[uid] = float(np.mean(x[len(x) // 2:]))
     return out
 
@@ -64,7 +65,7 @@ def test_a_resumed_run_keeps_the_tare_and_measures_the_same_forces(tmp_path):
     # The counts are over both sessions of the run.
     assert second.outcome.counts["done"] == 6
     with h5py.File(first.paths.run_file, "r") as f:
-        assert f["/entry/exit"].attrs["count_done"] == 6
+        assert f[Exit.PATH].attrs[Exit.count("done")] == 6
 
 
 def test_the_journal_holds_the_rig_state_each_unit_starts_from(tmp_path):

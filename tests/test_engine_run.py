@@ -8,12 +8,13 @@ import pytest
 from enginekit import protocol, run
 
 from rig.storage import Journal
+from rig.storage.schema import PULL_FORCE, Attempt, Channel, Protocol, Units, attempt_name
 
 
 def units_of(path):
     with h5py.File(path, "r") as f:
         out = {}
-        for uid, g in f["/entry/units"].items():
+        for uid, g in f[Units.PATH].items():
             out[uid] = {a: dict(g[a].attrs) | {"datasets": sorted(g[a].keys())} for a in g}
         return out
 
@@ -23,16 +24,16 @@ def test_a_protocol_runs_every_unit_and_records_the_physics(tmp_path):
     assert res.outcome.status == "done" and res.outcome.exit_code == 0
     units = units_of(res.paths.run_file)
     assert len(units) == 6
-    assert all(a["attempt1"]["status"] == "done" for a in units.values())
+    assert all(a[attempt_name(1)][Attempt.STATUS] == "done" for a in units.values())
     means = {}
     with h5py.File(res.paths.run_file, "r") as f:
-        assert f["/entry/protocol/data"][()].decode().startswith("\nprotocol: fast")
-        for uid, g in f["/entry/units"].items():
-            a = g["attempt1"]
-            if "pull_force" in a:
-                force = a["pull_force"]
-                assert force.attrs["units"] == "N"
-                assert force.attrs["rate_hz"] > 0
+        assert f[Protocol.at(Protocol.DATA)][()].decode().startswith("\nprotocol: fast")
+        for uid, g in f[Units.PATH].items():
+            a = g[attempt_name(1)]
+            if PULL_FORCE in a:
+                force = a[PULL_FORCE]
+                assert force.attrs[Channel.UNITS] == "N"
+                assert force.attrs[Channel.RATE_HZ] > 0
                 means[uid] = float(np.mean(force[len(force) // 2:]))
     assert len(means) == 4
     # The packing couples vibration to drag: at 1 mm/s vibration lowers the force.
@@ -63,7 +64,8 @@ def test_an_overload_skips_the_unit_and_the_run_goes_on(tmp_path):
     skipped = [r["unit"] for r in Journal(res.paths.journal).records()
                if r.get("event") == "unit_skipped"]
     assert len(skipped) == 1
-    assert units_of(res.paths.run_file)[skipped[0]]["attempt1"]["status"] == "failed: overload"
+    first = units_of(res.paths.run_file)[skipped[0]][attempt_name(1)]
+    assert first[Attempt.STATUS] == "failed: overload"
 
 
 def test_a_lost_generator_link_suspends_then_the_unit_runs_again(tmp_path):
@@ -82,11 +84,12 @@ def test_a_lost_generator_link_suspends_then_the_unit_runs_again(tmp_path):
     assert res.outcome.counts["suspensions"] == 1
     kinds = res.kinds()
     assert kinds.index("suspended") < kinds.index("recovered")
-    failed = [uid for uid, a in units_of(res.paths.run_file).items() if "attempt2" in a]
+    failed = [uid for uid, a in units_of(res.paths.run_file).items()
+              if attempt_name(2) in a]
     assert len(failed) == 1
     a = units_of(res.paths.run_file)[failed[0]]
-    assert a["attempt1"]["status"] == "failed: link_lost"
-    assert a["attempt2"]["status"] == "done"
+    assert a[attempt_name(1)][Attempt.STATUS] == "failed: link_lost"
+    assert a[attempt_name(2)][Attempt.STATUS] == "done"
 
 
 def test_a_stalled_stage_aborts_in_the_safe_state(tmp_path):
@@ -140,7 +143,8 @@ def test_an_interrupted_run_resumes_with_the_first_unit_not_done(tmp_path):
     units = units_of(first.paths.run_file)
     assert Journal(first.paths.journal).done() == set(units)
     u3 = units["u0003-s1-vib0pct-v3300ums-r1"]
-    assert u3["attempt1"]["status"] == "interrupted" and u3["attempt2"]["status"] == "done"
+    assert u3[attempt_name(1)][Attempt.STATUS] == "interrupted"
+    assert u3[attempt_name(2)][Attempt.STATUS] == "done"
     started = [m.split()[0] for k, m, _ in second.events if k == "unit_start"]
     assert started == sorted(set(units) - done_before, key=started.index)
     assert set(started) == set(units) - done_before

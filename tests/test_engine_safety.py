@@ -9,6 +9,15 @@ import time
 import h5py
 from enginekit import SIM_RIG, Delivered, protocol, run, stored
 
+from rig.storage.schema import (
+    Channel,
+    Events,
+    attempt_path,
+    channel_name,
+    fault_channel,
+    phase_prefix,
+)
+
 ATTENDED = """
 protocol: attended
 rig: {rig}
@@ -46,7 +55,7 @@ def test_the_drive_is_off_and_the_stage_at_rest_while_the_operator_acts(tmp_path
     back = next(d for k, _, d in res.events[i:] if k == "drive")
     assert back["output_on"] == 1 and back["amplitude_vpp"] > 0
     with h5py.File(res.paths.run_file, "r") as f:
-        events = [m.decode() for m in f["/entry/events/message"][:]]
+        events = [m.decode() for m in f[Events.at(Events.MESSAGE)][:]]
     assert any("read back: outputs 1, 2 OFF" in m for m in events)
 
 
@@ -87,8 +96,8 @@ def test_an_abort_while_suspended_on_a_lost_link_is_safe_at_once_and_says_what_i
     assert [c.instrument for c in unsafe] == ["generator"]
     assert "last reported: outputs ON" in unsafe[0].detail
     with h5py.File(res.paths.run_file, "r") as f:
-        kinds = [k.decode() for k in f["/entry/events/kind"][:]]
-        messages = [m.decode() for m in f["/entry/events/message"][:]]
+        kinds = [k.decode() for k in f[Events.at(Events.KIND_FIELD)][:]]
+        messages = [m.decode() for m in f[Events.at(Events.MESSAGE)][:]]
     assert kinds[-1] == "safe_state"
     assert "NOT confirmed safe" in messages[-1] and "generator" in messages[-1]
     assert not any("generator outputs off" in m for m in messages[-5:])
@@ -174,10 +183,11 @@ def test_a_preparation_that_stores_no_force_still_watches_the_tension(tmp_path):
     faults = [(d["fault"], d["unit_id"]) for k, _, d in res.events if k == "fault"]
     assert faults and faults[0] == ("overload", "u0000-prepare")
     with h5py.File(res.paths.run_file, "r") as f:
-        attempt = f["/entry/units/u0000-prepare/attempt1"]
-        assert "prepare_force" not in attempt  # the policy stores no force
-        evidence = attempt["prepare_fault_force"]
-        assert evidence.attrs["kind"] == "fault evidence"
+        attempt = f[attempt_path("u0000-prepare", 1)]
+        prepare = phase_prefix("prepare")
+        assert channel_name(prepare, "force") not in attempt  # the policy stores no force
+        evidence = attempt[fault_channel(prepare, "force")]
+        assert evidence.attrs[Channel.KIND] == "fault evidence"
         assert evidence.shape[0] == 1613 and evidence[:].min() > 2.94  # one second
 
 

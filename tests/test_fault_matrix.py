@@ -30,6 +30,7 @@ from rig.cli import main
 from rig.protocol import load_protocol
 from rig.runcmd import _sim_rig
 from rig.storage import Journal, open_run
+from rig.storage.schema import Attempt, Entry, Units
 
 IN_PROCESS = [(f.name, p) for f in FAULTS for p in f.phases]
 #: The unit in which each phase first runs (PROTOCOL's units, in order).
@@ -96,7 +97,7 @@ def test_fault_in_phase(fault, phase, tmp_path):
         assert stored_before(run_file, "_lid", at_fault["t"]) == at_fault["lid"]
     # readable, and the same units finished as without the fault
     with open_run(res.paths.run_file) as h5:
-        assert h5["/entry"].attrs["status"] == f.status
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == f.status
     assert _finished(res.paths.journal) == units
 
 
@@ -145,7 +146,7 @@ def test_process_fault_in_phase(fault, phase, tmp_path, capsys):
         assert "disk_full" in text and "Traceback" not in text
     # what was flushed is readable, and the journal too
     with open_run(run_file) as h5:
-        assert "/entry/units" in h5
+        assert Units.PATH in h5
     Journal(journal).records()
     if fault != "kill -9" and report.get("at_fault"):
         at = report["at_fault"]
@@ -154,6 +155,6 @@ def test_process_fault_in_phase(fault, phase, tmp_path, capsys):
     assert code == 0, log
     assert _finished(journal) == units
     with h5py.File(run_file, "r") as h5:
-        for uid, group in h5["/entry/units"].items():
-            statuses = [a.attrs["status"] for a in group.values()]
+        for uid, group in h5[Units.PATH].items():
+            statuses = [a.attrs[Attempt.STATUS] for a in group.values()]
             assert statuses.count("done") <= 1, (uid, statuses)

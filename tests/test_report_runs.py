@@ -20,6 +20,8 @@ from rig.report import cmd
 from rig.report.runs import ReportError, cell_from_rig_text, load_campaign
 from rig.report.tables import points
 from rig.storage.runfile import RunFile, RunMeta
+from rig.storage.schema import PULL_FORCE
+from rig.storage.schema import Summary as S
 
 RIG_TEXT = """rig: hand-made
 cell:
@@ -60,18 +62,18 @@ def make_run(path: Path, *, means: dict[str, float], failed: tuple[str, ...] = (
         params = {"velocity_m_s": v, "vibration": "100 %", "vibration_value": 1.0,
                   "vibration_kind": "fraction", "repeat": i + 1}
         u = run.unit(uid, params, label=f"pull {uid}", index=i)
-        ch = u.channel("pull_force", "N", rate_hz=RATE, t0_s=100.0 + i)
+        ch = u.channel(PULL_FORCE, "N", rate_hz=RATE, t0_s=100.0 + i)
         ch.append(_force(rng, mean, n, v))
-        u.end("done", {"commanded_velocity": v, "travel": 0.012, "intruder": "wire",
-                       "bead_diameter": 0.0, "drive_fraction": 1.0})
+        u.end("done", {S.COMMANDED_VELOCITY: v, S.TRAVEL: 0.012, S.INTRUDER: "wire",
+                       S.BEAD_DIAMETER: 0.0, S.DRIVE_FRACTION: 1.0})
     v = 1e-5
     for uid in failed:
         u = run.unit(uid, {"velocity_m_s": v, "vibration": "100 %"}, label=f"pull {uid}")
-        u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
-        u.end("failed: overload", {"intruder": "wire"})
+        u.channel(PULL_FORCE, "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
+        u.end("failed: overload", {S.INTRUDER: "wire"})
     if interrupted:
         u = run.unit(interrupted, {"velocity_m_s": v, "vibration": "100 %"})
-        u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
+        u.channel(PULL_FORCE, "N", rate_hz=RATE, t0_s=0.0).append(np.zeros(10))
         run.flush()
     if close:
         run.close("done" if not interrupted else "interrupted", "test", {"done": len(means)})

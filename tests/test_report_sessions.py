@@ -13,6 +13,8 @@ from test_report_runs import RIG_TEXT
 from rig.report import cmd
 from rig.report.runs import load_campaign
 from rig.storage import RunFile, RunMeta, units_done
+from rig.storage.schema import PULL_FORCE, Exit
+from rig.storage.schema import Summary as S
 
 RATE = 20.0
 
@@ -23,9 +25,9 @@ def _pull(run: RunFile, uid: str, i: int, *, status: str = "done") -> None:
                  label=f"pull {uid}", index=i)
     x = 1e-5 * np.arange(24_000) / RATE
     force = 2e-4 * (1 - np.exp(-x / 5e-5)) + rng.normal(0, 4e-6, x.size)
-    u.channel("pull_force", "N", rate_hz=RATE, t0_s=0.0).append(force)
-    u.end(status, {"commanded_velocity": 1e-5, "travel": 0.012, "intruder": "wire",
-                   "bead_diameter": 0.0, "drive_fraction": 1.0})
+    u.channel(PULL_FORCE, "N", rate_hz=RATE, t0_s=0.0).append(force)
+    u.end(status, {S.COMMANDED_VELOCITY: 1e-5, S.TRAVEL: 0.012, S.INTRUDER: "wire",
+                   S.BEAD_DIAMETER: 0.0, S.DRIVE_FRACTION: 1.0})
 
 
 def test_units_done_over_every_session_of_a_resumed_run(tmp_path: Path) -> None:
@@ -47,7 +49,7 @@ def test_units_done_over_every_session_of_a_resumed_run(tmp_path: Path) -> None:
             _pull(run, ids[i], i)
         run.close("interrupted" if session == 0 else "done", "", {"done": 2})
     with h5py.File(path, "r") as f:
-        assert f["/entry/exit"].attrs["count_done"] == 2  # the last session's own count
+        assert f[Exit.PATH].attrs[Exit.count("done")] == 2  # the last session's own count
         assert units_done(f) == 7
         assert units_done(f, ids[:4]) == 4  # u0003 counted once, by its done attempt
     c = load_campaign([path])

@@ -10,6 +10,7 @@ from enginekit import FAST, SIM_RIG, run
 
 from rig.cli import main
 from rig.storage import Journal
+from rig.storage.schema import Attempt, Units, attempt_name
 
 
 def _interrupted(tmp_path: Path, monkeypatch) -> tuple[Path, Path]:
@@ -92,9 +93,9 @@ def test_a_unit_done_in_the_file_but_not_in_the_journal_ends_with_one_done(tmp_p
     second = run(path, resume_paths=first.paths)
     assert second.outcome.status == "done", second.outcome.reason
     with h5py.File(first.paths.run_file, "r") as f:
-        for uid, group in f["/entry/units"].items():
-            statuses = [a.attrs["status"] for a in group.values()]
+        for uid, group in f[Units.PATH].items():
+            statuses = [a.attrs[Attempt.STATUS] for a in group.values()]
             assert statuses.count("done") == 1, (uid, statuses)
-        cut = f["/entry/units"][next(u for u in f["/entry/units"] if u.startswith("u0002"))]
-        assert cut["attempt1"].attrs["status"] == "interrupted"
-        assert "not journalled" in cut["attempt1"].attrs["superseded"]
+        cut = f[Units.PATH][next(u for u in f[Units.PATH] if u.startswith("u0002"))]
+        assert cut[attempt_name(1)].attrs[Attempt.STATUS] == "interrupted"
+        assert "not journalled" in cut[attempt_name(1)].attrs[Attempt.SUPERSEDED]

@@ -8,6 +8,8 @@ import subprocess
 import pytest
 from enginekit import protocol, run
 
+from rig.storage.schema import NX_CLASS, PULL_FORCE, UNITS, Entry, attempt_path
+
 H5DUMP = shutil.which("h5dump")
 
 
@@ -18,10 +20,10 @@ def test_h5dump_reads_the_header_the_data_and_the_units(tmp_path):
     path = str(res.paths.run_file)
     header = subprocess.run([H5DUMP, "-H", path], capture_output=True, text=True, timeout=60)
     assert header.returncode == 0, header.stderr
-    assert 'GROUP "entry"' in header.stdout and 'ATTRIBUTE "NX_class"' in header.stdout
-    uid = "u0002-s1-vib0pct-v1000ums-r1"
-    data = subprocess.run([H5DUMP, "-d", f"/entry/units/{uid}/attempt1/pull_force", "-c", "3",
-                           "-a", f"/entry/units/{uid}/attempt1/pull_force/units", path],
+    entry = Entry.basename()
+    assert f'GROUP "{entry}"' in header.stdout and f'ATTRIBUTE "{NX_CLASS}"' in header.stdout
+    force = f"{attempt_path('u0002-s1-vib0pct-v1000ums-r1', 1)}/{PULL_FORCE}"
+    data = subprocess.run([H5DUMP, "-d", force, "-c", "3", "-a", f"{force}/{UNITS}", path],
                           capture_output=True, text=True, timeout=60)
     assert data.returncode == 0, data.stderr
     assert "H5T_IEEE_F64LE" in data.stdout and '"N"' in data.stdout

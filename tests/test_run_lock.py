@@ -23,6 +23,7 @@ import pytest
 
 from rig.errors import EXIT_ENVIRONMENT, ConfigError, RunLocked
 from rig.storage import RunFile, RunLock, RunMeta, lock_path, reserve_run_paths
+from rig.storage.schema import Entry
 
 ROOT = Path(__file__).resolve().parents[1]
 NOW = "2026-12-13T15:34:36+00:00"
@@ -124,7 +125,7 @@ def test_two_resumes_of_one_run_one_is_refused_before_writing(tmp_path: Path) ->
     finally:
         stop(first)
     with h5py.File(path, "r") as f:  # the first closed nothing: it was only holding
-        assert f["/entry"].attrs["resumes"] == 1
+        assert f[Entry.PATH].attrs[Entry.RESUMES] == 1
 
 
 def test_two_runs_started_in_the_same_second_get_two_names(tmp_path: Path) -> None:

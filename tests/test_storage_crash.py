@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from rig.storage import RunFile, RunMeta
+from rig.storage.schema import Channel, Entry, Events, Units, attempt_path
 from rig.storage.superblock import clear_status, status_flags
 
 FORCE_HZ, LID_HZ = 1000.0, 100.0
@@ -114,10 +115,10 @@ def wait_for_flush(proc: subprocess.Popen, progress: Path) -> None:
 
 def check(h5: h5py.File, flushed: dict[str, dict[str, int]]) -> None:
     """Every sample the child reported flushed is there, equal to what was written."""
-    for f in h5["/entry/events"].values():
+    for f in h5[Events.PATH].values():
         f[:]  # the whole event log reads back
     for uid, p in flushed.items():
-        g = h5[f"/entry/units/{uid}/attempt1"]
+        g = h5[attempt_path(uid, 1)]
         code = p["code"]
         f, lid = g["force"], g["lid"]
         assert f.shape[0] >= p["force"] and lid.shape[0] >= p["lid"]
@@ -125,7 +126,7 @@ def check(h5: h5py.File, flushed: dict[str, dict[str, int]]) -> None:
         np.testing.assert_array_equal(lid[: p["lid"]], lid_values(code, 0, p["lid"]))
         assert g["stats/t"].shape[0] >= p["rows"]
         np.testing.assert_array_equal(g["stats/mean"][: p["rows"]], float(code))
-        assert f.attrs["units"] == "N" and f.attrs["rate_hz"] == FORCE_HZ
+        assert f.attrs[Channel.UNITS] == "N" and f.attrs[Channel.RATE_HZ] == FORCE_HZ
 
 
 def read_crashed(path: Path, tmp: Path) -> h5py.File:
@@ -136,7 +137,7 @@ def read_crashed(path: Path, tmp: Path) -> h5py.File:
         return h5py.File(path, "r", locking=False)
     if flags & 0x4:
         with h5py.File(path, "r", swmr=True, locking=False) as h5:
-            assert "/entry/units" in h5
+            assert Units.PATH in h5
     copy = tmp / f"copy-{time.monotonic_ns()}.h5"
     shutil.copy(path, copy)
     assert clear_status(copy)
@@ -179,11 +180,11 @@ def test_kill9_at_random_moments_then_reopen(tmp_path: Path) -> None:
     assert status_flags(path) == 0
     with h5py.File(path, "r") as h5:
         check(h5, all_flushed)
-        assert h5["/entry"].attrs["status"] == "done"
-        assert h5["/entry"].attrs["resumes"] == len(rounds)
-        kinds = [k.decode() for k in h5["/entry/events/kind"][:]]
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == "done"
+        assert h5[Entry.PATH].attrs[Entry.RESUMES] == len(rounds)
+        kinds = [k.decode() for k in h5[Events.at(Events.KIND_FIELD)][:]]
         assert kinds.count("resume") == len(rounds)
-        units = [u.decode() for u in h5["/entry/events/unit_id"][:]]
+        units = [u.decode() for u in h5[Events.at(Events.UNIT_ID)][:]]
         # every unit the child finished before its last flush has its event
         assert {u for u, k in zip(units, kinds, strict=True) if k == "unit"} >= {
             uid for uid in all_flushed if uid.startswith(f"r{len(rounds)}-")}
@@ -199,7 +200,7 @@ def test_reader_sees_data_grow_while_written(tmp_path: Path) -> None:
         deadline = time.monotonic() + 30
         # one reader, opened while the writer appends, refreshing the same dataset
         with h5py.File(path, "r", swmr=True, locking=False) as h5:
-            ds = h5["/entry/units/r0-u0000/attempt1/force"]
+            ds = h5[attempt_path("r0-u0000", 1)]["force"]
             seen: list[int] = []
             while len(set(seen)) < 5 and time.monotonic() < deadline:
                 ds.refresh()

@@ -27,6 +27,7 @@ from test_report_runs import make_run
 from rig.errors import DamagedFile, StorageError
 from rig.storage import Journal, JournalDamaged, RunFile, RunMeta, file_state, open_run
 from rig.storage.reader import readable_length
+from rig.storage.schema import PULL_FORCE, attempt_path
 
 ROOT = Path(__file__).resolve().parents[1]
 DEADLINE_S = 30.0  # far above the seconds a damaged file takes; far below "forever"
@@ -144,7 +145,7 @@ def test_a_killed_then_truncated_run_reports_what_it_holds(killed_run: Path,
         # the six pulls before the cut are analysed; the one it cut is a gap saying so
         assert got["pulls"] == len(MEANS), got
         assert len(got["gaps"]) == 1 and got["gaps"][0].startswith("damaged"), got
-    assert "pull_force: " in cut_reads[-1]["gaps"][0]  # n of m samples left
+    assert f"{PULL_FORCE}: " in cut_reads[-1]["gaps"][0]  # n of m samples left
     state = file_state(cuts[1])
     assert state.writer == "swmr" and state.missing_bytes > 0
 
@@ -217,7 +218,7 @@ def test_readable_length_stops_at_the_first_chunk_cut_off(tmp_path: Path) -> Non
     u.end("done", {})
     run.close("done", "", {})
     with h5py.File(p, "r") as f:
-        ds = f["/entry/units/u/attempt1/x"]
+        ds = f[attempt_path("u", 1)]["x"]
         assert readable_length(ds, p.stat().st_size) == 10_000
         ends = []
         ds.id.chunk_iter(lambda info: ends.append((info.chunk_offset[0],

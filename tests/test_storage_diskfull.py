@@ -29,6 +29,7 @@ import pytest
 
 from rig.errors import EXIT_ENVIRONMENT, DiskFull
 from rig.storage import Journal, RunFile, RunMeta, diskfull, open_run
+from rig.storage.schema import Entry, attempt_path
 
 FORCE_HZ, LID_HZ = 1000.0, 100.0
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +109,7 @@ def flushed(progress: Path) -> dict[str, dict[str, int]]:
 def check(h5: h5py.File, units: dict[str, dict[str, int]]) -> None:
     """Every sample reported flushed is in the file, equal to what was written."""
     for uid, p in units.items():
-        g = h5[f"/entry/units/{uid}/attempt1"]
+        g = h5[attempt_path(uid, 1)]
         assert g["force"].shape[0] >= p["force"] and g["lid"].shape[0] >= p["lid"]
         np.testing.assert_array_equal(g["force"][: p["force"]],
                                       force_values(p["code"], 0, p["force"]))
@@ -146,7 +147,7 @@ def test_file_size_limit_ends_in_diskfull_then_reopen(tmp_path: Path, reserve: i
     assert units  # it wrote a while before the limit
     with open_run(path) as h5:
         check(h5, units)
-        status = h5["/entry"].attrs["status"]
+        status = h5[Entry.PATH].attrs[Entry.STATUS]
     # with a reserve the file was closed cleanly, saying why; after a failed write it
     # was abandoned as it was (like a kill -9)
     assert status == ("interrupted" if reserve else "running")
@@ -158,10 +159,10 @@ def test_file_size_limit_ends_in_diskfull_then_reopen(tmp_path: Path, reserve: i
     run.close("done", "resumed after freeing space", {"done": 1})
     with open_run(path) as h5:
         check(h5, units)
-        np.testing.assert_array_equal(h5["/entry/units/u900/attempt1/force"][:],
+        np.testing.assert_array_equal(h5[attempt_path("u900", 1)]["force"][:],
                                       force_values(900, 0, 5000))
-        assert h5["/entry"].attrs["status"] == "done"
-        assert h5["/entry"].attrs["resumes"] == 1
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == "done"
+        assert h5[Entry.PATH].attrs[Entry.RESUMES] == 1
 
 
 def _userns_tmpfs() -> bool:
@@ -213,7 +214,7 @@ def test_real_enospc_on_a_small_tmpfs_then_free_space_and_resume(tmp_path: Path,
     with open_run(out / "resumed.h5") as h5:
         check(h5, units)
         check(h5, units2)
-        assert h5["/entry"].attrs["status"] == "done"
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == "done"
 
 
 def test_journal_append_on_a_full_device_is_diskfull_and_leaves_no_torn_line(

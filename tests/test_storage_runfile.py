@@ -15,6 +15,27 @@ import pytest
 import rig
 from rig.storage import Journal, RunFile, RunMeta, StorageError
 from rig.storage.runfile import FLUSH_INTERVAL_S, chunk_length
+from rig.storage.schema import (
+    NX_CLASS,
+    TIME_SUFFIX,
+    UNITS,
+    Attempt,
+    Calibrations,
+    Channel,
+    Entry,
+    Events,
+    Exit,
+    Instrument,
+    Plan,
+    Protocol,
+    RigConfig,
+    Root,
+    Software,
+    Summary,
+    attempt_name,
+    attempt_path,
+    unit_path,
+)
 from rig.storage.superblock import SuperblockError, clear_status, lookup3, status_flags
 
 PROTOCOL = "protocol: demo\nsteps:\n  - tare: {}\n"
@@ -48,43 +69,49 @@ def test_layout_metadata_and_units_attrs(tmp_path: Path) -> None:
     run.close("done", "all units done", {"done": 1, "skipped": 0})
 
     with h5py.File(p, "r") as h5:
-        e = h5["entry"]
-        assert h5.attrs["default"] == "entry" and e.attrs["NX_class"] == "NXentry"
-        assert e["protocol/data"][()].decode() == PROTOCOL
-        assert e["protocol"].attrs["sha256"] == hashlib.sha256(PROTOCOL.encode()).hexdigest()
-        assert e["instrument/rig_config/data"][()].decode() == "daq: {}\n"
-        assert json.loads(e["instrument/calibrations"].attrs["lid"])["slope_m_per_v"] == 1e-3
-        assert e["instrument/generator"].attrs["serial"] == "MY123"
-        assert e["software"].attrs["version"] == rig.__version__
-        assert e["software"].attrs["host"] and e["software"].attrs["python"]
-        assert [x.decode() for x in e["plan/unit_id"][:]] == ["u000-tare"]
-        assert e["plan"].attrs["seed"] == 42
-        assert e.attrs["status"] == "done" and e.attrs["reason"] == "all units done"
-        assert e["exit"].attrs["count_done"] == 1
-        g = e["units/u000-tare/attempt1"]
-        assert g.attrs["NX_class"] == "NXsubentry" and g.attrs["param_intruder"] == "wire"
-        assert g.attrs["status"] == "done" and g.attrs["summary_mean_force_n"] == 0.5
+        e = h5[Entry.PATH]
+        assert h5.attrs[Root.DEFAULT] == Entry.basename()
+        assert e.attrs[NX_CLASS] == Entry.NX_CLASS == "NXentry"
+        assert h5[Protocol.at(Protocol.DATA)][()].decode() == PROTOCOL
+        assert (h5[Protocol.PATH].attrs[Protocol.SHA256]
+                == hashlib.sha256(PROTOCOL.encode()).hexdigest())
+        assert h5[RigConfig.at(RigConfig.DATA)][()].decode() == "daq: {}\n"
+        cal = json.loads(h5[Calibrations.PATH].attrs["lid"])
+        assert cal["slope_m_per_v"] == 1e-3
+        assert h5[Instrument.at("generator")].attrs["serial"] == "MY123"
+        soft = h5[Software.PATH].attrs
+        assert soft[Software.VERSION] == rig.__version__
+        assert soft[Software.HOST] and soft[Software.PYTHON]
+        assert [x.decode() for x in h5[Plan.at(Plan.UNIT_ID)][:]] == ["u000-tare"]
+        assert h5[Plan.PATH].attrs[Plan.SEED] == 42
+        assert e.attrs[Entry.STATUS] == "done" and e.attrs[Entry.REASON] == "all units done"
+        assert h5[Exit.PATH].attrs[Exit.count("done")] == 1
+        g = h5[attempt_path("u000-tare", 1)]
+        assert g.attrs[NX_CLASS] == Attempt.NX_CLASS == "NXsubentry"
+        assert g.attrs[Attempt.param("intruder")] == "wire"
+        assert g.attrs[Attempt.STATUS] == "done"
+        assert g.attrs[Summary.attr("mean_force_n")] == 0.5
         f = g["force"]
         np.testing.assert_array_equal(f[:], np.linspace(0, 1, 5000))
-        assert f.attrs["t0_s"] == 12.5 and f.attrs["rate_hz"] == 1612.9
+        assert f.attrs[Channel.T0_S] == 12.5 and f.attrs[Channel.RATE_HZ] == 1612.9
         # deflate by default: every HDF5 reader has it (h5py's lzf needs h5py)
         assert f.compression == "gzip" and f.compression_opts == 1
         assert f.chunks[0] == chunk_length(1612.9)
         assert f.maxshape == (None,)
-        np.testing.assert_array_equal(g["temperature_time"][:], [0.5, 7.25])
-        assert g["temperature"].attrs["time"] == "temperature_time"
+        np.testing.assert_array_equal(g["temperature" + TIME_SUFFIX][:], [0.5, 7.25])
+        assert g["temperature"].attrs[Channel.TIME] == "temperature" + TIME_SUFFIX
         np.testing.assert_array_equal(g["force_stats/n"][:], [10, 10])
-        ev = e["events"]
-        assert ev["kind"][0].decode() == "trip" and ev["t_s"][0] == 3.0
-        assert json.loads(ev["data"][0]) == {"force_n": 2.5}
-        assert ev["wall_time"][0].decode().startswith("20")
+        ev = h5[Events.PATH]
+        assert ev[Events.KIND_FIELD][0].decode() == "trip" and ev[Events.T_S][0] == 3.0
+        assert json.loads(ev[Events.DATA][0]) == {"force_n": 2.5}
+        assert ev[Events.WALL_TIME][0].decode().startswith("20")
 
         missing: list[str] = []
 
         def visit(name: str, obj: object) -> None:
-            if isinstance(obj, h5py.Dataset) and "units" not in obj.attrs:
+            if isinstance(obj, h5py.Dataset) and UNITS not in obj.attrs:
                 missing.append(name)
-            if isinstance(obj, h5py.Group) and "NX_class" not in obj.attrs:
+            if isinstance(obj, h5py.Group) and NX_CLASS not in obj.attrs:
                 missing.append(name)
 
         h5.visititems(visit)
@@ -97,7 +124,7 @@ def test_lzf_choice_and_refusals(tmp_path: Path) -> None:
     run.unit("a", {}).channel("x", "m", rate_hz=10.0, t0_s=0.0).append(np.zeros(3))
     run.close("done", "", {})
     with h5py.File(p, "r") as h5:
-        ds = h5["entry/units/a/attempt1/x"]
+        ds = h5[attempt_path("a", 1)]["x"]
         assert ds.compression == "lzf"
     with pytest.raises(StorageError, match="never overwritten"):
         RunFile.create(p, meta())
@@ -113,13 +140,13 @@ def test_attempts_after_reopen_and_append_continues(tmp_path: Path) -> None:
     run.close("interrupted", "SIGINT", {"done": 0})
     run = RunFile.reopen(p)
     u2 = run.unit("u7", {"v": 1e-5})
-    assert u2.attempt == 2 and u2.path == "/entry/units/u7/attempt2"
+    assert u2.attempt == 2 and u2.path == attempt_path("u7", 2)
     run.event("note", "second attempt", t_s=0.0)
     run.close("done", "", {"done": 1})
     with h5py.File(p, "r") as h5:
-        assert list(h5["entry/units/u7"]) == ["attempt1", "attempt2"]
-        assert [k.decode() for k in h5["entry/events/kind"][:]] == ["resume", "note"]
-        assert h5["entry"].attrs["resumes"] == 1
+        assert list(h5[unit_path("u7")]) == [attempt_name(1), attempt_name(2)]
+        assert [k.decode() for k in h5[Events.at(Events.KIND_FIELD)][:]] == ["resume", "note"]
+        assert h5[Entry.PATH].attrs[Entry.RESUMES] == 1
 
 
 def test_maybe_flush_follows_wall_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -153,7 +180,7 @@ def test_partial_chunks_written_at_flush_and_rewritten_when_full(tmp_path: Path)
         run.flush()
     run.close("done", "", {})
     with h5py.File(p, "r") as h5:
-        np.testing.assert_array_equal(h5["entry/units/u/attempt1/x"][:], data)
+        np.testing.assert_array_equal(h5[attempt_path("u", 1)]["x"][:], data)
 
 
 def test_journal_done_and_torn_last_line(tmp_path: Path) -> None:
@@ -230,12 +257,12 @@ def test_incompressible_chunks_stored_unfiltered_and_read_by_any_reader(
         smooth.append(b[lo:lo + c // 3 + 1])
     run.flush()
     with h5py.File(p, "r", swmr=True, locking=False) as live:
-        g = live["entry/units/u/attempt1"]
+        g = live[attempt_path("u", 1)]
         np.testing.assert_array_equal(g["noise"][:], a)
         np.testing.assert_array_equal(g["smooth"][:], b)
     run.close("done", "", {})
     with h5py.File(p, "r") as h5:
-        g = h5["entry/units/u/attempt1"]
+        g = h5[attempt_path("u", 1)]
         np.testing.assert_array_equal(g["noise"][:], a)
         np.testing.assert_array_equal(g["smooth"][:], b)
         masks = {name: [g[name].id.get_chunk_info(i).filter_mask
@@ -247,6 +274,6 @@ def test_incompressible_chunks_stored_unfiltered_and_read_by_any_reader(
     assert max(sizes) < 0.5 * c * 8
     if compression == "gzip1" and shutil.which("h5dump"):
         raw = tmp_path / "noise.bin"  # the dataset's values as h5dump decodes them
-        subprocess.run(["h5dump", "-d", "/entry/units/u/attempt1/noise", "-b", "LE", "-o",
+        subprocess.run(["h5dump", "-d", attempt_path("u", 1) + "/noise", "-b", "LE", "-o",
                         str(raw), str(p)], capture_output=True, check=True)
         np.testing.assert_array_equal(np.fromfile(raw, dtype="<f8"), a)

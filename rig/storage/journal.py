@@ -165,6 +165,7 @@ class Journal:
         has no run_started record naming its run; StorageError/DamagedFile when the run
         file cannot be read."""
         from rig.storage.reader import open_run
+        from rig.storage.schema import Entry
 
         mine = self.run_id()
         if mine is None:
@@ -173,10 +174,10 @@ class Journal:
                                  f"{run_file}")
         with open_run(run_file) as f:
             try:
-                theirs = f["entry"].attrs["run_id"]
+                theirs = f[Entry.PATH].attrs[Entry.RUN_ID]
             except (KeyError, OSError, RuntimeError) as exc:
-                raise DamagedFile(f"{run_file}: no /entry run_id to match the journal "
-                                  f"{self.path} against ({exc})") from exc
+                raise DamagedFile(f"{run_file}: no {Entry.PATH} {Entry.RUN_ID} to match the "
+                                  f"journal {self.path} against ({exc})") from exc
         theirs = theirs.decode() if isinstance(theirs, bytes) else str(theirs)
         if theirs != mine:
             raise JournalDamaged(f"{self.path}: journal of another run: it belongs to run "

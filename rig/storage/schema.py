@@ -92,6 +92,11 @@ class Node:
         return cls.PATH.rsplit("/", 1)[-1]
 
     @classmethod
+    def at(cls, name: str) -> str:
+        """The path of ``name`` in this group (e.g. Events.at(Events.MESSAGE))."""
+        return f"{cls.PATH.rstrip('/')}/{name}"
+
+    @classmethod
     def names(cls) -> list[Name]:
         return [v for v in vars(cls).values() if isinstance(v, Name)]
 
