@@ -203,8 +203,9 @@ class _Stats(_Sink):
         super().start(start_s)
         t0 = self.t0
         st = StatsTable
-        fields = {st.T: st.T.units, st.MEAN: self.units, st.RMS: self.units,
-                  st.MIN: self.units, st.MAX: self.units, st.N: st.N.units}
+        fields: dict[str, str] = {st.T: st.T.units, st.MEAN: self.units,
+                                  st.RMS: self.units, st.MIN: self.units,
+                                  st.MAX: self.units, st.N: st.N.units}
         self.tab: TableWriter = self.rec.unit.table(
             self.base + STATS_SUFFIX, fields, dtypes={st.N: st.N.dtype},
             **{st.T0_S: t0, st.HARDWARE_RATE_HZ: self.rate,
