@@ -16,6 +16,7 @@ from rig.storage.schema import (
     Units,
     attempt_name,
     channel_name,
+    phase_prefix,
 )
 
 
@@ -26,7 +27,7 @@ def test_run_once_counts_samples_and_writes_units(tmp_path: Path) -> None:
     assert r["units"] == 3  # 600 s units: 600 + 600 + 100
     with h5py.File(p, "r") as h5:
         units = h5[Units.PATH]
-        stats = channel_name("pull_stats_", "force") + STATS_SUFFIX  # the bench's prefixes
+        stats = channel_name(phase_prefix("pull_stats"), "force") + STATS_SUFFIX
         n_force = sum(units[u][attempt_name(1)][stats][StatsTable.N][:].sum() for u in units)
         n_lid = sum(units[u][attempt_name(1)][PULL_LID].shape[0] for u in units)
         assert h5[Entry.PATH].attrs[Entry.STATUS] == "done"

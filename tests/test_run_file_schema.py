@@ -84,7 +84,7 @@ def test_every_name_a_run_writes_is_declared_by_the_schema(finished: Path,
     problems = layout_problems(spoiled)
     assert any("summary_not_a_key" in p for p in problems), problems
     assert any("@colour" in p for p in problems), problems
-    assert any(p.startswith("/entry/extra:") for p in problems), problems
+    assert any(p.startswith(Entry.at("extra") + ":") for p in problems), problems
     assert any("NX_class 'NXdata'" in p for p in problems), problems
 
 

@@ -93,11 +93,12 @@ import os, signal, sys
 from pathlib import Path
 import numpy as np
 from rig.storage import RunFile
+from rig.storage.schema import PULL_FORCE
 from test_report_runs import make_run
 path = make_run(Path(sys.argv[1]), means=MEANS, seed=2)
 run = RunFile.reopen(path)  # a resumed session, killed in the middle of a long pull
 u = run.unit("u0099-i", {"velocity_m_s": 1e-5, "vibration": "100 %"})
-force = u.channel("pull_force", "N", rate_hz=20.0, t0_s=0.0)
+force = u.channel(PULL_FORCE, "N", rate_hz=20.0, t0_s=0.0)
 rng = np.random.default_rng(0)
 for _ in range(40):
     force.append(2e-4 + 1e-5 * rng.standard_normal(5000))

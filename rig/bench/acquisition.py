@@ -39,6 +39,7 @@ import numpy as np
 from drivers.daq.roles import Block
 from rig.acquisition import Record, Recorder
 from rig.storage import RunFile, RunMeta
+from rig.storage.schema import phase_prefix
 
 GOAL = 5e6  # samples/s
 FORCE_HZ, LID_HZ = 1612.9, 100.0
@@ -71,7 +72,7 @@ def _policies(mode: str) -> list[tuple[str, dict[str, Record]]]:
     stored = ({"force": Record("raw"), "lid": Record("raw")} if mode == "raw" else
               {"force": Record("decimate", rate_hz=10.0), "lid": Record("raw")})
     stats = {"force": Record("stats", interval_s=1.0), "lid": Record("stats", interval_s=1.0)}
-    return [("pull_", stored), ("pull_stats_", stats)]
+    return [(phase_prefix("pull"), stored), (phase_prefix("pull_stats"), stats)]
 
 
 def run_once(path: Path, mode: str, compression: str, block_s: float, rig_seconds: float,
