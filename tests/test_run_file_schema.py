@@ -66,7 +66,7 @@ def test_the_docs_layout_section_is_what_the_schema_generates() -> None:
     doc = (ROOT / "docs" / "run-file.md").read_text(encoding="utf-8")
     assert schema.BEGIN in doc and schema.END in doc
     assert schema.splice(doc) == doc, ("docs/run-file.md is out of date: run python -m "
-                                       "rig.storage.schema --write docs/run-file.md")
+                                       "rig.storage --write docs/run-file.md")
     assert schema.main(["--check", str(ROOT / "docs" / "run-file.md")]) == 0
 
 

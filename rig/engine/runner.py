@@ -38,7 +38,7 @@ from rig.errors import (
     RigError,
     StorageError,
 )
-from rig.storage.schema import Summary
+from rig.storage.schema import Status, Summary
 
 log = logging.getLogger("rig.engine")
 
@@ -372,7 +372,7 @@ class Engine:
                 self.counts["trips"] += 1
                 self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
                            action=action, attempt=attempt)
-                self._end_unit(unit, writer, f"failed: {kind}", attempt)
+                self._end_unit(unit, writer, f"{Status.FAILED}{kind}", attempt)
                 self._journal_end(unit, "failed", attempt, kind)
                 self._contain(kind)
                 if action == "suspend" and suspensions < MAX_SUSPENSIONS_PER_UNIT:

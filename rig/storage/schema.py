@@ -134,7 +134,7 @@ class Node:
         return None
 
 
-#: Every group and dataset has one; its value is the node's NX_CLASS.
+#: Every group has one (the root may not); its value is the node's NX_CLASS.
 NX_CLASS = Attr("NX_class", "the group's NeXus base class", nexus="NXobject")
 #: Every dataset has one ("" when its values have no unit).
 UNITS = Attr("units", "SI units of the dataset's values, '' for none", nexus="NXobject")
