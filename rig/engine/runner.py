@@ -39,6 +39,7 @@ from rig.errors import (
     StorageError,
 )
 from rig.steps.registry import commands_of
+from rig.storage.schema import Status, Summary
 from rig.vocabulary.faults import clears_at_once, doubts_instruments
 from rig.vocabulary.plan import Plan, Step, Unit
 from rig.vocabulary.values import Intruder
@@ -391,7 +392,7 @@ class Engine:
                 self.counts["trips"] += 1
                 self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
                            action=action, attempt=attempt)
-                self._end_unit(unit, writer, f"failed: {kind}", attempt)
+                self._end_unit(unit, writer, f"{Status.FAILED}{kind}", attempt)
                 self._journal_end(unit, "failed", attempt, kind)
                 self._contain(kind)
                 if action == "suspend" and suspensions < MAX_SUSPENSIONS_PER_UNIT:
@@ -430,7 +431,7 @@ class Engine:
 
     def _end_unit(self, unit: Unit, writer: UnitWriter, status: str, attempt: int) -> None:
         try:
-            writer.end(status, {**self.executor.attrs, "t_end_s": self.executor.t_s})
+            writer.end(status, {**self.executor.attrs, Summary.T_END_S: self.executor.t_s})
         except StorageError:
             if status == "done":  # never journal done what the file could not record
                 raise
@@ -438,7 +439,7 @@ class Engine:
                       unit.id)
         except Exception as exc:
             log.error("could not close the record of %s: %s", unit.id, exc)
-        late = self.executor.attrs.get("late_mean_force")
+        late = self.executor.attrs.get(Summary.LATE_MEAN_FORCE)
         if status == "done" and late is not None:
             self.progress.last_pull_force_n = float(late)
             self.progress.last_pull_unit_id = unit.id
