@@ -1,9 +1,11 @@
 """The rig config: which instruments, where they are, their calibrations and limits.
 
 One YAML file per rig (``protocols/rigs/lab.yaml`` for the real one, ``sim.yaml`` for the
-simulated one). Each instrument section is validated by its driver's config class; the
-``cell`` section holds the apparatus numbers the protocol checks need. Every error
-names the file, the line and the key.
+simulated one). Each instrument section names its model (``model: keysight-33500b``;
+without it, the rig's original instrument) and is validated by that model's config
+class, found in the driver registry (`drivers.registry`); the ``cell`` section holds
+the apparatus numbers the protocol checks need. Every error names the file, the line
+and the key.
 
 Addresses that are only known at run time (the simulated rig's ports) are written
 ``${name}`` and filled from an endpoints JSON file, the one ``rig sim serve
@@ -16,13 +18,11 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drivers.daq.config import DaqConfig
-from drivers.fgen33500.config import GeneratorConfig
-from drivers.zaber.config import StageConfig
+from drivers.registry import DEFAULTS, read_section
 from rig.errors import ConfigError
 from rig.units import to_si
 from rig.yamlsource import Source, load, read_text
@@ -65,12 +65,21 @@ _CELL_UNITS = {"wire_surface": "m**2", "wire_depth": "m", "grain_diameter": "m",
 
 @dataclass(frozen=True)
 class RigConfig:
+    """A validated rig config. Each instrument section is its model's config (e.g.
+    `drivers.fgen33500.GeneratorConfig` for ``keysight-33500b``), None when absent;
+    ``models`` says which model each section is (`model`)."""
+
     name: str
     path: Path
-    generator: GeneratorConfig | None
-    stage: StageConfig | None
-    daq: DaqConfig | None
+    generator: Any  # the generator's config (max_drive_vpp, frequency, ...) or None
+    stage: Any  # the stage's config (max_velocity_m_s, travel_min_m, ...) or None
+    daq: Any  # the DAQ's config (roles(): the sensors and their rates) or None
     cell: CellConfig
+    models: dict[str, str] = field(default_factory=dict)  # section -> model name
+
+    def model(self, section: str) -> str:
+        """The model of the instrument of ``section`` (generator, stage, daq)."""
+        return self.models.get(section, DEFAULTS[section])
 
 
 def load_rig_config(path: str | Path, *, endpoints: str | Path | None = None) -> RigConfig:
@@ -94,15 +103,19 @@ def rig_config_from(data: Any, src: Source, path: Path,
     if unfilled:
         raise ConfigError("\n".join(unfilled))
     data = _fill(data, (), src, ports or {})
-    generator = _section(data, src, "generator", GeneratorConfig.from_dict)
-    stage = _section(data, src, "stage", StageConfig.from_dict)
-    daq = _section(data, src, "daq", DaqConfig.from_dict)
+    models: dict[str, str] = {}
+    sections: dict[str, Any] = {}
+    for key in ("generator", "stage", "daq"):
+        if data.get(key) is not None:  # the drivers name each key's own line
+            models[key], sections[key] = read_section(key, data[key], src, (key,))
     cell = _cell(data.get("cell", {}), src)
-    if daq is not None and daq.force is not None and daq.force.range_n < cell.force_limit:
+    force = getattr(sections.get("daq"), "force", None)
+    if force is not None and force.range_n < cell.force_limit:
         raise src.error(("daq", "force", "range_n"),
-                        f"the force channel's range {daq.force.range_n:g} N is below the "
+                        f"the force channel's range {force.range_n:g} N is below the "
                         f"tension limit (M2 - M1) g = {cell.force_limit:g} N")
-    return RigConfig(data["rig"], path, generator, stage, daq, cell)
+    return RigConfig(data["rig"], path, sections.get("generator"), sections.get("stage"),
+                     sections.get("daq"), cell, models)
 
 
 def _check_shape(data: Any, src: Source) -> None:
@@ -144,12 +157,6 @@ def _unfilled(value: Any, path: tuple, src: Source) -> Iterator[str]:
             hint = m.group(1).strip() or "the lab's own value"
             hint = hint if len(hint) <= 200 else hint[:197] + "..."
             yield f"{src.where(path)}: not filled in ({hint})"
-
-
-def _section(data: Mapping[str, Any], src: Source, key: str, build):
-    if key not in data or data[key] is None:
-        return None
-    return build(data[key], src, (key,))  # the drivers name each key's own line
 
 
 def _cell(raw: Any, src: Source) -> CellConfig:

@@ -35,6 +35,22 @@ class InstrumentRefused(InstrumentError):
     """The instrument rejected or silently changed a setting (clipped, coupled, unknown)."""
 
 
+class GarbledReply(InstrumentError):
+    """A reply that does not parse: line noise, or replies out of step with queries."""
+
+
+class GeneratorRefused(InstrumentRefused):
+    """The function generator queued an error or read back a value other than the one
+    sent. ``code``: the first error's code, if it queued one; ``errors``: every (code,
+    text) drained from its queue."""
+
+    def __init__(self, message: str, *, code: int | None = None,
+                 errors: tuple[tuple[int, str], ...] | list[tuple[int, str]] = ()) -> None:
+        super().__init__(message)
+        self.code = code
+        self.errors = tuple(errors)
+
+
 class StageError(InstrumentError):
     """A fault or warning of the translation stage."""
 

@@ -157,13 +157,13 @@ def test_after_a_lost_link_the_next_start_works_and_no_task_is_leaked(server, da
         daq.read_block(100)
     with pytest.raises(LinkDown):
         daq.stop()
-    assert "not confirmed" in daq.safe_state()
+    assert "not confirmed" in daq.safe_state().detail
     assert held(server) == dict.fromkeys(NAMES, True)  # the server kept them, running
     server.restore_link()
     daq.start()  # at once: no reconnect back-off, no DAQmx -200089
     assert daq.read_block(100).force.size == 100
     assert held(server) == dict.fromkeys(NAMES, True)  # each once: ours, rebuilt
-    assert daq.safe_state() is None
+    assert daq.safe_state().confirmed
     assert held(server) == {}
 
 
@@ -178,9 +178,9 @@ def test_a_recovery_clears_the_stale_tasks_of_roles_not_started_again(server, da
 
 def test_a_safe_state_after_the_link_is_back_clears_what_the_server_held(server, daq):
     server.drop_link()
-    assert daq.safe_state() is not None  # could not: the server is away
+    assert not daq.safe_state().confirmed  # could not: the server is away
     server.restore_link()
-    assert daq.safe_state() is None
+    assert daq.safe_state().confirmed
     assert held(server) == {}
 
 
@@ -236,8 +236,8 @@ def test_every_operation_on_a_lost_server_is_link_down(server, daq, monkeypatch,
     server.drop_link(silent=silent)
     seconds, _ = bounded(lambda: link_down(OPERATIONS[op], daq))
     assert seconds < 2.0
-    _, message = bounded(daq.safe_state)
-    assert isinstance(message, str) and "not confirmed" in message
+    _, report = bounded(daq.safe_state)
+    assert not report.confirmed and "not confirmed" in report.detail
 
 
 @pytest.mark.parametrize("silent", [False, True], ids=["refused", "silent"])
@@ -258,11 +258,11 @@ def test_a_start_against_a_lost_server_is_link_down_within_the_probe(server, sil
 def test_safe_state_returns_promptly_and_never_raises_when_the_server_is_gone(server, daq,
                                                                              silent):
     server.drop_link(silent=silent)
-    seconds, message = bounded(daq.safe_state)
+    seconds, report = bounded(daq.safe_state)
     assert seconds < 1.0  # one call cut short at 0.5 s, not three waiting for ever
-    assert "cannot be reached" in message
-    seconds, message = bounded(daq.safe_state)  # again, with stale tasks to clear
-    assert seconds < 1.0 and message is not None
+    assert "cannot be reached" in report.detail
+    seconds, report = bounded(daq.safe_state)  # again, with stale tasks to clear
+    assert seconds < 1.0 and not report.confirmed
 
 
 def test_a_failure_of_the_client_itself_is_a_typed_error(server, daq, monkeypatch):
@@ -279,7 +279,7 @@ def test_a_failure_of_the_client_itself_is_a_typed_error(server, daq, monkeypatc
     fresh = NiDaq(config(server.address))
     with pytest.raises(LinkDown, match="cannot open a gRPC channel"):
         fresh.start()
-    assert fresh.safe_state() is None  # nothing was opened
+    assert fresh.safe_state().confirmed  # nothing was opened
 
 
 def test_a_block_longer_than_the_time_out_is_read_on_a_real_time_clock():

@@ -12,8 +12,8 @@ from drivers.fgen33500 import (
     Generator33500,
     GeneratorConfig,
     GeneratorRefused,
-    VibrationSource,
 )
+from drivers.roles import VibrationSource
 from rig.errors import ConfigError, InstrumentError, InstrumentRefused, LinkDown
 from simulators.fgen33500 import Generator33500Server
 
@@ -141,7 +141,7 @@ def test_safe_state_transcript(server, gen):
     gen.configure()
     gen.output(True)
     server.clear_traffic()
-    assert gen.safe_state() is True
+    assert gen.safe_state().confirmed is True
     assert server.traffic() == [("rx", b"OUTP1 OFF\n"), ("rx", b"OUTP2 OFF\n"),
                                 ("rx", b"OUTP1?;OUTP2?\n"), ("tx", b"0;0\n"), *NO_ERROR]
 
@@ -189,7 +189,7 @@ def test_output_and_safe_state(server, gen):
     assert gen.output(True).output_on
     assert server.channel_state(1).output_on and server.channel_state(2).output_on
     assert server.channel_state(2).amplitude_vpp == 3.0
-    assert gen.safe_state()
+    assert gen.safe_state().confirmed
     assert not server.channel_state(1).output_on and not server.channel_state(2).output_on
 
 
@@ -290,7 +290,7 @@ def test_safe_state_on_a_dead_link_reports_without_raising(server, gen, caplog):
     gen.output(True)
     server.drop_link()
     with caplog.at_level(logging.ERROR):
-        assert gen.safe_state() is False
+        assert gen.safe_state().confirmed is False
     assert isinstance(gen.last_fault, LinkDown)
     assert "could not confirm" in caplog.text
 

@@ -76,14 +76,14 @@ def test_session_options_are_the_ones_pyvisa_py_needs():
 def test_safe_state_bytes():
     gen, rm = driver([(b"OUTP1 OFF\n", None), (b"OUTP2 OFF\n", None),
                       (b"OUTP1?;OUTP2?\n", b"0;0\n"), (b"SYST:ERR?\n", b'+0,"No error"\n')])
-    assert gen.safe_state() is True
+    assert gen.safe_state().confirmed is True
     assert rm.script == []
 
 
 def test_safe_state_reports_an_output_still_on():
     gen, _ = driver([(b"OUTP1 OFF\n", None), (b"OUTP2 OFF\n", None),
                      (b"OUTP1?;OUTP2?\n", b"0;1\n"), (b"SYST:ERR?\n", b'+0,"No error"\n')])
-    assert gen.safe_state() is False
+    assert gen.safe_state().confirmed is False
     assert "still reads ON" in str(gen.last_fault)
 
 

@@ -149,7 +149,7 @@ def test_a_full_pull_reaches_the_packing_models_steady_force(bench: Bench) -> No
     assert lid.mean() == pytest.approx(rig.model.prepared().lid_height(rig.model.params),
                                        abs=2e-6)
     # Safe state: outputs off, stage idle, the force relaxes after the stop.
-    assert bench.gen.safe_state()
+    assert bench.gen.safe_state().confirmed
     assert not rig.fgen.channel_state(1).output_on and not rig.fgen.channel_state(2).output_on
     assert not rig.axis.is_busy()
     later = np.array([b.force.mean() for b in bench.run(60)])

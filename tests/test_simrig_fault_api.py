@@ -133,14 +133,14 @@ def test_generator_safe_state_is_bounded_when_it_does_not_answer(rig: SimulatedR
         gen.output(True)
         rig.drop_generator_link()
         seconds, ok = timed(gen.safe_state)
-        assert ok is False and seconds < 0.5
+        assert ok.confirmed is False and seconds < 0.5
         rig.restore_generator_link()
         gen.output(True)
         rig.delay_generator_replies(5.0)  # hung: replies never come in time
         seconds, ok = timed(gen.safe_state)
-        assert ok is False and seconds < 1.8  # two short tries, not two 2 s time-outs
+        assert ok.confirmed is False and seconds < 1.8  # two short tries, not two 2 s time-outs
         rig.delay_generator_replies(0)
-        assert gen.safe_state() and gen.settings().channels[0].amplitude_vpp > 0
+        assert gen.safe_state().confirmed and gen.settings().channels[0].amplitude_vpp > 0
     finally:
         rig.delay_generator_replies(0)
         gen.close()
@@ -153,11 +153,11 @@ def test_stage_safe_state_is_bounded_when_it_does_not_answer(rig: SimulatedRig) 
         stage.move_velocity(1e-4)
         rig.drop_stage_link()
         seconds, why = timed(stage.safe_state)
-        assert isinstance(why, str) and seconds < 1.5
+        assert not why.confirmed and seconds < 1.5
         rig.restore_stage_link()
         rig.delay_stage_replies(0.5)  # past both tries of 0.1 s
         seconds, why = timed(stage.safe_state)
-        assert isinstance(why, str) and seconds < 1.5
+        assert not why.confirmed and seconds < 1.5
     finally:
         rig.delay_stage_replies(0)
         stage.close()
@@ -170,10 +170,10 @@ def test_daq_safe_state_is_bounded_when_the_server_is_gone(rig: SimulatedRig, si
     daq.start()
     rig.drop_daq_link(silent=silent)
     seconds, why = bounded(daq.safe_state)
-    assert isinstance(why, str) and seconds < 1.0
+    assert not why.confirmed and seconds < 1.0
     assert len(rig.world().daq.running) == 3  # the truth: nothing reached the server
     rig.restore_daq_link()
-    assert daq.safe_state() is None and rig.world().safe
+    assert daq.safe_state().confirmed and rig.world().safe
 
 
 def test_a_serial_stage_whose_device_went_away_is_link_down() -> None:
@@ -186,7 +186,7 @@ def test_a_serial_stage_whose_device_went_away_is_link_down() -> None:
         rig.stop()  # the device side of the serial line is gone
         with pytest.raises(LinkDown, match="cannot open the port"):
             stage.position()
-        assert "not confirmed" in stage.safe_state()
+        assert "not confirmed" in stage.safe_state().detail
     finally:
         stage.close()
         rig.stop()

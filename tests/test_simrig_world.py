@@ -49,8 +49,8 @@ def test_a_running_rig_is_unsafe_until_each_driver_reached_its_safe_state(bench:
                                                            ("cDAQ1Mod2/ai0",)}
     problems = w.unsafe()
     assert len(problems) == 5 and not w.safe  # two outputs, the stage, two tasks
-    assert bench.gen.safe_state() and bench.stage.safe_state() is None
-    assert bench.daq.safe_state() is None
+    assert bench.gen.safe_state().confirmed and bench.stage.safe_state().confirmed
+    assert bench.daq.safe_state().confirmed
     w = bench.rig.world()
     assert not w.generator.any_on and w.daq.tasks == ()
     # In virtual time the stage brakes only as samples are read: stopping is safe.
@@ -63,12 +63,12 @@ def test_a_running_rig_is_unsafe_until_each_driver_reached_its_safe_state(bench:
 def test_the_world_tells_the_truth_when_a_driver_cannot(bench: Bench) -> None:
     bench.gen.output(True)
     bench.rig.drop_generator_link()
-    assert bench.gen.safe_state() is False  # the driver knows it failed...
+    assert bench.gen.safe_state().confirmed is False  # the driver knows it failed...
     w = bench.rig.world()
     assert not w.generator.link_up and w.generator.any_on  # ...and the outputs are on
     assert w.unsafe()[:2] == [f"generator output {n} is on (0.1 Vpp, 400 Hz)" for n in (1, 2)]
     bench.rig.restore_generator_link()
-    assert bench.gen.safe_state() and not bench.rig.world().generator.any_on
+    assert bench.gen.safe_state().confirmed and not bench.rig.world().generator.any_on
 
 
 def test_the_world_reads_the_instrument_not_the_driver(bench: Bench) -> None:
@@ -85,10 +85,10 @@ def test_a_lost_daq_link_leaves_its_tasks_running_on_the_server(bench: Bench) ->
     bench.rig.drop_daq_link()
     w = bench.rig.world()
     assert not w.daq.link_up and len(w.daq.running) == 2 and not w.safe
-    assert bench.daq.safe_state() is not None  # cannot reach them
+    assert not bench.daq.safe_state().confirmed  # cannot reach them
     bench.rig.restore_daq_link()
     assert bench.rig.world().daq.running == tuple(t.name for t in w.daq.tasks)
-    assert bench.daq.safe_state() is None  # back: the driver clears what it left
+    assert bench.daq.safe_state().confirmed  # back: the driver clears what it left
     assert bench.rig.world().daq.tasks == ()
     bench.rig.restart_daq_server()
     assert bench.rig.world().daq.link_up

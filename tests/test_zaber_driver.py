@@ -8,7 +8,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drivers.zaber import StageConfig, TranslationStage, ZaberStage
+from drivers.roles import TranslationStage
+from drivers.zaber import StageConfig, ZaberStage
 from rig.errors import (
     ConfigError,
     InstrumentRefused,
@@ -186,7 +187,7 @@ def test_estop_and_safe_state(tcp_bench: Bench) -> None:
     stage.estop()
     assert not stage.is_busy()
     stage.move_velocity(1e-3)
-    assert stage.safe_state() is None
+    assert stage.safe_state().confirmed
     tcp_bench.clock.advance(1)
     assert not stage.is_busy()
 
@@ -209,8 +210,8 @@ def test_permanent_drop_is_link_down_and_safe_state_survives(bench: Bench) -> No
     bench.server.drop_link()
     with pytest.raises(LinkDown, match=r"no reply to 'get pos' after reconnecting.*[Cc]heck"):
         bench.stage.position()
-    message = bench.stage.safe_state()
-    assert message is not None and "stop not confirmed" in message
+    report = bench.stage.safe_state()
+    assert not report.confirmed and "stop not confirmed" in report.detail
 
 
 def test_unopenable_port_is_link_down() -> None:

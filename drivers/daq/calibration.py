@@ -9,8 +9,6 @@ import numpy as np
 
 from rig.errors import ConfigError, DaqError
 
-STANDARD_GRAVITY = 9.80665  # m/s^2 per g
-
 
 @dataclass(frozen=True)
 class LidCurve:
@@ -59,9 +57,3 @@ class LidCurve:
         if self.metres[0] < self.metres[-1]:
             return np.interp(h, self.metres, self.volts)
         return np.interp(h, self.metres[::-1], self.volts[::-1])
-
-
-def accel_rms(values: np.ndarray) -> float:
-    """Root mean square of a block (0 for an empty one)."""
-    v = np.asarray(values, dtype=float)
-    return float(np.sqrt(np.mean(v * v))) if v.size else 0.0

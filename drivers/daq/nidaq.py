@@ -43,9 +43,8 @@ from nidaqmx.constants import (
 from nidaqmx.grpc_session_options import GrpcSessionOptions, SessionInitializationBehavior
 from nidaqmx.stream_readers import AnalogMultiChannelReader
 
-from drivers.daq.calibration import STANDARD_GRAVITY
 from drivers.daq.config import AccelConfig, DaqConfig, ForceConfig, LidConfig
-from drivers.daq.roles import WATCH_S, Acceleration, Block
+from drivers.roles import STANDARD_GRAVITY, WATCH_S, Acceleration, Block, SafeReport
 from rig.errors import (
     ConfigError,
     DaqBufferOverflow,
@@ -195,7 +194,7 @@ class _Group:
 
 
 class NiDaq:
-    """Implements `drivers.daq.roles.Daq` with `nidaqmx` tasks.
+    """Implements `drivers.roles.Daq` with `nidaqmx` tasks.
 
     `start(roles=...)` acquires a subset of the configured sensors; `stop()` keeps the
     tasks configured, so the next start of the same roles at the same rates restarts them
@@ -495,15 +494,19 @@ class NiDaq:
         if first is not None:
             raise first
 
-    def safe_state(self) -> str | None:
+    def safe_state(self) -> SafeReport:
         """Stop and release every task; never raises. Each call to the device server is
         cut short after SAFE_DEADLINE_S, and once one finds the server unreachable the
-        others are not tried, so a dead server costs at most about that. None when every
-        task was released, else why not (the server may still run them: the next
+        others are not tried, so a dead server costs at most about that. Confirmed when
+        every task was released, else why not (the server may still run them: the next
         `start` clears them)."""
-        return self._safe(reconnect=True)
+        why = self._safe(reconnect=True)
+        if why is not None:
+            return SafeReport("daq", False, why)
+        return SafeReport("daq", True, "acquisition stopped, tasks released")
 
     def _safe(self, *, reconnect: bool) -> str | None:
+        """None when every task was released, else why not."""
         try:
             with self._capped(SAFE_DEADLINE_S):
                 self._close(reconnect=reconnect)

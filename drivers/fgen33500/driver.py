@@ -7,42 +7,34 @@ read-back that differs from what was sent is a refusal, never a quiet change.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
 import pyvisa
-import pyvisa.errors
 
 from drivers.fgen33500 import replies
 from drivers.fgen33500.config import GeneratorConfig
-from drivers.fgen33500.replies import GarbledReply
-from drivers.fgen33500.role import ChannelSettings, DriveSettings, Identity
-from rig.errors import ConfigError, InstrumentError, InstrumentRefused, LinkDown
+from drivers.roles import ChannelSettings, DriveSettings, Identity, SafeReport
+from drivers.scpilink import ScpiLink
+from rig.errors import (
+    ConfigError,
+    GarbledReply,
+    GeneratorRefused,
+    InstrumentError,
+    InstrumentRefused,
+)
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
-# pyvisa-py reports a dead socket as either of these; both mean "close and reopen".
-LINK_ERRORS = (OSError, pyvisa.errors.VisaIOError)
 ERROR_QUEUE_SIZE = 20
 ALL_CHANNELS = (1, 2)
 # Each reply of a safe state: a healthy 33522B answers in milliseconds, and a hung one
 # must not hold up the rest of the rig's safe state (two tries: about 1 s at most).
 SAFE_REPLY_TIMEOUT_S = 0.5
-
-
-class GeneratorRefused(InstrumentRefused):
-    """The 33522B queued an error or read back a value other than the one sent."""
-
-    def __init__(self, message: str, *, code: int | None = None,
-                 errors: Sequence[tuple[int, str]] = ()) -> None:
-        super().__init__(message)
-        self.code = code
-        self.errors = tuple(errors)
 
 
 def _pol(text: str, resource: str) -> bool:
@@ -81,21 +73,17 @@ class Generator33500:
     def __init__(self, config: GeneratorConfig,
                  resource_manager: pyvisa.ResourceManager | None = None) -> None:
         self.config = config
-        self._rm = resource_manager
-        self._res: Any = None
-        self._timeout_s = config.timeout  # of every reply; shorter in a safe state
+        self._link = ScpiLink(
+            config.resource, config.timeout, resource_manager, what="the function generator",
+            advice="Check that it is powered on, its LAN cable, and that the resource "
+                   "address (raw SCPI socket, port 5025) matches the instrument's IP.")
         self._intended: dict[int, dict[str, Any]] = {}
         self._readback: dict[int, dict[str, Any]] = {}
         self.last_fault: InstrumentError | None = None
 
     # ---- life cycle -----------------------------------------------------------------
     def close(self) -> None:
-        res, self._res = self._res, None
-        if res is not None:
-            try:
-                res.close()
-            except Exception as exc:  # closing a dead session must not mask the cause
-                log.debug("closing %s: %s", self.config.resource, exc)
+        self._link.close()
 
     def __enter__(self) -> Generator33500:
         return self
@@ -174,20 +162,21 @@ class Generator33500:
             self._intended[n]["output_on"] = bool(on)
         return self._apply(commands)
 
-    def safe_state(self) -> bool:
-        """Both outputs off. Never raises: a failure is logged and kept in ``last_fault``."""
+    def safe_state(self) -> SafeReport:
+        """Both outputs off, read back. Never raises: a failure is logged, kept in
+        ``last_fault`` and reported."""
         commands = [f"OUTP{n} OFF" for n in ALL_CHANNELS]
         try:
-            with self._reply_timeout(SAFE_REPLY_TIMEOUT_S):
+            with self._link.reply_timeout(SAFE_REPLY_TIMEOUT_S):
                 self._with_link(lambda: self._outputs_off(commands))
         except InstrumentError as exc:
             self.last_fault = exc
             log.error("%s: could not confirm the generator outputs are off: %s",
                       self._name, exc)
-            return False
+            return SafeReport("generator", False, f"outputs off not confirmed ({exc})")
         for wanted in self._intended.values():
             wanted["output_on"] = False
-        return True
+        return SafeReport("generator", True, "outputs off (read back)")
 
     def settings(self) -> DriveSettings:
         return self._with_link(self._read_settings)
@@ -223,7 +212,7 @@ class Generator33500:
 
         def batch() -> tuple[list[tuple[int, str]], DriveSettings]:
             for command in commands:
-                self._res.write(command)
+                self._link.write(command)
             return self._drain_errors(), self._read_settings()
 
         errors, settings = self._with_link(batch)
@@ -241,7 +230,7 @@ class Generator33500:
         return settings
 
     def _drain_errors(self) -> list[tuple[int, str]]:
-        errors = []
+        errors: list[tuple[int, str]] = []
         for _ in range(ERROR_QUEUE_SIZE + 1):
             code, text = replies.error(self._query("SYST:ERR?"), self._name)
             if code == 0:
@@ -272,7 +261,7 @@ class Generator33500:
 
     def _outputs_off(self, commands: Sequence[str]) -> None:
         for command in commands:
-            self._res.write(command)
+            self._link.write(command)
         states = replies.split_fields(
             self._query(";".join(f"OUTP{n}?" for n in ALL_CHANNELS)), len(ALL_CHANNELS),
             self._name)
@@ -282,59 +271,12 @@ class Generator33500:
 
     # ---- link ----------------------------------------------------------------------------
     def _query(self, message: str) -> str:
-        try:
-            return self._res.query(message)
-        except UnicodeDecodeError as exc:
-            raise GarbledReply(f"{self._name}: non-ASCII reply to {message!r}") from exc
-
-    def _open(self) -> None:
-        if self._res is not None:
-            return
-        if self._rm is None:
-            self._rm = pyvisa.ResourceManager("@py")
-        self._res = self._rm.open_resource(
-            self._name, read_termination="\n", write_termination="\n",
-            timeout=round(self._timeout_s * 1000))
-
-    @contextlib.contextmanager
-    def _reply_timeout(self, seconds: float) -> Iterator[None]:
-        """Wait at most ``seconds`` for each reply inside the block (a reopen too)."""
-        before = self._timeout_s
-        self._timeout_s = min(before, seconds)
-        try:
-            self._apply_timeout()
-            yield
-        finally:
-            self._timeout_s = before
-            self._apply_timeout()
-
-    def _apply_timeout(self) -> None:
-        if self._res is not None:
-            try:
-                self._res.timeout = round(self._timeout_s * 1000)
-            except Exception as exc:  # a dead session: the next use reopens it anyway
-                log.debug("setting the timeout of %s: %s", self._name, exc)
+        return self._link.query(message)
 
     def _with_link(self, action: Callable[[], T]) -> T:
         """Run ``action``; on a dead link close, reopen once and rerun it (batches are
         idempotent settings), then give up with LinkDown."""
-        for attempt in (1, 2):
-            try:
-                self._open()
-                return action()
-            except GarbledReply:
-                self.close()  # the stream may be out of step with our queries
-                raise
-            except LINK_ERRORS as exc:
-                self.close()
-                if attempt == 2:
-                    raise LinkDown(
-                        f"{self._name}: the function generator does not answer after a "
-                        f"reconnect ({type(exc).__name__}: {exc}). Check that it is powered "
-                        "on, its LAN cable, and that the resource address (raw SCPI socket, "
-                        "port 5025) matches the instrument's IP.") from exc
-                log.warning("%s: link lost (%s); reconnecting once", self._name, exc)
-        raise AssertionError("unreachable")
+        return self._link.run(action)
 
 
 def _same(wanted: Any, got: Any) -> bool:

@@ -1,12 +1,15 @@
-"""Strict readers of 33500-series replies: anything unexpected is a garbled reply."""
+"""Strict readers of 33500-series replies: anything unexpected is a garbled reply
+(`rig.errors.GarbledReply`)."""
 
 from __future__ import annotations
 
 import math
 import re
 
-from drivers.fgen33500.role import Identity
-from rig.errors import InstrumentError
+from drivers.scpilink import identity
+from rig.errors import GarbledReply
+
+__all__ = ["GarbledReply", "boolean", "enum", "error", "identity", "number", "split_fields"]
 
 INF_LOAD_READ = 9.9e37
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
@@ -14,14 +17,11 @@ _ERROR = re.compile(r'([+-]?\d+),"([^"]*)"')
 _ENUM = re.compile(r"[A-Z][A-Z0-9]*")
 
 
-class GarbledReply(InstrumentError):
-    """A reply that does not parse: line noise, or replies out of step with queries."""
-
-
 def split_fields(reply: str, expected: int, resource: str) -> list[str]:
     """A compound reply's ';'-joined fields (a ';' inside quotes is text)."""
     fields: list[str] = []
-    current, quoted = [], False
+    current: list[str] = []
+    quoted = False
     for ch in reply:
         if ch == '"':
             quoted = not quoted
@@ -63,10 +63,3 @@ def error(text: str, resource: str) -> tuple[int, str]:
     if m is None:
         raise GarbledReply(f"{resource}: SYST:ERR? answered {text!r}")
     return int(m.group(1)), m.group(2)
-
-
-def identity(text: str, resource: str) -> Identity:
-    parts = [p.strip() for p in text.split(",")]
-    if len(parts) != 4 or not all(parts) or not all(p.isprintable() for p in parts):
-        raise GarbledReply(f"{resource}: *IDN? answered {text!r}")
-    return Identity(*parts)

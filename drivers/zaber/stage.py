@@ -1,4 +1,5 @@
-"""Driver of a Zaber stage in the ASCII protocol, and the translation-stage role.
+"""Driver of a Zaber stage in the ASCII protocol (model ``zaber-ascii``; it plays the
+`drivers.roles.TranslationStage` role).
 
 The driver never sleeps on its own: a command is one write and the read of its reply.
 Waiting for a move belongs to the engine (poll ``is_busy()`` or call ``wait_idle`` with
@@ -11,10 +12,11 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import serial
 
+from drivers.roles import SafeReport
 from rig.errors import (
     ConfigError,
     InstrumentError,
@@ -55,24 +57,6 @@ class StageIdentity:
     firmware: str
     axis_count: int
     resolution: int
-
-
-@runtime_checkable
-class TranslationStage(Protocol):
-    """What the engine needs of a stage; positions in m, velocities in m/s."""
-
-    def home(self) -> None: ...
-    def move_velocity(self, v_m_s: float) -> float: ...
-    def move_to(self, position_m: float) -> float: ...
-    def move_by(self, distance_m: float, v_m_s: float) -> float: ...
-    def stop(self) -> None: ...
-    def estop(self) -> None: ...
-    def position(self) -> float: ...
-    def is_busy(self) -> bool: ...
-    def limits(self) -> tuple[float, float]: ...
-    def check(self) -> frozenset[str]: ...
-    def safe_state(self) -> str | None: ...
-    def identity(self) -> StageIdentity: ...
 
 
 SerialFactory = Callable[..., Any]
@@ -365,14 +349,15 @@ class ZaberStage:
             raise StageError(f"the stage reports a fault ({named}); see the Zaber manual")
         return flags
 
-    def safe_state(self) -> str | None:
-        """Stop the stage; tolerate a dead link. None if stopped, else why not."""
+    def safe_state(self) -> SafeReport:
+        """Stop the stage; tolerate a dead link. Confirmed when the stage acknowledged
+        the stop, else why not."""
         try:
             self.stop()
         except InstrumentError as e:
             log.error("stage safe state not confirmed: %s", e)
-            return f"stage stop not confirmed: {e}"
-        return None
+            return SafeReport("stage", False, f"stage stop not confirmed: {e}")
+        return SafeReport("stage", True, "stop acknowledged")
 
     def identity(self) -> StageIdentity:
         def device_get(name: str) -> str:

@@ -10,28 +10,22 @@ the cell.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
+
+from drivers.roles import SafeReport
 
 #: Wall seconds the whole safe state may take: the instruments are asked in parallel,
 #: and one that has not answered by then is reported as not confirmed.
 SAFE_DEADLINE_S = 1.5
 
 
-@dataclass(frozen=True)
-class SafeCheck:
-    """One instrument's answer to "be safe"."""
-
-    instrument: str  # generator | stage | daq | snapshot daq
-    confirmed: bool
-    detail: str  # what it confirmed, or why not and what it last reported
-
-    def line(self) -> str:
-        state = "safe (confirmed)" if self.confirmed else "NOT confirmed safe"
-        return f"{self.instrument}: {state}: {self.detail}"
+#: One instrument's answer to "be safe", as the instrument gave it (`SafeReport`, the
+#: result of every role's ``safe_state()``), named by the part it plays in this rig.
+SafeCheck = SafeReport
 
 
 def _ask(name: str, inst: Any) -> SafeCheck:
@@ -39,18 +33,9 @@ def _ask(name: str, inst: Any) -> SafeCheck:
         result = inst.safe_state()
     except Exception as exc:  # a safe state must go on to the next instrument
         return SafeCheck(name, False, f"{type(exc).__name__}: {exc}")
-    if name == "generator":
-        if result is False:
-            fault = getattr(inst, "last_fault", None)
-            return SafeCheck(name, False, f"outputs off not confirmed ({fault})")
-        return SafeCheck(name, True, "outputs off (read back)")
-    if name == "stage":
-        if isinstance(result, str):
-            return SafeCheck(name, False, result)
-        return SafeCheck(name, True, "stop acknowledged")
-    if isinstance(result, str):
-        return SafeCheck(name, False, result)
-    return SafeCheck(name, True, "acquisition stopped, tasks released")
+    if not isinstance(result, SafeReport):
+        return SafeCheck(name, False, f"its driver answered {result!r}, not a SafeReport")
+    return dataclasses.replace(result, instrument=name)
 
 
 def safe_state(instruments: list[tuple[str, Any]], *,

@@ -8,7 +8,6 @@ points the rig config at the simulated rig and passes its operator hooks.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import logging
 import platform
@@ -63,22 +62,23 @@ def new_run_paths(out_dir: Path, protocol_name: str) -> RunPaths:
 
 @contextlib.contextmanager
 def open_instruments(rig: Any) -> Iterator[Instruments]:
-    """The drivers of the rig config's instruments; closed (after the safe state) at exit."""
-    from drivers.daq import NiDaq
-    from drivers.fgen33500 import Generator33500
-    from drivers.zaber import ZaberStage
+    """The drivers of the rig config's instruments, each the model its section names
+    (`drivers.registry`) and checked against its role; closed (after the safe state)
+    at exit."""
+    from drivers.registry import companion_config, open_driver
 
     for name in ("generator", "stage", "daq"):
         if getattr(rig, name) is None:
             raise ConfigError(f"{rig.path}: the rig config has no {name} section; a run "
                               "needs the generator, the stage and the DAQ")
-    gen = Generator33500(rig.generator)
-    stage = ZaberStage(rig.stage)
-    # The snapshot DAQ's tasks get their own names: DAQmx task names are unique, and the
-    # main acquisition may hold an accelerometer task of its own at the same time.
-    daq = NiDaq(rig.daq)
-    snap = NiDaq(dataclasses.replace(rig.daq, task_prefix=f"{rig.daq.task_prefix}-snap"))
-    inst = Instruments(gen, stage, daq, snap if rig.daq.accel is not None else None)
+    drivers = {name: open_driver(name, rig.model(name), getattr(rig, name), rig=rig.path)
+               for name in ("generator", "stage", "daq")}
+    gen, stage, daq = drivers["generator"], drivers["stage"], drivers["daq"]
+    # A second acquisition for accelerometer snapshots, when the DAQ model has one.
+    snap_config = companion_config("daq", rig.model("daq"), rig.daq)
+    snap = (open_driver("daq", rig.model("daq"), snap_config, rig=rig.path)
+            if snap_config is not None else None)
+    inst = Instruments(gen, stage, daq, snap)
     try:
         stage.open()
         inst.identities = {"generator": _plain(gen.identity()),
@@ -86,7 +86,10 @@ def open_instruments(rig: Any) -> Iterator[Instruments]:
         yield inst
     finally:
         safe_state(inst.named())
-        for closer in (gen.close, stage.close, daq.safe_state, snap.safe_state):
+        closers = [gen.close, stage.close, daq.safe_state]
+        if snap is not None:
+            closers.append(snap.safe_state)
+        for closer in closers:
             with contextlib.suppress(Exception):
                 closer()
 
