@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from simulators.fgen33500.instrument import InstrumentModel
-from simulators.fgen33500.scpi import (
+from simulators.scpi.syntax import (
     ScpiError,
     compile_pattern,
     format_nr3,

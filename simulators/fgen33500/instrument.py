@@ -16,35 +16,30 @@ Reading of the manual where it is terse (documented here, tested in the tests):
   the others. A header without a leading ':' is first tried relative to the previous
   command's path, as IEEE 488.2 says (``SOUR2:FREQ 400;VOLT 1`` sets channel 2,
   ``VOLT:LIM:HIGH 1;LOW -1`` the low limit), then from the root, as the 33500 accepts.
+  (Message handling, the error queue and the common commands are the shared SCPI core,
+  `simulators.scpi.ScpiDevice`.)
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import threading
-from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
-from simulators.fgen33500.scpi import (
+from simulators.scpi.device import ScpiDevice
+from simulators.scpi.syntax import (
     ScpiError,
-    compile_pattern,
     format_nr3,
-    match_header,
     parse_bool,
     parse_choice,
-    parse_header,
     parse_number,
-    split_outside_quotes,
-    split_unit,
 )
 
 SOURCE_IMPEDANCE = 50.0  # ohm
 EMF_MAX = 10.0  # V: 5 V peak into 50 ohm
 AMP_EMF_MIN, AMP_EMF_MAX = 2e-3, 20.0  # 1 mVpp .. 10 Vpp into 50 ohm
 INF_LOAD_READ = 9.9e37
-QUEUE_SIZE = 20
 FUNCTIONS = ("SINusoid", "SQUare", "RAMP", "PULSe", "TRIangle", "NOISe", "PRBS", "ARB", "DC")
 FREQ_MAX = {"SIN": 30e6, "SQU": 30e6, "RAMP": 200e3, "TRI": 200e3, "PULS": 30e6,
             "NOIS": 30e6, "PRBS": 30e6, "ARB": 30e6, "DC": 30e6}
@@ -101,48 +96,14 @@ class _Channel:
         return 1.0 if math.isinf(self.load) else self.load / (self.load + SOURCE_IMPEDANCE)
 
 
-@dataclass(frozen=True)
-class _Command:
-    pattern: tuple
-    setter: Callable[[int, list[str]], None] | None
-    query: Callable[[int, list[str]], str] | None
-
-
-class InstrumentModel:
+class InstrumentModel(ScpiDevice):
     """The 33522B's settings and error queue; ``execute`` takes one message, thread-safe."""
 
     def __init__(self, *, serial: str = "MY00000001", vendor: str = "Agilent Technologies",
                  firmware: str = "4.00-1.19-2.00-58-00") -> None:
-        self.idn = f"{vendor},33522B,{serial},{firmware}"
-        self._lock = threading.RLock()
-        self._errors: deque[tuple[int, str]] = deque()
-        self._path: tuple[tuple[str, int | None], ...] = ()  # SCPI current path in a message
-        self._reset()
-        self._commands = [_Command(compile_pattern(p), s, q) for p, s, q in self._table()]
+        super().__init__(f"{vendor},33522B,{serial},{firmware}")
 
     # ---- public -----------------------------------------------------------------
-    def execute(self, message: str) -> str | None:
-        """Run one message (no terminator); the reply line, or None when nothing is due."""
-        with self._lock:
-            try:
-                units = split_outside_quotes(message, ";")
-            except ScpiError as exc:
-                self._push(exc.code, exc.text)
-                return None
-            replies = []
-            self._path = ()
-            for unit in units:
-                if not unit.strip():
-                    continue
-                try:
-                    reply = self._execute_unit(unit)
-                except ScpiError as exc:
-                    self._push(exc.code, exc.text)
-                    continue
-                if reply is not None:
-                    replies.append(reply)
-            return ";".join(replies) if replies else None
-
     def channel_state(self, n: int) -> ChannelState:
         with self._lock:
             return self._state(n)
@@ -153,10 +114,17 @@ class InstrumentModel:
                                      self._synced, len(self._errors))
 
     # ---- machinery -----------------------------------------------------------------
-    def _reset(self) -> None:
+    def reset(self) -> None:
         self._ch = {1: _Channel(), 2: _Channel()}
         self._track = "OFF"
         self._synced = True
+
+    def channel(self, suffixes: Mapping[str, int | None]) -> int:
+        given = [n for n in (suffixes.get("SOUR"), suffixes.get("OUTP")) if n is not None]
+        channel = given[0] if given else 1
+        if channel not in (1, 2):
+            raise ScpiError(-114)
+        return channel
 
     def _state(self, n: int) -> ChannelState:
         ch = self._ch[n]
@@ -167,60 +135,6 @@ class InstrumentModel:
             ch = dataclasses.replace(src, output=ch.output, load=ch.load)
         return ChannelState(ch.output, ch.function, ch.frequency, ch.amp * ch.k,
                             ch.offset * ch.k, ch.duty, ch.phase, inverted, ch.load)
-
-    def _push(self, code: int, text: str) -> None:
-        if len(self._errors) >= QUEUE_SIZE:
-            # The most recent stored error gives way to the overflow marker.
-            self._errors[-1] = (-350, "Queue overflow")
-            return
-        self._errors.append((code, text))
-
-    def _execute_unit(self, unit: str) -> str | None:
-        head_text, param_text = split_unit(unit)
-        header = parse_header(head_text)
-        params = [p.strip() for p in split_outside_quotes(param_text, ",")] if param_text else []
-        if header.common:
-            return self._common(header.nodes[0][0], header.query, params)
-        tries = [header.nodes]
-        if self._path and not head_text.startswith(":"):
-            tries.insert(0, self._path + header.nodes)
-        command, suffixes, nodes = self._lookup(tries)
-        self._path = nodes[:-1]
-        given = [n for n in (suffixes.get("SOUR"), suffixes.get("OUTP")) if n is not None]
-        channel = given[0] if given else 1
-        if channel not in (1, 2):
-            raise ScpiError(-114)
-        handler = command.query if header.query else command.setter
-        if handler is None:
-            raise ScpiError(-113)
-        return handler(channel, params)
-
-    def _lookup(self, tries: list) -> tuple[_Command, dict[str, int | None], tuple]:
-        for nodes in tries:
-            for command in self._commands:
-                suffixes = match_header(command.pattern, nodes)
-                if suffixes is not None:
-                    return command, suffixes, nodes
-        raise ScpiError(-113)
-
-    def _common(self, name: str, query: bool, params: list[str]) -> str | None:
-        if params:
-            raise ScpiError(-108)
-        if name == "*IDN" and query:
-            return self.idn
-        if name == "*OPC":
-            return "1" if query else None
-        if name == "*RST" and not query:
-            self._reset()
-            return None
-        if name == "*CLS" and not query:
-            self._errors.clear()
-            return None
-        if name in ("*WAI", "*TRG") and not query:
-            return None
-        if name in ("*ESR", "*STB", "*TST") and query:
-            return "+0"
-        raise ScpiError(-113)
 
     def _channel(self, n: int) -> _Channel:
         # With TRAC ON/INV the settings of channel 2 are those of channel 1.
@@ -238,10 +152,10 @@ class InstrumentModel:
             return default
         value = float(value) * scale
         if value > hi * (1 + EPS) + EPS:
-            self._push(-222, "Data out of range;value clipped to upper limit")
+            self.push_error(-222, "Data out of range;value clipped to upper limit")
             return hi
         if value < lo * (1 - EPS * math.copysign(1, lo)) - EPS:
-            self._push(-222, "Data out of range;value clipped to lower limit")
+            self.push_error(-222, "Data out of range;value clipped to lower limit")
             return lo
         return value
 
@@ -259,10 +173,10 @@ class InstrumentModel:
             amp = min(amp, hi - lo)
             off = min(max(off, lo + amp / 2), hi - amp / 2)
         ch.amp, ch.offset = max(amp, AMP_EMF_MIN), off
-        self._push(-221, f"Settings conflict;{moved} limited by VOLT:LIM")
+        self.push_error(-221, f"Settings conflict;{moved} limited by VOLT:LIM")
 
     # ---- command table -----------------------------------------------------------------
-    def _table(self) -> Sequence[tuple[str, Callable | None, Callable | None]]:
+    def command_table(self) -> Sequence[tuple[str, Callable | None, Callable | None]]:
         return [
             ("SYSTem:ERRor:[NEXT]", None, self._q_error),
             ("[SOURce#]:FUNCtion:SQUare:DCYCle", self._s_dcyc,
@@ -306,7 +220,7 @@ class InstrumentModel:
 
     def _q_error(self, n: int, params: list[str]) -> str:
         _none(params)
-        code, text = self._errors.popleft() if self._errors else (0, "No error")
+        code, text = self.pop_error()
         return f'{code:+d},"{text}"'
 
     def _s_func(self, n: int, params: list[str]) -> None:
@@ -315,7 +229,7 @@ class InstrumentModel:
         top = FREQ_MAX[ch.function]
         if ch.frequency > top:
             ch.frequency = top
-            self._push(-221, "Settings conflict;frequency changed due to function")
+            self.push_error(-221, "Settings conflict;frequency changed due to function")
 
     def _q_func(self, n: int, params: list[str]) -> str:
         _none(params)
@@ -376,7 +290,7 @@ class InstrumentModel:
         room = 2 * (EMF_MAX - abs(ch.offset))
         if amp > room + EPS:
             amp = room
-            self._push(-221, "Settings conflict;amplitude changed due to offset")
+            self.push_error(-221, "Settings conflict;amplitude changed due to offset")
         ch.amp = amp
         self._limit_levels(ch, "amplitude")
 
@@ -393,7 +307,7 @@ class InstrumentModel:
         room = EMF_MAX - ch.amp / 2
         if abs(off) > room + EPS:
             off = math.copysign(room, off)
-            self._push(-221, "Settings conflict;offset changed due to amplitude")
+            self.push_error(-221, "Settings conflict;offset changed due to amplitude")
         ch.offset = off
         self._limit_levels(ch, "offset")
 
@@ -407,12 +321,12 @@ class InstrumentModel:
                 high = level
                 if high - low < AMP_EMF_MIN:
                     low = high - AMP_EMF_MIN
-                    self._push(-221, "Settings conflict;low level changed due to high level")
+                    self.push_error(-221, "Settings conflict;low level changed due to high level")
             else:
                 low = level
                 if high - low < AMP_EMF_MIN:
                     high = low + AMP_EMF_MIN
-                    self._push(-221, "Settings conflict;high level changed due to low level")
+                    self.push_error(-221, "Settings conflict;high level changed due to low level")
             ch.amp, ch.offset = min(high - low, AMP_EMF_MAX), (high + low) / 2
             self._limit_levels(ch, "offset")
         return setter

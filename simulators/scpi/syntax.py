@@ -1,6 +1,7 @@
 """SCPI message syntax as an IEEE 488.2 instrument parses it: units, headers, parameters.
 
-Pure functions, no instrument state, so they can be property-tested alone.
+Pure functions, no instrument state, so they can be property-tested alone; shared by
+every simulated SCPI instrument (the 33522B, the Siglent SDG).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-# Standard SCPI error texts (Keysight adds detail after a ';' for some of them).
+# Standard SCPI error texts (an instrument may add detail after a ';').
 ERROR_TEXT = {
     0: "No error",
     -102: "Syntax error",
