@@ -1,8 +1,11 @@
-"""``rig run PROTOCOL [--sim] [--out DIR]`` and ``rig resume RUN``.
+"""``rig run PROTOCOL [--sim] [--rig RIG.yaml] [--out DIR]`` and ``rig resume RUN``.
 
 Exit codes: 0 done, 1 faulted, 2 invalid input, 130 interrupted (resumable with
 ``rig resume``). With ``--sim`` the simulated rig runs in this process on loopback and
-the drivers reach it through the same wire protocols as the real instruments.
+the drivers reach it through the same wire protocols as the real instruments; its rig
+config is ``protocols/rigs/sim.yaml``, or the simulated rig config ``--rig`` names
+(``--rig protocols/rigs/sim-sdg.yaml``: the same rig with a Siglent SDG), whose
+generator ``model:`` also picks the generator the simulated rig serves.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ def add_parsers(sub: Any) -> None:
                      help="protocol YAML, or the name of one in the library (e.g. demo)")
     run.add_argument("--sim", action="store_true",
                      help="start the simulated rig on loopback and use its rig config")
+    run.add_argument("--rig", type=Path, default=None,
+                     help="the rig config to run on instead of the protocol's rig:; with "
+                          "--sim a simulated rig's config (default protocols/rigs/sim.yaml; "
+                          "e.g. protocols/rigs/sim-sdg.yaml, the generator a Siglent SDG)")
     run.add_argument("--out", type=Path, default=Path("runs"), help="run directory")
     run.add_argument("--seed", type=int, default=None,
                      help="order seed (default: the protocol's, else one drawn and recorded)")
@@ -74,16 +81,54 @@ class SimHooks:
 def simulated_rig(seed: int, config: Path | None = None, *,
                   rig_config: Path = SIM_RIG) -> Iterator[tuple[Any, Any]]:
     """A running `SimulatedRig` (built-in values, or the YAML ``config``) and the rig
-    config ``rig_config`` (the simulated rig's own by default) pointed at it."""
+    config ``rig_config`` (the simulated rig's own by default) pointed at it. The
+    simulated rig serves the generator model ``rig_config`` names."""
     from rig.config import load_rig_config
+    from rig.protocol.rigload import load_rig_for_validation
     from rig.simconfig import load_sim_config
     from simulators.simrig import SimulatedRig
+    from simulators.simrig.config import SimConfigError
 
+    rig_config = Path(rig_config)
+    _check_simulated(rig_config)
+    model = load_rig_for_validation(rig_config)[0].model("generator")
     sim_config = load_sim_config(config)
-    with SimulatedRig(sim_config, seed=seed) as sim, tempfile.TemporaryDirectory() as tmp:
+    try:
+        sim = SimulatedRig(sim_config, seed=seed, generator=model)
+    except SimConfigError as exc:
+        raise ConfigError(f"{rig_config}: {exc}") from None
+    with sim, tempfile.TemporaryDirectory() as tmp:
         ports = Path(tmp) / "endpoints.json"
         ports.write_text(json.dumps(sim.endpoints()), encoding="utf-8")
         yield sim, load_rig_config(rig_config, endpoints=ports)
+
+
+#: The addresses a simulated rig's config takes from the simulated rig's endpoints.
+_SIM_ADDRESSES = ("${fgen}", "${daq}")
+
+
+def _check_simulated(path: Path) -> None:
+    """A rig config given with --sim must point the drivers at the simulated rig (its
+    addresses the endpoints' ``${fgen}``, ``${stage}``, ``${daq}``), never at hardware."""
+    from rig.yamlsource import load
+
+    data, _ = load(path)
+    found: list[str] = []
+    stack = [data]
+    while stack:  # every text value of the document: where a ${...} can be
+        value = stack.pop()
+        if isinstance(value, dict):
+            stack.extend(value.values())
+        elif isinstance(value, list):
+            stack.extend(value)
+        elif isinstance(value, str):
+            found.append(value)
+    texts = " ".join(found)
+    if not all(a in texts for a in _SIM_ADDRESSES) or "${stage" not in texts:
+        raise ConfigError(f"{path}: not a simulated rig's config: with --sim the rig's "
+                          "addresses must be the simulated rig's (${fgen}, ${stage}, ${daq}, "
+                          "as in protocols/rigs/sim.yaml); without --sim it runs on the "
+                          "instruments it names")
 
 
 # ---- progress ------------------------------------------------------------------------
@@ -191,8 +236,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rig.protocol.library import resolve
 
     args.protocol = resolve(args.protocol)
+    rig_path: Path | None = getattr(args, "rig", None)
     try:
-        plan = load_protocol(args.protocol, seed=args.seed, rig=_sim_rig() if args.sim else None)
+        if args.sim:
+            if rig_path is not None:
+                _check_simulated(rig_path)
+            rig = _sim_rig(rig_path)
+        elif rig_path is not None:
+            from rig.protocol.rigload import load_rig_for_validation
+
+            rig = load_rig_for_validation(rig_path)[0]
+        else:
+            rig = None
+        plan = load_protocol(args.protocol, seed=args.seed, rig=rig)
         if args.sim_config is not None:  # its problems before anything starts
             from rig.simconfig import load_sim_config
 
@@ -201,24 +257,29 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"rig run: {exc}", file=sys.stderr)
         return EXIT_INVALID
     if not args.sim:
-        _refuse_simulated_rig_without_sim(plan)
+        _refuse_simulated_rig_without_sim(plan, rig_path)
     from rig.engine.session import new_run_paths
 
     paths = new_run_paths(args.out, plan.name)
     return _execute(plan, paths, sim=args.sim, sim_seed=args.sim_seed, resume=False,
-                    sim_config=args.sim_config)
+                    sim_config=args.sim_config, rig_path=rig_path)
 
 
-def _refuse_simulated_rig_without_sim(plan: Any) -> None:
-    """`rig run` on the simulated rig's config, with no simulated rig serving it."""
-    rig = plan.rig_path
-    if rig is None or Path(rig).resolve() != SIM_RIG.resolve():
+def _refuse_simulated_rig_without_sim(plan: Any, rig_path: Path | None = None) -> None:
+    """`rig run` on a simulated rig's config (sim.yaml, sim-sdg.yaml ... of the library),
+    with no simulated rig serving it."""
+    rig = rig_path or plan.rig_path
+    if rig is None:
+        return
+    rig = Path(rig).resolve()
+    if rig.parent != SIM_RIG.resolve().parent or not rig.name.startswith("sim"):
         return
     endpoints = SIM_RIG.parent / "sim-endpoints.json"
     if not endpoints.exists():
-        raise ConfigError(f"{plan.path}: its rig config {rig} is the simulated rig's, and no "
-                          f"simulated rig serves it ({endpoints.name} is missing): add --sim "
-                          f"(or start `rig sim serve --ports-file {endpoints}` first)")
+        raise ConfigError(f"{plan.path}: its rig config {rig_path or plan.rig_path} is a "
+                          f"simulated rig's, and no simulated rig serves it "
+                          f"({endpoints.name} is missing): add --sim (or start `rig sim "
+                          f"serve --ports-file {endpoints}` first)")
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
@@ -231,7 +292,10 @@ def cmd_resume(args: argparse.Namespace) -> int:
         src = resume_sources(paths, recorded=bool(getattr(args, "recorded", False)))
         started = src.started
         sim = bool(started.get("sim"))
-        rig = _sim_rig() if sim else None
+        rig_path = src.rig_path
+        if sim:
+            rig_path = _recorded_sim_rig(started, src.notes)
+        rig = _sim_rig(rig_path) if sim else None
         if rig is None and src.rig_path is not None:
             from rig.protocol.rigload import load_rig_for_validation
 
@@ -246,14 +310,31 @@ def cmd_resume(args: argparse.Namespace) -> int:
     cfg = started.get("sim_config")
     return _execute(plan, paths, sim=sim, sim_seed=int(started.get("sim_seed", 0)),
                     resume=True, sim_config=Path(cfg) if cfg else None,
-                    rig_path=src.rig_path)
+                    rig_path=rig_path)
 
 
-def _sim_rig() -> Any:
-    """The simulated rig's config, for validation before the simulator starts."""
-    from rig.protocol.rigload import sim_rig_config
+def _recorded_sim_rig(started: dict[str, Any], notes: list[str]) -> Path:
+    """The simulated rig config a run on the simulated rig started with (the journal's
+    ``rig``), sim.yaml when it is gone (said in ``notes``)."""
+    recorded = started.get("rig")
+    if not recorded or Path(str(recorded)).resolve() == SIM_RIG.resolve():
+        return SIM_RIG
+    path = Path(str(recorded))
+    if path.is_file():
+        return path
+    notes.append(f"the simulated rig's config {path} is gone: the run goes on with "
+                 f"{SIM_RIG}")
+    return SIM_RIG
 
-    return sim_rig_config()
+
+def _sim_rig(path: Path | None = None) -> Any:
+    """The simulated rig's config (sim.yaml, or the simulated rig config at ``path``),
+    for validation before the simulator starts."""
+    from rig.protocol.rigload import load_rig_for_validation, sim_rig_config
+
+    if path is None or Path(path).resolve() == SIM_RIG.resolve():
+        return sim_rig_config()
+    return load_rig_for_validation(Path(path))[0]
 
 
 def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
@@ -275,8 +356,9 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     try:
         display = (progress if isinstance(progress, ProgressDisplay)
                    else contextlib.nullcontext())
-        with _signals(box), display, (simulated_rig(sim_seed, sim_config) if sim
-                             else contextlib.nullcontext((None, None))) as (rig_sim, rig_cfg):
+        simulated = (simulated_rig(sim_seed, sim_config, rig_config=rig_path or SIM_RIG)
+                     if sim else contextlib.nullcontext((None, None)))
+        with _signals(box), display, simulated as (rig_sim, rig_cfg):
             hooks = SimHooks(rig_sim) if rig_sim is not None else None
             if rig_cfg is None:
                 rig_file = rig_path or plan.rig_path

@@ -4,6 +4,7 @@
 rig: lab-1
 
 generator:                      # Keysight/Agilent 33522B, raw SCPI socket
+  model: keysight-33500b        # or siglent-sdg (its keys: README, "Instruments")
   resource: "REPLACE: the generator's LAN address, e.g. TCPIP::192.168.1.20::5025::SOCKET"
   frequency: 400.0              # Hz, square wave
   antiphase: phase              # channel 2 at 180 degrees (or: polarity)
@@ -13,6 +14,7 @@ generator:                      # Keysight/Agilent 33522B, raw SCPI socket
   max_drive_vpp: 10.0           # V peak-to-peak at 100 % vibration
 
 stage:                          # Zaber stage on its serial line
+  model: zaber-ascii
   port: "REPLACE: the stage's serial device (or socket://<host>:55551 through a Zaber LAN box), e.g. /dev/ttyUSB0"
   microstep_m: "REPLACE: lead / (200 x 64) of the stage model in use, in m, e.g. 0.047625e-6"
   travel_min_m: 0.0
@@ -20,6 +22,7 @@ stage:                          # Zaber stage on its serial line
   max_velocity_m_s: 5.0e-3
 
 daq:                            # NI cDAQ, local NI-DAQmx driver (grpc_address null)
+  model: ni-daqmx
   buffer_s: 120                 # each task buffers 2 min of samples: long blocks in slow pulls
   grpc_address: null
   force:                        # load cell under M2, NI 9237 full bridge

@@ -3,13 +3,15 @@
 # The ${...} addresses are filled from that endpoints file when this config is loaded.
 # Calibrations match the simulator's defaults (simulators.simrig.SimRigConfig): the
 # load cell is 10 N at 2 mV/V, the lid table is simulators.simrig.lid_table(...);
-# tests/test_rig_config.py fails if the two drift apart.
+# tests/test_rig_config.py fails if the two drift apart. Each section names its
+# instrument's model (README "Instruments"); sim-sdg.yaml is this rig with a Siglent SDG.
 rig: simulated
 endpoints: sim-endpoints.json
 
-generator: {resource: '${fgen}', max_drive_vpp: 5.0, voltage_limit_low: -2.5, voltage_limit_high: 2.5}
-stage: {port: '${stage}', microstep_m: 4.7625e-08}
+generator: {model: keysight-33500b, resource: '${fgen}', max_drive_vpp: 5.0, voltage_limit_low: -2.5, voltage_limit_high: 2.5}
+stage: {model: zaber-ascii, port: '${stage}', microstep_m: 4.7625e-08}
 daq:
+  model: ni-daqmx
   grpc_address: ${daq}
   buffer_s: 120             # each task buffers 2 min: 60 s blocks in slow pulls
   force:

@@ -9,9 +9,10 @@ from typing import Any
 
 from simulators.clock import VirtualClock
 from simulators.daq import DaqGrpcServer
-from simulators.fgen33500 import Generator33500Server
 from simulators.packing import PackingModel
+from simulators.simrig import models
 from simulators.simrig.config import SimRigConfig
+from simulators.simrig.models import DEFAULT_GENERATOR, GeneratorServer
 from simulators.simrig.physics import DriveState, RigPhysics
 from simulators.zaber import AxisParams, ZaberAxisSim, ZaberPtyServer, ZaberTcpServer
 
@@ -33,7 +34,7 @@ class OutputTruth:
 
     channel: int
     on: bool
-    function: str  # "SQU", "SIN", ...
+    function: str  # as the instrument names it: "SQU", "SIN" (33522B), "SQUARE" (SDG) ...
     amplitude_vpp: float  # V peak-to-peak at the configured load
     frequency_hz: float
 
@@ -111,7 +112,7 @@ class World:
         return not self.unsafe()
 
 
-def read_world(now: float, fgen: Generator33500Server, axis: ZaberAxisSim,
+def read_world(now: float, fgen: GeneratorServer, axis: ZaberAxisSim,
                stage_links: list[bool], daq: DaqGrpcServer) -> World:
     """Assemble the truth from the simulators' own objects."""
     snap = fgen.snapshot()
@@ -139,15 +140,19 @@ class SimulatedRig:
 
     Virtual time (default) moves only when the DAQ delivers samples; ``realtime``
     follows the wall clock. ``seed`` fixes all noise and run-to-run scatter.
+    ``generator`` is the generator model served (`simulators.simrig.models`: the
+    33522B, ``keysight-33500b``, or a Siglent SDG, ``siglent-sdg``), as a rig config's
+    ``generator: {model: ...}`` names it; SimConfigError for one without a simulator.
     """
 
     def __init__(self, config: SimRigConfig | None = None, *, realtime: bool = False,
-                 seed: int = 0) -> None:
+                 seed: int = 0, generator: str = DEFAULT_GENERATOR) -> None:
         self.config = config if config is not None else SimRigConfig()
         c = self.config
+        self.generator_model = generator
+        self.fgen: GeneratorServer = models.generator(generator).server()
         self.clock = VirtualClock(realtime=realtime)
         self.model = PackingModel(c.packing, seed=seed)
-        self.fgen = Generator33500Server()
         start = round(c.start_position_m / c.microstep_m)
         limit = round(0.1 / c.microstep_m)
         self.axis = ZaberAxisSim(self.clock, AxisParams(

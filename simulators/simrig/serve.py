@@ -1,4 +1,4 @@
-"""``serve [--config SIMRIG.yaml] [--ports-file FILE] [--realtime] [--seed N]``.
+"""``serve [--config SIMRIG.yaml] [--ports-file FILE] [--realtime] [--seed N] [--generator MODEL]``.
 
 Starts the simulated rig, prints its endpoints as one JSON line (and writes them to
 the ports file, atomically, if asked), then serves until SIGINT or SIGTERM and stops
@@ -20,6 +20,7 @@ from types import FrameType
 import yaml
 
 from simulators.simrig.config import SimConfigError, SimRigConfig
+from simulators.simrig.models import DEFAULT_GENERATOR, simulated_generators
 from simulators.simrig.rig import SimulatedRig
 
 # Bounds on a config file, as the rig's own loader has them (simulators never import
@@ -121,6 +122,10 @@ def main(argv: list[str] | None = None, prog: str = "serve") -> int:
     parser.add_argument("--realtime", action="store_true",
                         help="follow the wall clock instead of the DAQ-paced virtual clock")
     parser.add_argument("--seed", type=int, default=0, help="seed of all noise (default 0)")
+    parser.add_argument("--generator", default=DEFAULT_GENERATOR, choices=simulated_generators(),
+                        help="the generator model served, as the rig config's generator "
+                             f"model: names it (default {DEFAULT_GENERATOR}; "
+                             "protocols/rigs/sim-sdg.yaml wants siglent-sdg)")
     args = parser.parse_args(argv)
     try:
         config = load_config(args.config)
@@ -133,7 +138,8 @@ def main(argv: list[str] | None = None, prog: str = "serve") -> int:
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rig = SimulatedRig(config, realtime=args.realtime, seed=args.seed)
+    rig = SimulatedRig(config, realtime=args.realtime, seed=args.seed,
+                       generator=args.generator)
     try:
         rig.start()
         endpoints = rig.endpoints()

@@ -1,9 +1,10 @@
 """The rig config sections that point the real drivers at a running simulated rig.
 
-Plain mappings in the drivers' YAML shapes (`GeneratorConfig`, `StageConfig`,
+Plain mappings in the drivers' YAML shapes (the generator model's config, `StageConfig`,
 `DaqConfig` `.from_dict`), so this module needs no driver import: the calibrations
 (load cell two-point scale, lid table, accelerometer sensitivity) and the generator's
-drive ceiling come from the same `SimRigConfig` the simulation uses.
+drive ceiling come from the same `SimRigConfig` the simulation uses; the generator
+section's shape from its model (`simulators.simrig.models`).
 """
 
 from __future__ import annotations
@@ -12,22 +13,24 @@ from collections.abc import Mapping
 from typing import Any
 
 from simulators.simrig.config import SimRigConfig, lid_table
+from simulators.simrig.models import DEFAULT_GENERATOR, generator
 
 DEFAULT_RATES = {"force": 1000.0, "lid": 100.0, "accel": 25_600.0}
 
 
 def driver_sections(endpoints: Mapping[str, Any], config: SimRigConfig | None = None, *,
                     rates: Mapping[str, float] | None = None, stage_via_pty: bool = False,
-                    sensors: tuple[str, ...] = ("force", "lid", "accel")
-                    ) -> dict[str, dict[str, Any]]:
-    """{"generator": ..., "stage": ..., "daq": ...} for `endpoints` of a running rig."""
+                    sensors: tuple[str, ...] = ("force", "lid", "accel"),
+                    generator_model: str = DEFAULT_GENERATOR) -> dict[str, dict[str, Any]]:
+    """{"generator": ..., "stage": ..., "daq": ...} for `endpoints` of a running rig;
+    the generator section is that of ``generator_model``'s driver (no ``model`` key: it
+    goes to the model's config class as it is)."""
     c = config if config is not None else SimRigConfig()
     r = {**DEFAULT_RATES, **(rates or {})}
     chans = endpoints["daq_channels"]
     # The drive that reaches the model's maximal voltage is the generator's ceiling.
     max_vpp = c.drive.piezo_vpp_at_max_drive / c.drive.amplifier_gain
-    generator = {"resource": endpoints["fgen"], "max_drive_vpp": max_vpp,
-                 "voltage_limit_low": -max_vpp / 2, "voltage_limit_high": max_vpp / 2}
+    gen = generator(generator_model).section(endpoints["fgen"], max_vpp)
     stage = {"port": endpoints["stage_pty" if stage_via_pty else "stage"],
              "microstep_m": c.microstep_m}
     f = c.force
@@ -48,4 +51,4 @@ def driver_sections(endpoints: Mapping[str, Any], config: SimRigConfig | None = 
     }
     for name in sensors:
         daq[name] = all_sections[name]
-    return {"generator": generator, "stage": stage, "daq": daq}
+    return {"generator": gen, "stage": stage, "daq": daq}
