@@ -1,8 +1,8 @@
 """The instrument roles: what the engine asks of a vibration source, a translation stage
 and a DAQ, whatever instrument plays the part, and the values they exchange.
 
-Each role is a `typing.Protocol` (runtime checkable): a driver fills a role by having
-its methods, not by inheriting from anything. `missing(driver, role)` names what a
+Each role is a `typing.Protocol`: a driver fills a role by having its methods, not by
+inheriting from anything. `missing(driver, role)` names what a
 driver lacks; the registry (`drivers.registry`) checks every driver against its role
 when a rig is opened, so a model that does not fit is a ConfigError naming the rig file
 and the model, before anything moves.
@@ -283,9 +283,12 @@ class Tareable(Protocol):
         ...
 
 
-@runtime_checkable
 class Daq(BlockSource, Tareable, SafeState, Protocol):
-    """Everything the engine asks of the rig's DAQ: force, lid and accelerometer."""
+    """Everything the engine asks of the rig's DAQ: force, lid and accelerometer.
+
+    Not runtime checkable: on Python 3.11 ``isinstance`` would read ``actual_rate``,
+    which a DAQ not yet started refuses; `missing` looks members up without running
+    them."""
 
 
 #: The role each rig config section's instrument plays.
