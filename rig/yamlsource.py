@@ -270,8 +270,8 @@ class _Builder:
         if tag == _INT and len(event.value) > 70:  # longer than any 64-bit integer's text
             raise self.fail(line, path, f"the integer {event.value[:40]!r}... does not fit "
                             f"in 64 bits ({INT64_MIN} .. {INT64_MAX})")
-        node = yaml.ScalarNode(tag, event.value, event.start_mark, event.end_mark,
-                               event.style)
+        node = yaml.ScalarNode(tag, event.value, event.start_mark,  # type: ignore[arg-type]
+                               event.end_mark, event.style)  # type: ignore[arg-type]
         build = {_INT: self.constructor.construct_yaml_int,
                  _FLOAT: self.constructor.construct_yaml_float,
                  _BOOL: self.constructor.construct_yaml_bool,
@@ -311,12 +311,12 @@ def loads(text: str, name: str = "<string>") -> tuple[Any, Source]:
         data = builder.run(parser)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{name}{line}: not valid YAML: {exc.problem or exc}") from None
+        where = f":{mark.line + 1}" if mark is not None else ""
+        raise ConfigError(f"{name}{where}: not valid YAML: {exc.problem or exc}") from None
     except yaml.reader.ReaderError as exc:  # a control character (no mark, a position)
         char = chr(exc.character) if isinstance(exc.character, int) else exc.character
-        line = _line_of_char(text, char)
-        raise ConfigError(f"{name}{'' if line is None else f':{line}'}: not valid YAML: the "
+        at = _line_of_char(text, char)
+        raise ConfigError(f"{name}{'' if at is None else f':{at}'}: not valid YAML: the "
                           f"character #x{ord(char or chr(0)):04x} is not allowed in YAML "
                           "text") from None
     except yaml.YAMLError as exc:

@@ -139,8 +139,9 @@ class ForceConfig:
         mode = r.text("mode", "bridge")
         if mode not in ("bridge", "voltage"):
             raise r.fail("mode", mode, "must be 'bridge' or 'voltage'")
-        common = dict(physical_channel=_channel(r), rate_hz=r.number("rate_hz", positive=True),
-                      mode=mode, range_n=r.number("range_n", 1000.0, positive=True))
+        common: dict[str, Any] = dict(
+            physical_channel=_channel(r), rate_hz=r.number("rate_hz", positive=True),
+            mode=mode, range_n=r.number("range_n", 1000.0, positive=True))
         if mode == "voltage":
             gain = r.number("newtons_per_volt")
             if gain == 0:
@@ -152,8 +153,9 @@ class ForceConfig:
         excit = r.number("excitation_v", 2.5, positive=True)
         if not 2.0 <= excit <= 10.0:
             raise r.fail("excitation_v", excit, "the NI 9237 excites bridges at 2..10 V")
+        n = r.numbers("newtons", 2)
         return cls(**common, electrical_mv_per_v=(e[0], e[1]),
-                   newtons=r.numbers("newtons", 2), excitation_v=excit,  # type: ignore[arg-type]
+                   newtons=(n[0], n[1]), excitation_v=excit,
                    bridge_resistance_ohm=r.number("bridge_resistance_ohm", 350.0,
                                                   positive=True))
 
@@ -222,7 +224,7 @@ class DaqConfig:
         address = r.raw("grpc_address", None)
         if address is not None and (not isinstance(address, str) or ":" not in address):
             raise r.fail("grpc_address", address, "must be 'host:port' or null")
-        sections = {}
+        sections: dict[str, Any] = {}
         for key, kind in (("force", ForceConfig), ("lid", LidConfig), ("accel", AccelConfig)):
             if r.has(key):
                 sections[key] = kind.from_dict(r.data[key], source, (*r.path, key))

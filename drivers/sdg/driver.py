@@ -194,13 +194,15 @@ class SiglentSdg:
         each (the SDG's guide documents no compound queries: four short queries, not the
         33522B's one)."""
         def ask() -> tuple[tuple[bool, float], ...]:
-            out = []
+            out: list[tuple[bool, float]] = []
             for n in self.config.channels:
                 on = replies.outp(self._link.query(f"C{n}:OUTP?"), n, self._name)[0]
                 wave = replies.bswv(self._link.query(f"C{n}:BSWV?"), n, self._name)
                 vpp = self._number(wave, "AMP", "V", n)
                 wanted = self._intended.get(n, {}).get("amplitude_vpp")
-                out.append((on, wanted if agrees("amplitude_vpp", wanted, vpp) else vpp))
+                if isinstance(wanted, float) and agrees("amplitude_vpp", wanted, vpp):
+                    vpp = wanted  # what was sent, confirmed to the echo's 6 digits
+                out.append((on, vpp))
             return tuple(out)
 
         return self._link.run(ask)

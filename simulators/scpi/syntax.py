@@ -201,7 +201,8 @@ def parse_bool(token: str) -> bool:
     word = token.upper()
     if word in ("ON", "OFF"):
         return word == "ON"
-    if _NUMBER.fullmatch(token) and not _NUMBER.fullmatch(token).group(2):
+    number = _NUMBER.fullmatch(token)
+    if number is not None and not number.group(2):
         return round(float(token)) != 0
     if _CHAR_DATA.fullmatch(token):
         raise ScpiError(-224, token)

@@ -24,10 +24,14 @@ from simulators.simrig.config import SimConfigError
 class ChannelOutput(Protocol):
     """One generator output as the rig's physics and `SimulatedRig.world` read it."""
 
-    output_on: bool
-    function: str
-    frequency: float  # Hz
-    amplitude_vpp: float  # V peak-to-peak at the configured load
+    @property
+    def output_on(self) -> bool: ...
+    @property
+    def function(self) -> str: ...
+    @property
+    def frequency(self) -> float: ...  # Hz
+    @property
+    def amplitude_vpp(self) -> float: ...  # V peak-to-peak at the configured load
 
 
 class GeneratorServer(Protocol):
