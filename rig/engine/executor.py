@@ -85,9 +85,9 @@ def daqmx_buffer(rate: float) -> int:
 class Instruments:
     """The rig's instruments as the engine sees them (real or simulated alike)."""
 
-    generator: Any  # drivers.fgen33500.role.VibrationSource
-    stage: Any  # drivers.zaber.stage.TranslationStage
-    daq: Any  # drivers.daq.roles.Daq: force and lid
+    generator: Any  # drivers.roles.VibrationSource
+    stage: Any  # drivers.roles.TranslationStage
+    daq: Any  # drivers.roles.Daq: force and lid
     snap: Any = None  # a second Daq on the same config: accelerometer snapshots
     identities: dict[str, Any] = field(default_factory=dict)
 
