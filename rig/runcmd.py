@@ -36,9 +36,9 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--sim", action="store_true",
                      help="start the simulated rig on loopback and use its rig config")
     run.add_argument("--rig", type=Path, default=None,
-                     help="the rig config to run on instead of the protocol's rig:; with "
-                          "--sim a simulated rig's config (default protocols/rigs/sim.yaml; "
-                          "e.g. protocols/rigs/sim-sdg.yaml, the generator a Siglent SDG)")
+                     help="the rig config to run on instead of the protocol's rig: (a file, "
+                          "or a rig config of the library by name); with --sim a simulated "
+                          "rig's config (default sim; sim-sdg: the generator a Siglent SDG)")
     run.add_argument("--out", type=Path, default=Path("runs"), help="run directory")
     run.add_argument("--seed", type=int, default=None,
                      help="order seed (default: the protocol's, else one drawn and recorded)")
@@ -236,7 +236,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rig.protocol.library import resolve
 
     args.protocol = resolve(args.protocol)
-    rig_path: Path | None = getattr(args, "rig", None)
+    rig_path = _library_rig(getattr(args, "rig", None))
     try:
         if args.sim:
             if rig_path is not None:
@@ -263,6 +263,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     paths = new_run_paths(args.out, plan.name)
     return _execute(plan, paths, sim=args.sim, sim_seed=args.sim_seed, resume=False,
                     sim_config=args.sim_config, rig_path=rig_path)
+
+
+def _library_rig(path: Path | None) -> Path | None:
+    """``--rig``: a file, or the name of a rig config of the library (``sim-sdg``: the
+    packaged protocols/rigs/sim-sdg.yaml, as a protocol is named by ``rig run demo``)."""
+    if path is None or path.exists():
+        return path
+    for candidate in (SIM_RIG.parent / path.name, SIM_RIG.parent / f"{path.name}.yaml"):
+        if path.parent == Path(".") and candidate.is_file():
+            return candidate
+    return path
 
 
 def _refuse_simulated_rig_without_sim(plan: Any, rig_path: Path | None = None) -> None:

@@ -136,6 +136,17 @@ def test_with_sim_the_rig_must_be_a_simulated_rig_s(tmp_path, capsys):
     assert not (tmp_path / "runs").exists()
 
 
+def test_rig_names_a_rig_config_of_the_library_by_name(tmp_path, capsys):
+    """``--rig sim-sdg`` is the packaged sim-sdg.yaml (it validates, then the missing
+    --sim-config stops the run before anything starts); an unknown name is a file."""
+    args = ["run", "demo", "--sim", "--sim-config", str(tmp_path / "none.yaml"), "--out",
+            str(tmp_path / "runs")]
+    assert main([*args, "--rig", "sim-sdg"]) == 2
+    assert "none.yaml" in capsys.readouterr().err
+    assert main([*args, "--rig", "no-such-rig"]) == 2
+    assert "no-such-rig: cannot read" in capsys.readouterr().err
+
+
 def test_the_sdg_rig_without_sim_says_to_add_it(tmp_path, capsys):
     endpoints = RIGS / "sim-endpoints.json"
     if endpoints.exists():
