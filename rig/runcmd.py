@@ -103,8 +103,9 @@ def simulated_rig(seed: int, config: Path | None = None, *,
         yield sim, load_rig_config(rig_config, endpoints=ports)
 
 
-#: The addresses a simulated rig's config takes from the simulated rig's endpoints.
-_SIM_ADDRESSES = ("${fgen}", "${daq}")
+#: The addresses a simulated rig's config takes from the simulated rig's endpoints
+#: (``${stage`` is ``${stage}`` or ``${stage_pty}``).
+_SIM_ADDRESSES = ("${fgen}", "${stage", "${daq}")
 
 
 def _check_simulated(path: Path) -> None:
@@ -124,7 +125,7 @@ def _check_simulated(path: Path) -> None:
         elif isinstance(value, str):
             found.append(value)
     texts = " ".join(found)
-    if not all(a in texts for a in _SIM_ADDRESSES) or "${stage" not in texts:
+    if not all(a in texts for a in _SIM_ADDRESSES):
         raise ConfigError(f"{path}: not a simulated rig's config: with --sim the rig's "
                           "addresses must be the simulated rig's (${fgen}, ${stage}, ${daq}, "
                           "as in protocols/rigs/sim.yaml); without --sim it runs on the "
