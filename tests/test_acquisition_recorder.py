@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from drivers.daq.roles import Acceleration, Block
+from drivers.roles import Acceleration, Block
 from rig.acquisition import (
     AcquisitionError,
     Intervals,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from drivers.daq import NiDaq
-from drivers.daq.roles import WATCH_S
+from drivers.roles import WATCH_S
 from rig.errors import ConfigError
 from rig.runcmd import simulated_rig
 

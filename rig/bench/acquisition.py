@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.acquisition import Record, Recorder
 from rig.storage import RunFile, RunMeta
 
