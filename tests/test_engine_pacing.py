@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.engine.blocks import BlockListeners
 from rig.engine.pacing import PlateauWatch, SnapshotSchedule, next_read_s, phase_over
 

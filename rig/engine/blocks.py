@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 
 BlockListener = Callable[[str, Block], None]
 

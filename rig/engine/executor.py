@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.acquisition import Recorder, needed_roles
 from rig.engine.blocks import BlockListeners
 from rig.engine.events import Events
@@ -56,9 +56,7 @@ from rig.vocabulary import commands as c
 from rig.vocabulary.values import Intruder, Plateau, Record
 
 if TYPE_CHECKING:  # the instruments' roles and the run file, for their types only
-    from drivers.daq.roles import Daq
-    from drivers.fgen33500.role import DriveSettings, VibrationSource
-    from drivers.zaber.stage import TranslationStage
+    from drivers.roles import Daq, DriveSettings, TranslationStage, VibrationSource
     from rig.storage.runfile import TableWriter, UnitWriter
 
 #: Longest single DAQ read: bounds how late an interlock or an interrupt is noticed.
@@ -73,7 +71,7 @@ MIN_BLOCK_S = 0.1
 #: every WALL_PER_READ_S of wall time (the rig) or this much DAQ time (the simulated
 #: rig, where a phase of hours takes a fraction of a second).
 INSTRUMENT_CHECK_DAQ_S = 1800.0
-#: Where a phase does not store the force, it is watched (`drivers.daq.roles.WATCH_S`:
+#: Where a phase does not store the force, it is watched (`drivers.roles.WATCH_S`:
 #: the most recent second of each block) for the tension interlock rather than read whole.
 WATCH_FORCE = True
 #: ... at every block on the rig, and every this much DAQ time on the simulated rig.

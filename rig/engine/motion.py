@@ -8,7 +8,7 @@ import time
 from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.engine.events import Events
 from rig.engine.phase import MOVE_RECORD, Phase
 from rig.engine.vibration import DriveResolver

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 
 
 def phase_over(t_s: float, t_end: float, pace_rate: float) -> bool:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.engine.executor import Executor, Instruments, Interrupted
 from rig.engine.faults import RunFaulted, action_for, fault_kind
 from rig.engine.interlocks import Interlocks, InterlockTrip, Limits

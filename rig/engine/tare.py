@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from drivers.daq.roles import Block
+from drivers.roles import Block
 from rig.engine.events import Events
 from rig.engine.interlocks import Interlocks, InterlockTrip
 from rig.engine.phase import MOVE_RECORD, Phase

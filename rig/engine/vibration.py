@@ -17,7 +17,7 @@ from rig.errors import ConfigError
 from rig.vocabulary.values import Vibration
 
 if TYPE_CHECKING:
-    from drivers.fgen33500.role import DriveSettings, VibrationSource
+    from drivers.roles import DriveSettings, VibrationSource
 
     #: A read-back, or None from a generator that gives none (a stand-in).
     Readback = TypeVar("Readback", DriveSettings, DriveSettings | None)
