@@ -10,7 +10,7 @@ from typing import Any
 from rig.engine.session import RunPaths, new_run_paths, run_plan
 from rig.protocol import load_protocol
 from rig.protocol.rigload import sim_rig_config
-from rig.runcmd import SimHooks, simulated_rig
+from rig.simulated import SimHooks, simulated_rig
 
 FAST = """
 protocol: fast

@@ -23,8 +23,8 @@ from typing import Any
 
 from enginekit import Delivered
 
+import rig.cli.run as runcmd
 import rig.engine.session as session
-import rig.runcmd as runcmd
 from rig.cli import main
 
 

@@ -1,6 +1,6 @@
 """An import-linter contract type the built-in ones lack: no private names across packages.
 
-``from rig.runcmd import _sim_rig`` in ``rig.daemon.rigs`` compiles and runs, and ties
+``from rig.runcmd import _sim_rig`` in ``rig.daemon.rigs`` (as it was) compiles and runs, and ties
 the daemon to a helper its owner may rename at any time. The contract reads every
 ``from X import _name`` (and ``import X._mod``) in the checked packages and breaks when
 the importer is not a module of the package that owns the name (a subpackage is

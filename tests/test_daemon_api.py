@@ -314,7 +314,7 @@ def test_confirm_answers_the_operator_step(daemon):
 
 
 def test_unix_socket_only(tmp_path, capsys):
-    from rig.daemon import client_cmd
+    from rig.cli import daemon as client_cmd
 
     sock = tmp_path / "rig.sock"
     with DaemonProcess(tmp_path / "state", "--socket", str(sock), "--no-tcp") as d:

@@ -1,4 +1,4 @@
-"""The daemon's command-line client (`rig.daemon.client_cmd`) against a daemon on the
+"""The daemon's command-line client (`rig.cli.daemon`) against a daemon on the
 simulated rig: submit, status, queue, pause, abort, cancel, confirm, clear, logs -f, a
 bare resume, the failure policy, and a clear message when no daemon runs."""
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from rig.daemon import client_cmd
+from rig.cli import daemon as client_cmd
 from rig.daemon.testing import ROOT, DaemonProcess
 
 QUICK = """\
@@ -162,7 +162,7 @@ def test_logs_follow_until_the_daemon_stops(daemon):
     """The last test of the module: it stops the module's daemon."""
     d = daemon
     env = dict(os.environ, PYTHONPATH=str(ROOT), SONORIG_STATE_DIR=str(d.state_dir))
-    code = ("import argparse, sys; from rig.daemon import client_cmd as c; "
+    code = ("import argparse, sys; from rig.cli import daemon as c; "
             "p = argparse.ArgumentParser(); s = p.add_subparsers(dest='command'); "
             "c.add_parsers(s); sys.exit(c.run(p.parse_args(['logs', '-f'])))")
     follower = subprocess.Popen([sys.executable, "-c", code], env=env, text=True,

@@ -179,7 +179,7 @@ def validator_children() -> set[int]:
 def test_validation_past_its_time_limit_is_refused_and_its_process_killed(tmp_path):
     from rig.daemon.validation import Validator
     from rig.protocol import ProtocolError
-    from rig.runcmd import SIM_RIG
+    from rig.protocol.rigload import SIM_RIG
 
     big = tmp_path / "big.yaml"
     big.write_text(big_sweep(3000))  # valid; no parse of 3000 pulls takes 1 ms
@@ -202,7 +202,7 @@ def test_validation_past_its_time_limit_is_refused_and_its_process_killed(tmp_pa
 def test_validation_past_its_memory_limit_is_refused(tmp_path):
     from rig.daemon.validation import Validator
     from rig.protocol import ProtocolError
-    from rig.runcmd import SIM_RIG
+    from rig.protocol.rigload import SIM_RIG
 
     big = tmp_path / "big.yaml"
     big.write_text(big_sweep(3000))  # valid; its 3000 units need more than 1 MiB

@@ -10,7 +10,7 @@ import argparse
 import numpy as np
 import pytest
 
-from rig.daemon import client_cmd
+from rig.cli import daemon as client_cmd
 from rig.daemon.testing import DaemonProcess
 from rig.storage import Journal, open_run
 from rig.storage.schema import Attempt, Entry, Units, unit_path

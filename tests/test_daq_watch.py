@@ -10,7 +10,7 @@ import pytest
 from drivers.daq import NiDaq
 from drivers.roles import WATCH_S
 from rig.errors import ConfigError
-from rig.runcmd import simulated_rig
+from rig.simulated import simulated_rig
 
 FORCE_HZ, LID_HZ = 1612.9, 100.0
 

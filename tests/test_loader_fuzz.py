@@ -23,7 +23,7 @@ from rig.config import load_rig_config
 from rig.errors import RigError
 from rig.protocol import loads_protocol
 from rig.protocol.parse import STEP_KEYS, TOP_KEYS
-from rig.simconfig import load_sim_config
+from rig.simulated import load_sim_config
 
 ROOT = Path(__file__).resolve().parents[1]
 PROTOCOLS = {p.name: p.read_bytes() for p in sorted((ROOT / "protocols").glob("*.yaml"))}

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 from labrig import filled_lab_path
 
-from rig.protocol import load_protocol, validate_cmd
+from rig.cli import validate as validate_cmd
+from rig.protocol import load_protocol
 
 ROOT = Path(__file__).resolve().parents[1]
 

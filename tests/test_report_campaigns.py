@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rig.report import cmd
+from rig.cli import report as cmd
 from simulators.packing.drag import DragModel
 from simulators.simrig.config import SimRigConfig
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from test_report_runs import make_run
 
+from rig.cli import report as cmd
 from rig.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INVALID
-from rig.report import cmd
 
 
 def test_a_missing_run_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -16,7 +16,7 @@ import pytest
 from scipy.signal import lfilter
 
 from rig.analysis import wire_mu
-from rig.report import cmd
+from rig.cli import report as cmd
 from rig.report.runs import ReportError, cell_from_rig_text, load_campaign
 from rig.report.tables import points
 from rig.storage.runfile import RunFile, RunMeta

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 from test_report_runs import RIG_TEXT
 
-from rig.report import cmd
+from rig.cli import report as cmd
 from rig.report.runs import load_campaign
 from rig.storage import RunFile, RunMeta, units_done
 from rig.storage.schema import PULL_FORCE, Exit

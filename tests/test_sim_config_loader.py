@@ -1,4 +1,4 @@
-"""Simulated-rig configs: `rig.simconfig.load_sim_config` names file:line key, and the
+"""Simulated-rig configs: `rig.simulated.load_sim_config` names file:line key, and the
 simulator's own `serve.load_config` refuses what would stall or crash its parse."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ def _write(tmp_path: Path, text: str | bytes) -> Path:
 
 
 def load_sim_config(path):
-    from rig.simconfig import load_sim_config  # new: its absence fails only its own tests
+    from rig.simulated import load_sim_config  # new: its absence fails only its own tests
 
     return load_sim_config(path)
 

@@ -4,8 +4,8 @@ local HTTP+JSON API and serves a read-only live dashboard.
 
 Modules: ``state`` (SQLite queue + history), ``token`` (bearer token), ``worker`` (the
 job thread, crash recovery), ``stream`` (server-sent events, drop-on-full), ``api``
-(HTTP), ``service`` (process: lock, signals, start-up), ``client`` / ``client_cmd``
-(the ``rig`` subcommands).
+(HTTP), ``service`` (process: lock, signals, start-up), ``client`` (its HTTP client;
+the ``rig`` verbs that use it are ``rig.cli.daemon``).
 """
 
 DEFAULT_PORT = 8473

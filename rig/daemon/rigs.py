@@ -27,7 +27,7 @@ class RigHandle:
     def __enter__(self) -> RigHandle:
         if self.sim_flag:
             from rig.protocol.rigload import sim_rig_config
-            from rig.runcmd import SimHooks, simulated_rig
+            from rig.simulated import SimHooks, simulated_rig
 
             self.sim, self.config = self._stack.enter_context(simulated_rig(self.sim_seed))
             self.validation = sim_rig_config()

@@ -2,6 +2,6 @@
 
 import sys
 
-from rig.report.cmd import main
+from rig.cli.report import main
 
 sys.exit(main())

@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import logging
 import select
 import signal
 import sys
-import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -25,6 +23,7 @@ from typing import Any
 
 from rig.errors import EXIT_INTERRUPTED, EXIT_INVALID, ConfigError, RigError
 from rig.protocol.rigload import SIM_RIG
+from rig.simulated import SimHooks, check_simulated, simulated_rig
 
 log = logging.getLogger("rig")
 
@@ -55,81 +54,6 @@ def add_parsers(sub: Any) -> None:
     res.add_argument("--recorded", action="store_true",
                      help="resume with the protocol and rig config recorded in the run "
                           "file, even where the originals exist")
-
-
-# ---- the simulated rig ---------------------------------------------------------------
-class SimHooks:
-    """The simulated rig's stand-in for the operator's hands: intruders, confirmations."""
-
-    def __init__(self, sim: Any) -> None:
-        self.sim = sim
-
-    def mount(self, intruder: Any) -> None:
-        self.sim.mount_intruder(intruder.bead_diameter_m)
-
-    def operator(self, message: str) -> None:
-        print(f"operator (simulated, confirms at once): {message}", flush=True)
-
-    def restore_world(self, state: Any) -> None:
-        """A resumed run on a new simulated rig: the intruder the operator had mounted
-        is still on the wire, as it would be on the real rig."""
-        if state.intruder is not None:
-            self.sim.mount_intruder(state.intruder.bead_diameter_m)
-
-
-@contextlib.contextmanager
-def simulated_rig(seed: int, config: Path | None = None, *,
-                  rig_config: Path = SIM_RIG) -> Iterator[tuple[Any, Any]]:
-    """A running `SimulatedRig` (built-in values, or the YAML ``config``) and the rig
-    config ``rig_config`` (the simulated rig's own by default) pointed at it. The
-    simulated rig serves the generator model ``rig_config`` names."""
-    from rig.config import load_rig_config
-    from rig.protocol.rigload import load_rig_for_validation
-    from rig.simconfig import load_sim_config
-    from simulators.simrig import SimulatedRig
-    from simulators.simrig.config import SimConfigError
-
-    rig_config = Path(rig_config)
-    _check_simulated(rig_config)
-    model = load_rig_for_validation(rig_config)[0].model("generator")
-    sim_config = load_sim_config(config)
-    try:
-        sim = SimulatedRig(sim_config, seed=seed, generator=model)
-    except SimConfigError as exc:
-        raise ConfigError(f"{rig_config}: {exc}") from None
-    with sim, tempfile.TemporaryDirectory() as tmp:
-        ports = Path(tmp) / "endpoints.json"
-        ports.write_text(json.dumps(sim.endpoints()), encoding="utf-8")
-        yield sim, load_rig_config(rig_config, endpoints=ports)
-
-
-#: The addresses a simulated rig's config takes from the simulated rig's endpoints
-#: (``${stage`` is ``${stage}`` or ``${stage_pty}``).
-_SIM_ADDRESSES = ("${fgen}", "${stage", "${daq}")
-
-
-def _check_simulated(path: Path) -> None:
-    """A rig config given with --sim must point the drivers at the simulated rig (its
-    addresses the endpoints' ``${fgen}``, ``${stage}``, ``${daq}``), never at hardware."""
-    from rig.yamlsource import load
-
-    data, _ = load(path)
-    found: list[str] = []
-    stack = [data]
-    while stack:  # every text value of the document: where a ${...} can be
-        value = stack.pop()
-        if isinstance(value, dict):
-            stack.extend(value.values())
-        elif isinstance(value, list):
-            stack.extend(value)
-        elif isinstance(value, str):
-            found.append(value)
-    texts = " ".join(found)
-    if not all(a in texts for a in _SIM_ADDRESSES):
-        raise ConfigError(f"{path}: not a simulated rig's config: with --sim the rig's "
-                          "addresses must be the simulated rig's (${fgen}, ${stage}, ${daq}, "
-                          "as in protocols/rigs/sim.yaml); without --sim it runs on the "
-                          "instruments it names")
 
 
 # ---- progress ------------------------------------------------------------------------
@@ -241,7 +165,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         if args.sim:
             if rig_path is not None:
-                _check_simulated(rig_path)
+                check_simulated(rig_path)
             rig = _sim_rig(rig_path)
         elif rig_path is not None:
             from rig.protocol.rigload import load_rig_for_validation
@@ -251,7 +175,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             rig = None
         plan = load_protocol(args.protocol, seed=args.seed, rig=rig)
         if args.sim_config is not None:  # its problems before anything starts
-            from rig.simconfig import load_sim_config
+            from rig.simulated import load_sim_config
 
             load_sim_config(args.sim_config)
     except RigError as exc:

@@ -43,15 +43,15 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
-    from rig import runcmd
-    from rig.daemon import client_cmd
-    from rig.protocol import validate_cmd
-    from rig.report import cmd as report_cmd
+    from rig.cli import daemon as daemon_cmd
+    from rig.cli import report as report_cmd
+    from rig.cli import run as run_cmd
+    from rig.cli import validate as validate_cmd
 
     validate_cmd.add_parser(sub)
-    runcmd.add_parsers(sub)
+    run_cmd.add_parsers(sub)
     report_cmd.add_parser(sub)
-    client_cmd.add_parsers(sub)
+    daemon_cmd.add_parsers(sub)
     sim = sub.add_parser("sim", help="the simulated rig")
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
@@ -69,23 +69,23 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
-    from rig import runcmd
-    from rig.daemon import client_cmd
-    from rig.protocol import validate_cmd
-    from rig.report import cmd as report_cmd
+    from rig.cli import daemon as daemon_cmd
+    from rig.cli import report as report_cmd
+    from rig.cli import run as run_cmd
+    from rig.cli import validate as validate_cmd
 
     if args.command == "demo":
         return _demo(args.out)
     if args.command == "validate":
         return validate_cmd.run(args)
     if args.command == "run":
-        return runcmd.cmd_run(args)
+        return run_cmd.cmd_run(args)
     if args.command == "resume":
         if args.run is None:  # a bare `rig resume`: the daemon's paused queue
-            return client_cmd.resume_daemon(args)
-        return runcmd.cmd_resume(args)
-    if args.command in client_cmd.COMMANDS:
-        return client_cmd.run(args)
+            return daemon_cmd.resume_daemon(args)
+        return run_cmd.cmd_resume(args)
+    if args.command in daemon_cmd.COMMANDS:
+        return daemon_cmd.run(args)
     if args.command == "report":
         return report_cmd.run(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.

@@ -129,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m rig.report`` until ``rig report`` is wired into rig.cli."""
+    """``python -m rig.report``: the same as ``rig report``."""
     parser = argparse.ArgumentParser(prog="rig")
     sub = parser.add_subparsers(dest="command", required=True)
     add_parser(sub)
