@@ -455,7 +455,8 @@ class Data(Node):
     PATH = "/entry/data"
     NX_CLASS = "NXdata"
     MEANING = ("the default plot: the force of the last pull that ended done (else the "
-               "best channel of the last attempt that ended done), linked, not copied")
+               "best channel of the last attempt that ended done), linked, not copied; an "
+               "attempt a resume marks superseded stays shown until the next one ends")
     SIGNAL = Attr("signal", "the name of the linked channel", nexus="NXdata")
     AXES = Attr("axes", "'.': plotted against the sample index, no axis dataset (a time "
                 "axis would double a long raw channel); sample i is at t0_s + i / rate_hz",
