@@ -65,3 +65,15 @@ def test_the_watching_conditions_trip_on_their_limit():
     assert band.in_band(0.0, full_drive=False)
     with pytest.raises(faults.InterlockTrip, match=r"above 0\.204 g"):
         band.check(1.0, full_drive=True)
+
+
+def test_no_condition_is_shadowed_by_a_more_general_one_listed_before_it():
+    # Exceptions are matched in CONDITIONS order: a general class listed first would take
+    # the specific one's exceptions (a LinkDown read as an instrument fault).
+    seen: list[type[BaseException]] = []
+    for cond in faults.CONDITIONS:
+        for exc in cond.raised_as:
+            assert not any(issubclass(exc, earlier) for earlier in seen), cond
+        seen.extend(cond.raised_as)
+    assert faults.FAULT_KINDS == tuple(dict.fromkeys(
+        c.kind for c in faults.CONDITIONS if c.configurable))

@@ -233,16 +233,17 @@ class Disk(Condition):
     doubts_instruments = True
 
 
-#: Every condition, in the order exceptions are matched (the most specific first).
+#: Every condition, in the documented order, which is also the order exceptions are
+#: matched in: each class's exceptions come before the more general ones below it
+#: (a ForceOverload is a DaqError, a LinkDown an InstrumentError).
 CONDITIONS: tuple[type[Condition], ...] = (
-    LostLink, ProbeRange, StageWarning, DaqFault, InstrumentFault, Disk,
-    Tension, LidJump, VibrationBand,
+    LostLink, Tension, ProbeRange, StageWarning, VibrationBand, LidJump,
+    DaqFault, InstrumentFault, Disk,
 )
 
-#: The kinds a protocol's ``on_fault`` may name, in the documented order.
-FAULT_KINDS: tuple[str, ...] = ("link_lost", "overload", "stage_fault", "accel_out_of_band",
-                                "lid_jump")
-assert set(FAULT_KINDS) == {c.kind for c in CONDITIONS if c.configurable}
+#: The kinds a protocol's ``on_fault`` may name (the parser's vocabulary).
+FAULT_KINDS: tuple[str, ...] = tuple(dict.fromkeys(c.kind for c in CONDITIONS
+                                                   if c.configurable))
 
 
 def conditions_of(kind: str) -> tuple[type[Condition], ...]:
@@ -281,14 +282,11 @@ def markdown_table() -> str:
     """The table of docs/protocols.md (between its ``faults-table`` markers)."""
     rows = ["| condition | `on_fault` key | trips when | clears | action if not named |",
             "|---|---|---|---|---|"]
-    kinds = [*FAULT_KINDS, *dict.fromkeys(c.kind for c in CONDITIONS
-                                          if c.kind not in FAULT_KINDS)]
-    for kind in kinds:
-        for c in conditions_of(kind):
-            key = f"`{c.kind}`" if c.configurable else f"`{c.kind}` (not settable)"
-            action = (f"`{c.fixed_action}`, always" if c.fixed_action else
-                      f"the policy's `default` (`{DEFAULT_ACTION}`)")
-            rows.append(f"| {c.title} | {key} | {c.trips} | {c.clears} | {action} |")
+    for c in CONDITIONS:
+        key = f"`{c.kind}`" if c.configurable else f"`{c.kind}` (not settable)"
+        action = (f"`{c.fixed_action}`, always" if c.fixed_action else
+                  f"the policy's `default` (`{DEFAULT_ACTION}`)")
+        rows.append(f"| {c.title} | {key} | {c.trips} | {c.clears} | {action} |")
     return "\n".join(rows) + "\n"
 
 
