@@ -2,8 +2,8 @@
 ``keysight-33500b``; it plays the `drivers.roles.VibrationSource` role)."""
 
 from drivers.fgen33500.config import GeneratorConfig
-from drivers.fgen33500.driver import Generator33500, GeneratorRefused, scpi_number
-from drivers.fgen33500.replies import GarbledReply
+from drivers.fgen33500.driver import Generator33500, scpi_number
+from rig.errors import GarbledReply, GeneratorRefused
 
 __all__ = [
     "GarbledReply",

@@ -9,32 +9,25 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
-from types import TracebackType
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 import pyvisa
 
 from drivers.fgen33500 import replies
 from drivers.fgen33500.config import GeneratorConfig
-from drivers.roles import ChannelSettings, DriveSettings, Identity, SafeReport
-from drivers.scpilink import ScpiLink
+from drivers.roles import ChannelSettings, DriveSettings, Identity
+from drivers.scpigen import ScpiGenerator
 from rig.errors import (
     ConfigError,
     GarbledReply,
-    GeneratorRefused,
-    InstrumentError,
     InstrumentRefused,
 )
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
-ERROR_QUEUE_SIZE = 20
 ALL_CHANNELS = (1, 2)
-# Each reply of a safe state: a healthy 33522B answers in milliseconds, and a hung one
-# must not hold up the rest of the rig's safe state (two tries: about 1 s at most).
-SAFE_REPLY_TIMEOUT_S = 0.5
 
 
 def _pol(text: str, resource: str) -> bool:
@@ -67,36 +60,20 @@ def scpi_number(value: float) -> str:
     return "INF" if math.isinf(value) else format(value, ".15g")
 
 
-class Generator33500:
+class Generator33500(ScpiGenerator):
     """The piezo drive: a 33522B, antiphase square wave on its two channels."""
+
+    NO_ERROR = "+0"
 
     def __init__(self, config: GeneratorConfig,
                  resource_manager: pyvisa.ResourceManager | None = None) -> None:
-        self.config = config
-        self._link = ScpiLink(
-            config.resource, config.timeout, resource_manager, what="the function generator",
+        super().__init__(
+            config, resource_manager,
             advice="Check that it is powered on, its LAN cable, and that the resource "
                    "address (raw SCPI socket, port 5025) matches the instrument's IP.")
-        self._intended: dict[int, dict[str, Any]] = {}
-        self._readback: dict[int, dict[str, Any]] = {}
-        self.last_fault: InstrumentError | None = None
-
-    # ---- life cycle -----------------------------------------------------------------
-    def close(self) -> None:
-        self._link.close()
-
-    def __enter__(self) -> Generator33500:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.safe_state()
-        self.close()
+        self.config: GeneratorConfig = config
 
     # ---- role: VibrationSource -----------------------------------------------------------
-    def identity(self) -> Identity:
-        return self._with_link(lambda: replies.identity(self._query("*IDN?"), self._name))
-
     def configure(self) -> DriveSettings:
         c = self.config
         commands = ["*RST", "*CLS"]  # a known start; errors from before us are not ours
@@ -162,25 +139,6 @@ class Generator33500:
             self._intended[n]["output_on"] = bool(on)
         return self._apply(commands)
 
-    def safe_state(self) -> SafeReport:
-        """Both outputs off, read back. Never raises: a failure is logged, kept in
-        ``last_fault`` and reported."""
-        commands = [f"OUTP{n} OFF" for n in ALL_CHANNELS]
-        try:
-            with self._link.reply_timeout(SAFE_REPLY_TIMEOUT_S):
-                self._with_link(lambda: self._outputs_off(commands))
-        except InstrumentError as exc:
-            self.last_fault = exc
-            log.error("%s: could not confirm the generator outputs are off: %s",
-                      self._name, exc)
-            return SafeReport("generator", False, f"outputs off not confirmed ({exc})")
-        for wanted in self._intended.values():
-            wanted["output_on"] = False
-        return SafeReport("generator", True, "outputs off (read back)")
-
-    def settings(self) -> DriveSettings:
-        return self._with_link(self._read_settings)
-
     def outputs(self) -> tuple[tuple[bool, float], ...]:
         """(output on, amplitude Vpp) of each driven channel, in one query: the cheap
         question a run asks often ("does it still drive as set?")."""
@@ -188,58 +146,28 @@ class Generator33500:
         query = ";".join(f"OUTP{n}?;SOUR{n}:VOLT?" for n in chans)
 
         def ask() -> tuple[tuple[bool, float], ...]:
-            fields = replies.split_fields(self._query(query), 2 * len(chans), self._name)
+            fields = replies.split_fields(self._link.query(query), 2 * len(chans), self._name)
             return tuple((replies.boolean(fields[2 * i], self._name),
                           replies.number(fields[2 * i + 1], self._name))
                          for i in range(len(chans)))
 
-        return self._with_link(ask)
+        return self._link.run(ask)
 
     # ---- batches -------------------------------------------------------------------------
-    @property
-    def _name(self) -> str:
-        return self.config.resource
-
     def _phase_synced(self) -> bool:
         return self.config.antiphase == "phase" and len(self.config.channels) > 1
 
-    def _require_configured(self) -> None:
-        if not self._intended:
-            raise InstrumentError(f"{self._name}: configure() the generator first")
+    def _parse_identity(self, reply: str) -> Identity:
+        return replies.identity(reply, self._name)
 
-    def _apply(self, commands: Sequence[str]) -> DriveSettings:
-        """Send, drain the error queue, read back; any error or difference is a refusal."""
+    def _parse_error(self, reply: str) -> tuple[int, str]:
+        return replies.error(reply, self._name)
 
-        def batch() -> tuple[list[tuple[int, str]], DriveSettings]:
-            for command in commands:
-                self._link.write(command)
-            return self._drain_errors(), self._read_settings()
-
-        errors, settings = self._with_link(batch)
-        if errors:
-            code = errors[0][0]
-            listed = "; ".join(f'{c},"{t}"' for c, t in errors)
-            raise GeneratorRefused(
-                f"{self._name}: the generator refused a setting: {listed} "
-                f"(sent: {' / '.join(commands)})", code=code, errors=errors)
-        mismatches = self._mismatches(settings)
-        if mismatches:
-            raise GeneratorRefused(
-                f"{self._name}: the generator reads back other values than sent: "
-                f"{'; '.join(mismatches)}")
-        return settings
-
-    def _drain_errors(self) -> list[tuple[int, str]]:
-        errors: list[tuple[int, str]] = []
-        for _ in range(ERROR_QUEUE_SIZE + 1):
-            code, text = replies.error(self._query("SYST:ERR?"), self._name)
-            if code == 0:
-                return errors
-            errors.append((code, text))
-        raise GarbledReply(f"{self._name}: SYST:ERR? never answered +0: {errors}")
+    def _error_text(self, code: int, text: str) -> str:
+        return f'{code},"{text}"'
 
     def _read_channel(self, n: int) -> dict[str, Any]:
-        reply = self._query(";".join(q.format(n=n) for _, q, _ in READBACK))
+        reply = self._link.query(";".join(q.format(n=n) for _, q, _ in READBACK))
         fields = replies.split_fields(reply, len(READBACK), self._name)
         return {key: read(text, self._name) for (key, _, read), text in zip(
             READBACK, fields, strict=True)}
@@ -250,7 +178,7 @@ class Generator33500:
             ChannelSettings(channel=n, **{k: v for k, v in got.items() if k != "unit"})
             for n, got in self._readback.items()))
 
-    def _mismatches(self, settings: DriveSettings) -> list[str]:
+    def _mismatches(self) -> list[str]:
         found = []
         for n, wanted in self._intended.items():
             got = self._readback[n]
@@ -259,24 +187,15 @@ class Generator33500:
                     found.append(f"channel {n} {key} sent {value!r}, reads {got[key]!r}")
         return found
 
-    def _outputs_off(self, commands: Sequence[str]) -> None:
-        for command in commands:
-            self._link.write(command)
+    def _outputs_off(self) -> None:
+        for n in ALL_CHANNELS:
+            self._link.write(f"OUTP{n} OFF")
         states = replies.split_fields(
-            self._query(";".join(f"OUTP{n}?" for n in ALL_CHANNELS)), len(ALL_CHANNELS),
+            self._link.query(";".join(f"OUTP{n}?" for n in ALL_CHANNELS)), len(ALL_CHANNELS),
             self._name)
         self._drain_errors()  # leave the queue clean for the next batch
         if any(replies.boolean(s, self._name) for s in states):
             raise InstrumentRefused(f"{self._name}: an output still reads ON after OUTP OFF")
-
-    # ---- link ----------------------------------------------------------------------------
-    def _query(self, message: str) -> str:
-        return self._link.query(message)
-
-    def _with_link(self, action: Callable[[], T]) -> T:
-        """Run ``action``; on a dead link close, reopen once and rerun it (batches are
-        idempotent settings), then give up with LinkDown."""
-        return self._link.run(action)
 
 
 def _same(wanted: Any, got: Any) -> bool:

@@ -28,31 +28,23 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
-from types import TracebackType
 from typing import Any
 
 import pyvisa
 
-from drivers.roles import ChannelSettings, DriveSettings, Identity, SafeReport
-from drivers.scpilink import ScpiLink
+from drivers.roles import ChannelSettings, DriveSettings, Identity
+from drivers.scpigen import ScpiGenerator
 from drivers.sdg import replies
 from drivers.sdg.config import FREQUENCY_MAX, FREQUENCY_MIN, SdgConfig, level_max
 from rig.errors import (
     ConfigError,
     GarbledReply,
-    GeneratorRefused,
-    InstrumentError,
     InstrumentRefused,
 )
 
 log = logging.getLogger(__name__)
 
-ERROR_QUEUE_SIZE = 20
 ALL_CHANNELS = (1, 2)
-# Each reply of a safe state: a healthy SDG answers in milliseconds, and a hung one must
-# not hold up the rest of the rig's safe state (two tries: about 1 s at most).
-SAFE_REPLY_TIMEOUT_S = 0.5
 PHASE_LOCKED = "PHASE-LOCKED"  # as MODE? answers; the command's own word is PHASELOCKED
 #: Significant digits of the SDG's echo of each setting (its replies are C's %g, the
 #: frequency %.10g).
@@ -83,40 +75,23 @@ def agrees(key: str, wanted: Any, got: Any) -> bool:
     return bool(wanted == got)
 
 
-class SiglentSdg:
+class SiglentSdg(ScpiGenerator):
     """The piezo drive: an SDG, antiphase square wave on its two channels."""
+
+    READBACK_NOTE = " (an SDG clamps a value it cannot give without an error)"
 
     def __init__(self, config: SdgConfig,
                  resource_manager: pyvisa.ResourceManager | None = None) -> None:
-        self.config = config
-        self._link = ScpiLink(
-            config.resource, config.timeout, resource_manager, what="the function generator",
+        super().__init__(
+            config, resource_manager,
             advice="Check that it is powered on, its LAN cable, and that the resource "
                    "address (raw SCPI socket 'TCPIP::<ip>::5025::SOCKET', or VXI-11 "
                    "'TCPIP::<ip>::INSTR' where the socket is refused) matches the "
                    "instrument's IP.")
-        self._intended: dict[int, dict[str, Any]] = {}
-        self._readback: dict[int, dict[str, Any]] = {}
+        self.config: SdgConfig = config
         self._mode: str | None = None
-        self.last_fault: InstrumentError | None = None
-
-    # ---- life cycle -----------------------------------------------------------------
-    def close(self) -> None:
-        self._link.close()
-
-    def __enter__(self) -> SiglentSdg:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.safe_state()
-        self.close()
 
     # ---- role: VibrationSource -----------------------------------------------------------
-    def identity(self) -> Identity:
-        return self._link.run(lambda: replies.identity(self._link.query("*IDN?"),
-                                                       self._name))
-
     def configure(self) -> DriveSettings:
         c = self.config
         load = "HZ" if math.isinf(c.output_load) else str(int(c.output_load))
@@ -171,24 +146,6 @@ class SiglentSdg:
             self._intended[n]["output_on"] = bool(on)
         return self._apply(commands)
 
-    def safe_state(self) -> SafeReport:
-        """Both outputs off, read back. Never raises: a failure is logged, kept in
-        ``last_fault`` and reported."""
-        try:
-            with self._link.reply_timeout(SAFE_REPLY_TIMEOUT_S):
-                self._link.run(self._outputs_off)
-        except InstrumentError as exc:
-            self.last_fault = exc
-            log.error("%s: could not confirm the generator outputs are off: %s",
-                      self._name, exc)
-            return SafeReport("generator", False, f"outputs off not confirmed ({exc})")
-        for wanted in self._intended.values():
-            wanted["output_on"] = False
-        return SafeReport("generator", True, "outputs off (read back)")
-
-    def settings(self) -> DriveSettings:
-        return self._link.run(self._read_settings)
-
     def outputs(self) -> tuple[tuple[bool, float], ...]:
         """(output on, amplitude Vpp) of each driven channel: ``OUTP?`` and ``BSWV?`` of
         each (the SDG's guide documents no compound queries: four short queries, not the
@@ -208,46 +165,14 @@ class SiglentSdg:
         return self._link.run(ask)
 
     # ---- batches -------------------------------------------------------------------------
-    @property
-    def _name(self) -> str:
-        return self.config.resource
-
     def _locked(self) -> bool:
         return len(self.config.channels) > 1
 
-    def _require_configured(self) -> None:
-        if not self._intended:
-            raise InstrumentError(f"{self._name}: configure() the generator first")
+    def _parse_identity(self, reply: str) -> Identity:
+        return replies.identity(reply, self._name)
 
-    def _apply(self, commands: Sequence[str]) -> DriveSettings:
-        """Send, drain the error queue, read back; any error or difference is a refusal."""
-
-        def batch() -> tuple[list[tuple[int, str]], DriveSettings]:
-            for command in commands:
-                self._link.write(command)
-            return self._drain_errors(), self._read_settings()
-
-        errors, settings = self._link.run(batch)
-        if errors:
-            listed = "; ".join(f"{c}, {t}" for c, t in errors)
-            raise GeneratorRefused(
-                f"{self._name}: the generator refused a setting: {listed} "
-                f"(sent: {' / '.join(commands)})", code=errors[0][0], errors=errors)
-        mismatches = self._mismatches()
-        if mismatches:
-            raise GeneratorRefused(
-                f"{self._name}: the generator reads back other values than sent (an SDG "
-                f"clamps a value it cannot give without an error): {'; '.join(mismatches)}")
-        return settings
-
-    def _drain_errors(self) -> list[tuple[int, str]]:
-        errors: list[tuple[int, str]] = []
-        for _ in range(ERROR_QUEUE_SIZE + 1):
-            code, text = replies.error(self._link.query("SYST:ERR?"), self._name)
-            if code == 0:
-                return errors
-            errors.append((code, text))
-        raise GarbledReply(f"{self._name}: SYST:ERR? never answered 0: {errors}")
+    def _parse_error(self, reply: str) -> tuple[int, str]:
+        return replies.error(reply, self._name)
 
     def _number(self, wave: dict[str, str], key: str, unit: str, n: int) -> float:
         if key not in wave:
