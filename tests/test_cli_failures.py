@@ -115,7 +115,7 @@ def test_run_on_instruments_that_do_not_answer(lab, tmp_path):
 # ---- no daemon: exit 3 -------------------------------------------------------------
 @pytest.mark.parametrize("args", [
     ["status"], ["queue"], ["pause"], ["abort"], ["cancel", "1"], ["confirm"], ["clear"],
-    ["logs"], ["resume"], ["submit", "PROTOCOL"]])
+    ["logs"], ["continue"], ["submit", "PROTOCOL"]])
 def test_no_daemon(args, lab, tmp_path):
     args = [str(lab["protocol"]) if a == "PROTOCOL" else a for a in args]
     proc = rig(*args, "--state-dir", str(tmp_path / "nostate"))

@@ -112,7 +112,7 @@ def test_kill9_then_restart_resumes_or_waits_as_the_policy_says(tmp_path, protoc
                 assert statuses.count("done") == 1, (uid, statuses)
         assert_kept(before, datasets(job["run_file"]))
 
-        # --- attended: the restarted daemon waits for `rig resume` ---------------------
+        # --- attended: the restarted daemon waits for `rig continue` ---------------------
         jid2 = d2.client.post("/api/jobs", {"protocol": str(attended)})["id"]
         kill_mid_run(d2, jid2)
     finally:

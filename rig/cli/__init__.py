@@ -21,7 +21,15 @@ import time
 from pathlib import Path
 
 from rig import __version__
-from rig.errors import EXIT_INTERNAL, EXIT_INTERRUPTED
+from rig.cli.helptext import epilog, verb
+from rig.errors import (
+    EXIT_ENVIRONMENT,
+    EXIT_FAULTED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+)
 
 
 def _demo(out: Path) -> int:
@@ -38,10 +46,19 @@ def _demo(out: Path) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="rig", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="rig", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="sonorig: control and acquisition of the sonofluidized granular "
+                    "rheometer.\n\nrig VERB --help says what each verb does, its defaults, "
+                    "an example and its exit codes.",
+        epilog=epilog(["rig run demo --sim && rig report runs --out report",
+                       "rig daemon --sim &  rig submit protocols/paper-wire.yaml; rig status"],
+                      (EXIT_OK, EXIT_FAULTED, EXIT_INVALID, EXIT_ENVIRONMENT,
+                       EXIT_INTERRUPTED)))
     parser.add_argument("--version", action="version", version=f"sonorig {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the simulated rig's physics core, write figures")
+    demo = verb(sub, "demo", "draw the simulated rig's physics core (the models' figures)",
+                examples=["rig demo --out out"], exits=(EXIT_OK,))
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     from rig.cli import daemon as daemon_cmd
     from rig.cli import report as report_cmd
@@ -52,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     run_cmd.add_parsers(sub)
     report_cmd.add_parser(sub)
     daemon_cmd.add_parsers(sub)
-    sim = sub.add_parser("sim", help="the simulated rig")
+    sim = verb(sub, "sim", "the simulated rig: 'rig sim serve --help'",
+               examples=["rig sim serve --ports-file ports.json"], exits=(EXIT_OK, EXIT_INVALID))
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
                        help="serve the simulated instruments on loopback (see --help)")
@@ -80,9 +98,13 @@ def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
         return validate_cmd.run(args)
     if args.command == "run":
         return run_cmd.cmd_run(args)
+    if args.command == "continue":
+        return daemon_cmd.resume_daemon(args)
     if args.command == "resume":
-        if args.run is None:  # a bare `rig resume`: the daemon's paused queue
-            return daemon_cmd.resume_daemon(args)
+        if args.run is None:
+            print("rig resume: name the run file to resume (rig resume RUN.h5); the "
+                  "daemon's paused queue goes on with 'rig continue'", file=sys.stderr)
+            return EXIT_INVALID
         return run_cmd.cmd_resume(args)
     if args.command in daemon_cmd.COMMANDS:
         return daemon_cmd.run(args)

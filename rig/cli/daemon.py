@@ -1,6 +1,6 @@
 """The daemon's subcommands of ``rig``: ``daemon``, ``submit``, ``status``, ``queue``,
-``pause``, ``abort``, ``cancel``, ``confirm``, ``clear``, ``logs [-f]``, and a bare
-``rig resume`` (`resume_daemon`).
+``pause``, ``continue`` (`resume_daemon`: the paused job and held queue go on),
+``abort``, ``cancel``, ``confirm``, ``clear``, ``logs [-f]``.
 
 Exit codes: 0 done, 1 refused by the daemon (the message says why), 2 bad input (an
 invalid protocol: its file:line problems), 3 no daemon runs.
@@ -15,9 +15,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rig.cli.helptext import verb
 from rig.daemon.client import ApiRefused, Client, NoDaemon, NoToken
+from rig.errors import EXIT_ENVIRONMENT, EXIT_FAULTED, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK
 
-EXIT_REFUSED, EXIT_INVALID, EXIT_NO_DAEMON = 1, 2, 3
+EXIT_REFUSED, EXIT_NO_DAEMON = EXIT_FAULTED, EXIT_ENVIRONMENT
+#: The exit codes of a client verb: done, refused by the daemon, no daemon.
+CLIENT_EXITS = (EXIT_OK, EXIT_REFUSED, EXIT_NO_DAEMON)
 COMMANDS = ("daemon", "submit", "status", "queue", "pause", "abort", "cancel", "confirm",
             "clear", "logs")
 
@@ -25,33 +29,51 @@ COMMANDS = ("daemon", "submit", "status", "queue", "pause", "abort", "cancel", "
 def add_parsers(sub: Any) -> None:
     from rig.daemon.service import add_arguments
 
-    d = sub.add_parser("daemon", help="run the acquisition daemon in the foreground")
+    d = verb(sub, "daemon", "run the acquisition daemon in the foreground",
+             details="One process owns the rig: a persistent queue of protocols, a local API\n"
+                     "(127.0.0.1:8473 by default) and a dashboard; stop it with Ctrl-C or\n"
+                     "SIGTERM (the rig is left safe, the run resumable).",
+             examples=["rig daemon --sim", "rig daemon --rig my-lab.yaml --on-failure continue"],
+             exits=(EXIT_OK, EXIT_INVALID, EXIT_ENVIRONMENT, EXIT_INTERRUPTED))
     add_arguments(d)
 
-    def client(name: str, help: str) -> argparse.ArgumentParser:
-        p = sub.add_parser(name, help=help)
+    def client(name: str, purpose: str, examples: list[str],
+               exits: tuple[int, ...] = CLIENT_EXITS) -> argparse.ArgumentParser:
+        p = verb(sub, name, purpose, examples=examples, exits=exits,
+                 details="Talks to the daemon of the state dir (--state-dir, else "
+                         "$SONORIG_STATE_DIR,\nelse ~/.local/state/sonorig).")
         p.add_argument("--state-dir", type=Path, default=None,
                        help="the daemon's state dir (default $SONORIG_STATE_DIR or "
                             "~/.local/state/sonorig)")
         return p
 
-    p = client("submit", "queue a protocol on the daemon (validated first)")
-    p.add_argument("protocol", type=Path)
+    p = client("submit", "queue a protocol on the daemon (validated first)",
+               ["rig submit protocols/paper-wire.yaml", "rig submit my-sweep.yaml --seed 7"],
+               (EXIT_OK, EXIT_FAULTED, EXIT_INVALID, EXIT_ENVIRONMENT))
+    p.add_argument("protocol", type=Path, help="protocol YAML")
     p.add_argument("--seed", type=int, default=None, help="order seed")
-    p = client("status", "what the daemon is doing: state, job, unit, progress, ETA")
-    p.add_argument("--json", action="store_true")
-    p = client("queue", "queued, running and waiting jobs, then the history")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("-n", type=int, default=10, help="history entries (default 10)")
-    client("pause", "pause the running job at its next unit boundary; hold the queue")
-    p = client("abort", "abort the running job in the safe state; hold the queue")
-    p.add_argument("--reason", default="aborted by the operator (rig abort)")
-    p = client("cancel", "remove a queued or waiting job")
-    p.add_argument("job", type=int)
-    p = client("confirm", "answer the operator step the run waits for")
+    p = client("status", "what the daemon is doing: state, job, unit, progress, ETA",
+               ["rig status", "rig status --json | jq .state"])
+    p.add_argument("--json", action="store_true", help="the API's answer as JSON")
+    p = client("queue", "queued, running and waiting jobs, then the history",
+               ["rig queue", "rig queue -n 50"])
+    p.add_argument("--json", action="store_true", help="the API's answer as JSON")
+    p.add_argument("-n", type=int, default=10, help="history entries")
+    client("pause", "pause the running job at its next unit boundary; hold the queue",
+           ["rig pause", "rig continue   # afterwards"])
+    client("continue", "let the daemon's paused job and held queue go on",
+           ["rig continue"])
+    p = client("abort", "abort the running job in the safe state; hold the queue",
+               ["rig abort --reason 'lid knocked'"])
+    p.add_argument("--reason", default="aborted by the operator (rig abort)",
+                   help="recorded in the run file and the log")
+    p = client("cancel", "remove a queued or waiting job", ["rig cancel 3"])
+    p.add_argument("job", type=int, help="the job's id (see rig queue)")
+    p = client("confirm", "answer the operator step the run waits for",
+               ["rig confirm", "rig confirm --prompt 12"])
     p.add_argument("--prompt", type=int, default=None, help="the prompt's id (see status)")
-    client("clear", "clear the fault that stopped the queue")
-    p = client("logs", "the daemon's log")
+    client("clear", "clear the fault that stopped the queue", ["rig clear"])
+    p = client("logs", "the daemon's log", ["rig logs -f", "rig logs -n 200"])
     p.add_argument("-f", "--follow", action="store_true", help="keep printing new entries")
     p.add_argument("-n", type=int, default=50, help="last entries to show first")
 
@@ -79,8 +101,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def resume_daemon(args: argparse.Namespace) -> int:
-    """A bare ``rig resume``: the daemon's paused job and waiting runs go on."""
-    ns = argparse.Namespace(command="resume", state_dir=getattr(args, "state_dir", None))
+    """``rig continue``: the daemon's paused job and waiting runs go on."""
+    ns = argparse.Namespace(command="continue", state_dir=getattr(args, "state_dir", None))
     return run(ns)
 
 
@@ -221,7 +243,7 @@ def _duration(s: float) -> str:
 
 _HANDLERS: dict[str, Any] = {
     "submit": _submit, "status": _status, "queue": _queue,
-    "pause": _message("/api/pause"), "resume": _message("/api/resume"),
+    "pause": _message("/api/pause"), "continue": _message("/api/resume"),
     "abort": _message("/api/abort"), "confirm": _message("/api/confirm"),
     "clear": _message("/api/clear"), "cancel": _cancel, "logs": _logs,
 }

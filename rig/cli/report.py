@@ -16,13 +16,23 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from rig.errors import EXIT_ENVIRONMENT, EXIT_INTERNAL, EXIT_INVALID, RigError
+from rig.cli.helptext import verb
+from rig.errors import (
+    EXIT_ENVIRONMENT,
+    EXIT_INTERNAL,
+    EXIT_INVALID,
+    EXIT_OK,
+    RigError,
+)
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """The ``report`` subcommand on an argparse subparsers object."""
-    p = sub.add_parser("report", help="analyse run files: CSV tables, the paper's figures "
-                                      "and one HTML page")
+    p = verb(sub, "report", "analyse run files: CSV tables, the paper's figures and one "
+             "HTML page",
+             examples=["rig report runs --out report        # every run file under runs/",
+                       "rig report runs/demo-*.h5 --out report-demo"],
+             exits=(EXIT_OK, EXIT_INVALID, EXIT_ENVIRONMENT))
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run files (.h5), or directories holding them")
     p.add_argument("--out", type=Path, default=Path("report"), help="output directory")

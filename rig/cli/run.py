@@ -12,16 +12,26 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import logging
 import select
 import signal
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
-from rig.errors import EXIT_INTERRUPTED, EXIT_INVALID, ConfigError, RigError
+from rig.cli.helptext import verb
+from rig.errors import (
+    EXIT_ENVIRONMENT,
+    EXIT_FAULTED,
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    ConfigError,
+    RigError,
+)
 from rig.protocol.rigload import SIM_RIG
 from rig.simulated import SimHooks, check_simulated, simulated_rig
 
@@ -29,7 +39,14 @@ log = logging.getLogger("rig")
 
 
 def add_parsers(sub: Any) -> None:
-    run = sub.add_parser("run", help="run a protocol; writes a run file and its journal")
+    run = verb(sub, "run", "run a protocol on the rig; writes a run file and its journal",
+               details="The run file (.h5), its journal (.journal.jsonl) and RUN.log (the\n"
+                       "terminal's lines) go to --out, named after the protocol and the time.",
+               examples=["rig run demo --sim                      # the library's demo, "
+                         "simulated rig",
+                         "rig run protocols/paper-wire.yaml --rig my-lab.yaml --out runs"],
+               exits=(EXIT_OK, EXIT_FAULTED, EXIT_INVALID, EXIT_ENVIRONMENT,
+                      EXIT_INTERRUPTED))
     run.add_argument("protocol", type=Path,
                      help="protocol YAML, or the name of one in the library (e.g. demo)")
     run.add_argument("--sim", action="store_true",
@@ -44,13 +61,16 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
     run.add_argument("--sim-config", type=Path, default=None,
                      help="simulated rig YAML (physics and sensors; see `rig sim serve`)")
-    res = sub.add_parser("resume", help="continue an interrupted run with its first unit "
-                                        "not done (or, with no run, the daemon's queue)")
+    res = verb(sub, "resume", "continue an interrupted run from its first unit not done",
+               details="The run file is reopened and appended to; the rig is restored to the\n"
+                       "state the run left it in. (The daemon's paused queue goes on with\n"
+                       "'rig continue'.)",
+               examples=["rig resume runs/paper-wire-20261213-153436.h5",
+                         "rig resume RUN.h5 --recorded   # with the copies in the run file"],
+               exits=(EXIT_OK, EXIT_FAULTED, EXIT_INVALID, EXIT_ENVIRONMENT,
+                      EXIT_INTERRUPTED))
     res.add_argument("run", type=Path, nargs="?", default=None,
-                     help="the run file (.h5) or its journal; without it, resume the "
-                          "daemon's paused queue")
-    res.add_argument("--state-dir", type=Path, default=None,
-                     help="the daemon's state dir (for a bare `rig resume`)")
+                     help="the run file (.h5) or its journal")
     res.add_argument("--recorded", action="store_true",
                      help="resume with the protocol and rig config recorded in the run "
                           "file, even where the originals exist")
@@ -64,8 +84,14 @@ class ProgressLog:
              "paused", "resumed", "reprepare", "operator")
 
     def __init__(self, stream: Any = None) -> None:
-        self.stream = stream or sys.stdout
+        self._stream = stream
         self.engine: Any = None
+
+    @property
+    def stream(self) -> Any:
+        """The given stream, else the process's stdout at the time of writing (so the
+        RUN.log tee sees the lines)."""
+        return self._stream or sys.stdout
 
     def __call__(self, kind: str, message: str, data: dict[str, Any]) -> None:
         if kind not in self.SHOWN:
@@ -277,17 +303,25 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
              sim_config: Path | None = None, rig_path: Path | None = None) -> int:
     """Run or resume on the rig; errors not handled here reach `rig.cli`, which prints
     them as `rig <verb>: ...` with their exit code."""
-    from rig.config import load_rig_config
-    from rig.engine.session import run_plan
-    from rig.storage.schema import Entry  # /entry attributes (and the journal's keys)
-    from simulators.simrig.config import SimConfigError
-
     progress: ProgressLog = (ProgressDisplay() if sys.stdout.isatty() else ProgressLog())
     box: list[Any] = []
 
     def hook(engine: Any) -> None:
         box.append(engine)
         progress.engine = engine
+
+    with _log_beside(paths.run_file.with_suffix(".log"), resume=resume):
+        return _run_logged(plan, paths, progress, box, hook, sim=sim, sim_seed=sim_seed,
+                           resume=resume, sim_config=sim_config, rig_path=rig_path)
+
+
+def _run_logged(plan: Any, paths: Any, progress: ProgressLog, box: list[Any],
+                hook: Callable[[Any], None], *, sim: bool, sim_seed: int, resume: bool,
+                sim_config: Path | None, rig_path: Path | None) -> int:
+    from rig.config import load_rig_config
+    from rig.engine.session import run_plan
+    from rig.storage.schema import Entry  # /entry attributes (and the journal's keys)
+    from simulators.simrig.config import SimConfigError
 
     print(f"run file: {paths.run_file}", flush=True)
     try:
@@ -328,6 +362,55 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     if outcome.status == "interrupted":
         print(f"resume with: rig resume {paths.run_file}", flush=True)
     return outcome.exit_code
+
+
+class _Tee(io.TextIOBase):
+    """A terminal stream that also writes its finished lines to a log file (a progress
+    line redrawn with ``\r`` is logged as it last read)."""
+
+    def __init__(self, stream: TextIO, log_file: TextIO) -> None:
+        self._stream, self._log, self._line = stream, log_file, ""
+
+    def write(self, text: str) -> int:
+        self._stream.write(text)
+        self._line += text
+        *done, self._line = self._line.split("\n")
+        for line in done:
+            self._log.write(line.rsplit("\r", 1)[-1] + "\n")
+        return len(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+        self._log.flush()
+
+    def isatty(self) -> bool:
+        return self._stream.isatty()
+
+
+@contextlib.contextmanager
+def _log_beside(path: Path, *, resume: bool) -> Iterator[None]:
+    """RUN.log beside the run file: the lines the terminal shows, appended by a resume.
+    A log that cannot be written is said once and the run goes on (the run file and
+    journal are the record)."""
+    try:
+        log_file = path.open("a", encoding="utf-8")
+    except OSError as exc:
+        print(f"rig: no log beside the run file ({path}: {exc.strerror or exc})",
+              file=sys.stderr)
+        yield
+        return
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    log_file.write(f"--- {'rig resume' if resume else 'rig run'} {stamp} ---\n")
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Tee(out, log_file), _Tee(err, log_file)  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        sys.stdout, sys.stderr = out, err
+        with contextlib.suppress(OSError):
+            log_file.close()
 
 
 def _terminal_operator(plan: Any, box: list[Any]) -> Any:

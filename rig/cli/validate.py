@@ -9,19 +9,19 @@ import argparse
 from collections.abc import Callable
 from pathlib import Path
 
+from rig.cli.helptext import verb
 from rig.config import RigConfig, load_rig_config
-from rig.errors import ConfigError
+from rig.errors import EXIT_INVALID, EXIT_OK, ConfigError
 from rig.protocol.errors import ProtocolError
 from rig.protocol.load import load_protocol
 from rig.vocabulary.plan import Plan
 
-EXIT_OK = 0
-EXIT_INVALID = 2
-
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("validate", help="check a protocol and print its expanded plan",
-                              description=__doc__.splitlines()[0])
+    p = verb(subparsers, "validate", "check a protocol and print its expanded plan",
+             details="Every problem is listed as file:line key: message; nothing is contacted.",
+             examples=["rig validate demo --sim", "rig validate my-sweep.yaml --rig my-lab.yaml"],
+             exits=(EXIT_OK, EXIT_INVALID))
     p.add_argument("protocol", type=Path, help="protocol YAML, e.g. protocols/demo.yaml")
     which = p.add_mutually_exclusive_group()
     which.add_argument("--rig", type=Path, default=None,

@@ -5,7 +5,7 @@ bounded validation accepted at submit, or, to resume, the run's recorded copies)
 How the run's end maps to the job's status: done and faulted as the engine says; an
 interrupted run is ``interrupted`` when the daemon stopped (its next start decides, as
 after a crash), ``aborted`` when the operator aborted it, else ``waiting`` (for
-``rig resume``). A job that fails before its run starts (a protocol changed since its
+``rig continue``). A job that fails before its run starts (a protocol changed since its
 submission, an instrument that does not answer) is ``faulted``.
 """
 

@@ -3,7 +3,7 @@
 The rig is put in its safe state; a job left ``running`` (crash, power cut) or
 ``interrupted`` (SIGTERM) is looked up through its run's journal and, as its protocol's
 resume policy says (see `recovery_decision`), queued to resume first or left ``waiting``
-for ``rig resume``. The decision goes to the journal and to the daemon's log before
+for ``rig continue``. The decision goes to the journal and to the daemon's log before
 anything can move.
 """
 
@@ -93,6 +93,6 @@ def recover_job(db: StateDB, rig: RigHandle, job: dict[str, Any]) -> str:
                   reason=f"interrupted; resumes first ({why})")
     else:
         db.update(jid, status="waiting", resume=1,
-                  reason=f"interrupted; waits for `rig resume` ({why})")
+                  reason=f"interrupted; waits for `rig continue` ({why})")
     return (f"job {jid}: run {paths.run_file.name} interrupted with {done} units "
             f"finished: {decision} ({why})")

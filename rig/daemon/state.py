@@ -2,7 +2,7 @@
 SQLite database in the state directory (WAL journal, so readers never block the worker).
 
 Job statuses: ``queued`` (waits its turn), ``running``, ``waiting`` (interrupted run
-that waits for ``rig resume``), ``done``, ``faulted``, ``aborted``, ``cancelled``.
+that waits for ``rig continue``), ``done``, ``faulted``, ``aborted``, ``cancelled``.
 """
 
 from __future__ import annotations
