@@ -332,3 +332,68 @@ def test_unix_socket_only(tmp_path, capsys):
         assert client_cmd.run(ns) == 0
         assert f"daemon unix:{sock}" in capsys.readouterr().out
     assert not sock.exists()
+
+
+# ---- status that is true (issue: paused shown as "running", ETA counting down) --------
+def client_out(d: DaemonProcess, capsys, verb: str) -> str:
+    from rig.cli import daemon as client_cmd
+
+    ns = client_cmd.argparse.Namespace(command=verb, state_dir=d.state_dir, json=False, n=10)
+    assert client_cmd.run(ns) == 0
+    return capsys.readouterr().out
+
+
+def test_a_paused_job_is_shown_paused_with_its_eta_frozen(daemon, capsys):
+    t = token(daemon)
+    job = submit(daemon, "long")
+    daemon.wait(lambda s: s["job"] and s["job"]["id"] == job["id"] and s["progress"]
+                and s["progress"]["units_done"] >= 1, what="the first unit")
+    assert call(daemon, "POST", "/api/pause", "", token=t)[0] == 200
+    s = daemon.wait(lambda s: s["state"] == "paused" and s, what="paused")
+    assert (s["activity"], s["eta_frozen"]) == ("paused", True)
+    out = client_out(daemon, capsys, "status")
+    assert "state paused" in out and f"({'paused'})" in out and "(frozen: paused)" in out
+    assert "(running)" not in out
+    rows = client_out(daemon, capsys, "queue")
+    assert f"{job['id']:>4} paused" in rows, rows
+    assert call(daemon, "POST", "/api/abort", "{}", token=t)[0] == 200
+    daemon.wait_job(job["id"], ("aborted",), timeout=30)
+    assert call(daemon, "POST", "/api/resume", "{}", token=t)[0] == 200
+    s = daemon.status()
+    assert (s["activity"], s["eta_frozen"]) == ("idle", True)
+
+
+def test_waiting_for_the_operator_is_shown_as_such(daemon, capsys):
+    t = token(daemon)
+    job = submit(daemon, "attended")
+    s = daemon.wait(lambda s: s["prompt"] and s, what="the operator prompt")
+    assert (s["activity"], s["eta_frozen"]) == ("waiting_for_operator", True)
+    assert s["activity_label"] == "waiting for the operator"
+    out = client_out(daemon, capsys, "status")
+    assert "state waiting for the operator" in out and "(waiting_for_operator)" in out
+    assert call(daemon, "POST", "/api/confirm", json.dumps({"prompt": s["prompt"]["id"]}),
+                token=t)[0] == 200
+    assert daemon.wait_job(job["id"], ("done", "faulted"))["status"] == "done"
+
+
+def test_each_activity_has_a_label_and_unsafe_comes_first():
+    from rig.daemon.activity import LABELS, activity, eta_frozen
+
+    assert activity("running", prompt=False, unsafe=False) == "running"
+    assert activity("running", prompt=True, unsafe=False) == "waiting_for_operator"
+    assert activity("suspended", prompt=True, unsafe=True) == "safe_state_not_confirmed"
+    assert activity("suspended", prompt=False, unsafe=False) == "suspended"
+    assert all(activity(s, prompt=False, unsafe=False) in LABELS for s in
+               ("idle", "running", "paused", "suspended", "aborting", "faulted", "done"))
+    assert not eta_frozen("running") and eta_frozen("suspended")
+
+
+def test_a_client_on_the_wrong_state_dir_is_told_where_the_daemon_is(daemon, tmp_path):
+    from rig.daemon.client import daemon_answering_elsewhere
+
+    port = daemon.info["port"]
+    assert daemon_answering_elsewhere(tmp_path, port) == str(daemon.state_dir)
+    assert daemon_answering_elsewhere(daemon.state_dir, port) is None  # the same one
+    with socket.socket() as free:  # nothing listens there
+        free.bind(("127.0.0.1", 0))
+        assert daemon_answering_elsewhere(tmp_path, free.getsockname()[1]) is None

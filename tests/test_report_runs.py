@@ -214,7 +214,7 @@ def test_report_on_a_run_killed_mid_way(tmp_path: Path) -> None:
     out = tmp_path / "rep"
     assert cmd.main([str(h5), "--out", str(out)]) == 0
     c = load_campaign([h5])
-    assert c.runs[0].status == "running"
+    assert c.runs[0].status.startswith("interrupted")  # killed: no writer left, not "running"
     assert len(c.pulls) >= 2
     assert len(c.pulls) + len(c.gaps) == 12
     assert any(g.what == "not run" for g in c.gaps)

@@ -154,3 +154,22 @@ def test_reserved_names_skip_runs_that_exist_and_refuse_unsafe_names(tmp_path: P
 
 if __name__ == "__main__":
     sys.exit(child(*sys.argv[1:4]))
+
+
+def test_a_dead_writer_is_told_from_a_live_one(tmp_path):
+    import json
+    import socket
+    import subprocess
+    import sys
+
+    from rig.storage.lock import lock_path, writer_alive
+
+    run_file = tmp_path / "r.h5"
+    assert writer_alive(run_file) is False  # no lock: nobody writes
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    for pid, host, alive in ((os.getpid(), socket.gethostname(), True),
+                             (int(gone.stdout), socket.gethostname(), False),
+                             (os.getpid(), "another-host", None)):
+        lock_path(run_file).write_text(json.dumps({"pid": pid, "host": host}))
+        assert writer_alive(run_file) is alive, (pid, host)

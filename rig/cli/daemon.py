@@ -124,17 +124,22 @@ def _status(c: Client, args: argparse.Namespace) -> int:
     d = s.get("daemon", {})
     where = d.get('url') or c.where
     print(f"daemon {where}  {d.get('rig', '')}  up {_duration(d.get('uptime_s', 0))}")
-    print(f"state {s['state']}  queue {s['queue_state']}  ({s['queued']} queued, "
+    print(f"state {s.get('activity_label', s['state'])}  queue {s['queue_state']}  "
+          f"({s['queued']} queued, "
           f"{s['waiting']} waiting)  on failure: {s['on_failure']}")
     if s.get("fault_job"):
         print(f"FAULT: job {s['fault_job']} failed and stopped the queue (rig clear)")
     job, p = s.get("job"), s.get("progress")
     if job:
-        print(f"job {job['id']} {job['name']} ({job['status']}): {job['protocol']}")
+        shown = s.get("activity", job["status"]) if job["status"] == "running" else \
+            job["status"]
+        print(f"job {job['id']} {job['name']} ({shown}): {job['protocol']}")
         if job.get("run_file"):
             print(f"  run file {job['run_file']}")
     if p:
         eta = "?" if p.get("eta_wall_s") is None else _duration(p["eta_wall_s"])
+        if s.get("eta_frozen"):
+            eta += f" (frozen: {s.get('activity', 'not running').replace('_', ' ')})"
         print(f"  unit {p['units_done']}/{p['units_total']} {p.get('unit_id') or ''} "
               f"{p.get('unit_label') or ''}")
         print(f"  rig time {_duration(p['rig_time_s'])}, {_duration(p['remaining_rig_s'])} "
@@ -179,7 +184,8 @@ def _queue(c: Client, args: argparse.Namespace) -> int:
 def _job_line(j: dict[str, Any]) -> str:
     when = time.strftime("%m-%d %H:%M", time.localtime(j["submitted"]))
     reason = f"  {j['reason']}" if j.get("reason") else ""
-    return f"  {j['id']:>4} {j['status']:<11} {when} {j['name']:<20} {j['protocol']}{reason}"
+    status = j.get("activity") or j["status"]  # the running job as it is (paused ...)
+    return f"  {j['id']:>4} {status:<11} {when} {j['name']:<20} {j['protocol']}{reason}"
 
 
 def _message(path: str, body: dict[str, Any] | None = None) -> Any:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
+from rig.daemon import DEFAULT_PORT
 from rig.daemon import token as tokens
 from rig.daemon.service import INFO_FILE, default_state_dir
 from rig.errors import RigError
@@ -67,8 +68,12 @@ class Client:
         try:
             info = json.loads(info_path.read_text(encoding="utf-8"))
         except FileNotFoundError:
-            raise NoDaemon(f"no daemon is running on {sd} (no {INFO_FILE}); start one with "
-                           "`rig daemon --sim` or `rig daemon --rig RIG.yaml`") from None
+            elsewhere = daemon_answering_elsewhere(sd)
+            hint = (f"; but a daemon answers at 127.0.0.1:{DEFAULT_PORT} with its state dir "
+                    f"{elsewhere}: use --state-dir {elsewhere} (or set SONORIG_STATE_DIR)"
+                    if elsewhere else "; start one with `rig daemon --sim` or `rig daemon "
+                    "--rig RIG.yaml`")
+            raise NoDaemon(f"no daemon is running on {sd} (no {INFO_FILE}){hint}") from None
         except ValueError as exc:
             raise NoDaemon(f"{info_path} is unreadable ({exc}): is a daemon starting?") from None
         return cls(info.get("url"), tokens.read(sd), sd, unix=info.get("socket"))
@@ -111,3 +116,22 @@ class Client:
 
     def post(self, path: str, body: dict[str, Any] | None = None) -> dict[str, Any]:
         return self.request("POST", path, body or {}, auth=True)
+
+
+def daemon_answering_elsewhere(state_dir: Path, port: int = DEFAULT_PORT,
+                                timeout: float = 0.5) -> str | None:
+    """The state dir of a daemon that answers on the default port when it is not the one
+    asked for (a client given the wrong --state-dir), else None. Loopback only, a short
+    time-out: it only adds a hint to a message."""
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
+    try:
+        conn.request("GET", "/api/status", headers={"Host": f"127.0.0.1:{port}"})
+        answer = json.loads(conn.getresponse().read() or b"{}")
+    except (OSError, ValueError, http.client.HTTPException):
+        return None
+    finally:
+        conn.close()
+    other = (answer.get("daemon") or {}).get("state_dir") if isinstance(answer, dict) else None
+    if not isinstance(other, str) or Path(other) == state_dir:
+        return None
+    return other

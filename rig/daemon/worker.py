@@ -21,6 +21,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from rig.daemon.activity import LABELS, activity, eta_frozen
 from rig.daemon.controls import Controls, Refused, UnknownJob
 from rig.daemon.current import Current
 from rig.daemon.feed import FAULT_KINDS, Feed
@@ -156,8 +157,14 @@ class Worker:
         eng, fault, held = cur.engine, cur.fault, cur.held  # each read once
         info = self._queue_info
         queue_state = "faulted" if fault else "held" if held else "running"
+        state = str(eng.state.value) if eng is not None else "idle"
+        doing = activity(state, prompt=cur.prompt is not None,
+                         unsafe=bool(eng is not None and eng.progress.unsafe))
         return {
-            "state": str(eng.state.value) if eng is not None else "idle",
+            "state": state,
+            "activity": doing,  # what a person is told: rig.daemon.activity
+            "activity_label": LABELS[doing],
+            "eta_frozen": eta_frozen(doing),
             "queue_state": queue_state,
             "held": held,
             "fault_job": int(fault) if fault else None,

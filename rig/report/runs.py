@@ -366,7 +366,7 @@ def _run_info(path: Path, f: h5py.File, damage: list[str],
     return RunInfo(
         path=str(path), run_id=_text(_attr(e, Entry.RUN_ID, path.stem)),
         title=_text(_attr(e, Entry.TITLE, "")),
-        status=_text(_attr(e, Entry.STATUS, "unknown")),
+        status=_live_status(path, _text(_attr(e, Entry.STATUS, "unknown"))),
         reason=_text(_attr(e, Entry.REASON, "")),
         start_time=_text(_attr(e, Entry.START_TIME, "")),
         end_time=_text(_attr(e, Entry.END_TIME, "")),
@@ -714,3 +714,13 @@ def read_trace(campaign: Campaign, rec: PullRecord) -> tuple[np.ndarray, np.ndar
     except (KeyError, OSError, RuntimeError, RigError):  # gone or damaged since
         return None
     return x, force
+
+
+def _live_status(path: Path, recorded: str) -> str:
+    """A run file that says "running" with no writer left alive (``kill -9``, a power cut)
+    is interrupted, and resumable: say so rather than "running"."""
+    from rig.storage.lock import writer_alive
+
+    if recorded == Status.RUNNING and writer_alive(path) is False:
+        return f"{Status.INTERRUPTED} (no writer left: rig resume)"
+    return recorded

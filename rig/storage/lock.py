@@ -145,6 +145,30 @@ def holder_is_this_process(run_file: str | os.PathLike[str]) -> bool:
             and info.get("host") == socket.gethostname())
 
 
+def writer_alive(run_file: str | os.PathLike[str]) -> bool | None:
+    """Is a process writing ``run_file`` now? False when no lock names a writer or the
+    writer it names (on this host) is gone, as after ``kill -9`` or a power cut; None
+    when the writer is on another host (cannot tell from here). Reads the lock file
+    only: taking the lock to ask would refuse a writer starting at that moment."""
+    try:
+        info = json.loads(lock_path(run_file).read_bytes() or b"{}")
+    except FileNotFoundError:
+        return False
+    except (OSError, ValueError):
+        return None
+    if not isinstance(info, dict) or not isinstance(info.get("pid"), int):
+        return None
+    if info.get("host") != socket.gethostname():
+        return None
+    try:
+        os.kill(info["pid"], 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # alive, another user's
+    return True
+
+
 def _same_file(fd: int, path: Path) -> bool:
     try:
         a, b = os.fstat(fd), os.stat(path)

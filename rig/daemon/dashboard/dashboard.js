@@ -4,7 +4,7 @@
 const MAX_SAMPLES = 600, MAX_POINTS = 500, MAX_EVENTS = 200;
 const samples = { t: [], force: [], lid: [], accel: [] };
 const points = [];
-let nSamples = 0, dirty = false, currentUnit = null;
+let nSamples = 0, dirty = false, currentUnit = null, etaFrozen = null;
 
 const $ = (id) => document.getElementById(id);
 
@@ -18,12 +18,17 @@ function duration(s) {
 }
 
 function onStatus(s) {
-  $("state").textContent = s.state; $("state").className = "badge " + s.state;
+  // The activity, not the bare engine state: paused, suspended, waiting for the
+  // operator, safe state not confirmed are each shown as such.
+  $("state").textContent = s.activity_label || s.state;
+  $("state").className = "badge " + (s.activity || s.state);
+  etaFrozen = s.eta_frozen ? (s.activity || "").replace(/_/g, " ") : null;
   $("queue-state").textContent = "queue " + s.queue_state + " (" + s.queued + " queued" +
     (s.waiting ? ", " + s.waiting + " waiting" : "") + ")";
   $("queue-state").className = "badge " + s.queue_state;
   const j = s.job;
-  $("job").textContent = j ? ("#" + j.id + " " + j.name + " (" + j.status + ") " + (j.run_file || "")) : "none";
+  const shown = j && j.status === "running" ? (s.activity || j.status) : (j ? j.status : "");
+  $("job").textContent = j ? ("#" + j.id + " " + j.name + " (" + shown + ") " + (j.run_file || "")) : "none";
   const p = s.progress;
   if (p) { onProgress(p); }
   const pr = s.prompt;
@@ -42,7 +47,7 @@ function onProgress(p) {
   $("progress-text").textContent = done + " / " + total + " units";
   if (p.unit_id) { currentUnit = p.unit_id; }
   $("unit").textContent = (currentUnit || "-") + "  " + (p.unit_label || "");
-  $("eta").textContent = duration(p.eta_wall_s);
+  $("eta").textContent = duration(p.eta_wall_s) + (etaFrozen ? " (frozen: " + etaFrozen + ")" : "");
   if (p.rig_time_s !== undefined) { $("rigtime").textContent = duration(p.rig_time_s); }
   $("suspended").textContent = p.suspended ? "SUSPENDED: " + p.suspended : "";
 }
@@ -55,7 +60,6 @@ function onSample(d) {
   push(samples.accel, d.accel_rms_m_s2 ?? NaN, MAX_SAMPLES);
   onProgress({ units_done: d.units_done, units_total: d.units_total, unit_label: d.unit_label,
                eta_wall_s: d.eta_wall_s, rig_time_s: d.t_s, unit_id: null });
-  $("state").textContent = d.state; $("state").className = "badge " + d.state;
   const last = [];
   if (d.force_n !== null && d.force_n !== undefined) { last.push("force " + d.force_n.toPrecision(4) + " N"); }
   if (d.lid_m !== null && d.lid_m !== undefined) { last.push("lid " + (d.lid_m * 1e3).toFixed(4) + " mm"); }
@@ -104,7 +108,7 @@ function refreshQueue() {
       body.textContent = "";
       for (const j of [...q.active, ...q.history]) {
         const tr = document.createElement("tr");
-        for (const v of ["#" + j.id, j.status, j.name, j.reason || ""]) {
+        for (const v of ["#" + j.id, j.activity || j.status, j.name, j.reason || ""]) {
           const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
         }
         body.appendChild(tr);
