@@ -233,3 +233,14 @@ def test_a_pushing_drag_is_flagged_and_no_vstar_is_made_up(tmp_path: Path) -> No
     assert cmd.main([str(path), "--out", str(out)]) == 0
     (row,) = [r for r in csv.DictReader((out / "fits.csv").open()) if r["parameter"] == "V*"]
     assert row["value"] == "" and "no linear regime" in row["note"]
+
+
+def test_a_frequency_response_run_has_its_data_in_a_csv(tmp_path):
+    from rig.cli import main
+
+    assert main(["run", "frequency-response", "--sim", "--out", str(tmp_path / "runs")]) == 0
+    assert cmd.main([str(tmp_path / "runs"), "--out", str(tmp_path / "rep")]) == 0
+    rows = list(csv.DictReader((tmp_path / "rep" / "frequency-response.csv").open()))
+    freqs = sorted({float(r["frequency_hz"]) for r in rows})
+    assert freqs[0] == 50.0 and freqs[-1] == 1000.0 and len(freqs) >= 10
+    assert all(0.0 < float(r["accel_rms_g"]) < 10.0 for r in rows)  # in g, not m/s^2

@@ -44,6 +44,7 @@ from rig.analysis import (
     threshold_vanishing,
 )
 from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
+from rig.config import STANDARD_GRAVITY
 from rig.report.runs import Campaign, PullRecord
 
 VELOCITY_RTOL = 1e-3  # pulls at one planned velocity differ only by the stage's quantisation
@@ -476,11 +477,20 @@ def unit_rows(campaign: Campaign) -> tuple[list[str], list[list[object]]]:
 
 def write_tables(out: Path, campaign: Campaign, pts: Sequence[Point],
                  fit_rows: Sequence[FitRow]) -> list[Path]:
-    """units.csv, points.csv, fits.csv in ``out``."""
+    """units.csv, points.csv, fits.csv in ``out``; frequency-response.csv when the runs
+    hold frequency responses (figure 2's data)."""
     header, rows = unit_rows(campaign)
     pnames = [f.name for f in fields(Point)]
     fnames = [f.name for f in fields(FitRow)]
-    return [
+    extra = []
+    if campaign.responses:
+        extra.append(write_csv(
+            out / "frequency-response.csv",
+            ["run_id", "unit_id", "frequency_hz", "accel_rms_g"],
+            ([r.run_id, r.unit_id, float(f), float(a) / STANDARD_GRAVITY]
+             for r in campaign.responses
+             for f, a in zip(r.frequency_hz, r.rms_m_s2, strict=True))))
+    return [*extra,
         write_csv(out / "units.csv", header, rows),
         write_csv(out / "points.csv", pnames, ([getattr(p, n) for n in pnames] for p in pts)),
         write_csv(out / "fits.csv", fnames, ([getattr(f, n) for n in fnames]
