@@ -67,6 +67,8 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             width = page.evaluate("parseFloat(document.getElementById('bar-fill').style.width)")
             assert 0 < width < 100
             assert "force" in page.text_content("#last")
+            body = page.text_content("body")  # one unit convention: g, µm/s, N, mm
+            assert "accelerometer rms (g)" in body and "m/s²" not in body
             events = page.text_content("#events")
             assert "unit_start" in events and "unit_end" in events
             assert shot.stat().st_size > 10_000

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rig.cli.helptext import verb
+from rig.config import STANDARD_GRAVITY
 from rig.daemon.client import ApiRefused, Client, NoDaemon, NoToken
 from rig.errors import EXIT_ENVIRONMENT, EXIT_FAULTED, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK
 
@@ -146,7 +147,7 @@ def _status(c: Client, args: argparse.Namespace) -> int:
               f"to go, ETA {eta}")
         last = [f"force {p['last_force_n']:.4g} N" if p.get("last_force_n") is not None else "",
                 f"lid {p['last_lid_m'] * 1e3:.4f} mm" if p.get("last_lid_m") is not None else "",
-                f"accel rms {p['last_accel_rms_m_s2']:.3g} m/s^2"
+                f"accel rms {p['last_accel_rms_m_s2'] / STANDARD_GRAVITY:.3g} g"
                 if p.get("last_accel_rms_m_s2") is not None else ""]
         if any(last):
             print("  last " + ", ".join(x for x in last if x))

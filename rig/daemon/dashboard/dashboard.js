@@ -7,6 +7,8 @@ const points = [];
 let nSamples = 0, dirty = false, currentUnit = null, etaFrozen = null;
 
 const $ = (id) => document.getElementById(id);
+// People read accelerations in g and velocities in µm/s, as the paper and the CLI do.
+const G = 9.80665, UM = 1e6;
 
 function push(arr, v, max) { arr.push(v); if (arr.length > max) { arr.splice(0, arr.length - max); } }
 
@@ -57,19 +59,19 @@ function onSample(d) {
   push(samples.t, d.t_s, MAX_SAMPLES);
   push(samples.force, d.force_n ?? NaN, MAX_SAMPLES);
   push(samples.lid, d.lid_m === null || d.lid_m === undefined ? NaN : d.lid_m * 1e3, MAX_SAMPLES);
-  push(samples.accel, d.accel_rms_m_s2 ?? NaN, MAX_SAMPLES);
+  push(samples.accel, d.accel_rms_m_s2 === null || d.accel_rms_m_s2 === undefined ? NaN : d.accel_rms_m_s2 / G, MAX_SAMPLES);
   onProgress({ units_done: d.units_done, units_total: d.units_total, unit_label: d.unit_label,
                eta_wall_s: d.eta_wall_s, rig_time_s: d.t_s, unit_id: null });
   const last = [];
   if (d.force_n !== null && d.force_n !== undefined) { last.push("force " + d.force_n.toPrecision(4) + " N"); }
   if (d.lid_m !== null && d.lid_m !== undefined) { last.push("lid " + (d.lid_m * 1e3).toFixed(4) + " mm"); }
-  if (d.accel_rms_m_s2 !== null && d.accel_rms_m_s2 !== undefined) { last.push("accel rms " + d.accel_rms_m_s2.toPrecision(3) + " m/s²"); }
+  if (d.accel_rms_m_s2 !== null && d.accel_rms_m_s2 !== undefined) { last.push("accel rms " + (d.accel_rms_m_s2 / G).toPrecision(3) + " g"); }
   $("last").textContent = last.join(", ");
   dirty = true;
 }
 
 function onPoint(d) {
-  push(points, { x: d.velocity_m_s, y: d.mu_eff ?? d.force_n, group: d.vibration }, MAX_POINTS);
+  push(points, { x: d.velocity_m_s * UM, y: d.mu_eff ?? d.force_n, group: d.vibration }, MAX_POINTS);
   dirty = true;
 }
 
@@ -89,7 +91,7 @@ function draw() {
     Plot.line($("c-force"), samples.t, samples.force, "rig time (s)");
     Plot.line($("c-lid"), samples.t, samples.lid, "rig time (s)");
     Plot.line($("c-accel"), samples.t, samples.accel, "rig time (s)");
-    Plot.scatter($("c-mu"), points, "V (m/s)");
+    Plot.scatter($("c-mu"), points, "V (µm/s)", $("mu-legend"));
     const t = samples.t.length ? samples.t[samples.t.length - 1] : null;
     $("trace-info").textContent = "samples received: " + nSamples + (t === null ? "" : ", last at rig time " + t.toFixed(1) + " s");
     $("trace-info").dataset.samples = String(nSamples);

@@ -46,7 +46,7 @@ const Plot = (() => {
     const xstep = xt.length > 1 ? xt[1] - xt[0] : 0;
     for (const t of xt) {
       const v = xlog ? Math.pow(10, t) : t;
-      ctx.fillText(xlog ? fmt(v) : fmt(v, xstep), X(v), h - 6);
+      ctx.fillText(xlog ? String(Number(v.toPrecision(2))) : fmt(v, xstep), X(v), h - 6);
     }
     ctx.textAlign = "left"; ctx.fillText(xlabel, w - PAD.r - 70, h - PAD.b - 4);
     return { X, Y };
@@ -66,7 +66,7 @@ const Plot = (() => {
     ctx.stroke();
   }
 
-  function scatter(canvas, pts, xlabel) {
+  function scatter(canvas, pts, xlabel, legend) {
     // pts: [{x, y, group}] with x > 0 on a log axis
     const ctx = canvas.getContext("2d"), w = canvas.width, h = canvas.height;
     const good = pts.filter((p) => p.x > 0 && Number.isFinite(p.y));
@@ -79,11 +79,16 @@ const Plot = (() => {
       ctx.fillStyle = colours[groups.indexOf(p.group) % colours.length];
       ctx.beginPath(); ctx.arc(X(p.x), Y(p.y), 4, 0, 2 * Math.PI); ctx.fill();
     }
-    ctx.textAlign = "left";
-    groups.forEach((g, i) => {
-      ctx.fillStyle = colours[i % colours.length];
-      ctx.fillText("vib " + g, PAD.l + 6, PAD.t + 12 + 12 * i);
-    });
+    // The legend beside the plot, in the page, never over the data.
+    if (legend) {
+      legend.textContent = "";
+      groups.forEach((g, i) => {
+        const span = document.createElement("span");
+        span.style.color = colours[i % colours.length];
+        span.textContent = "● vibration " + g + "  ";
+        legend.appendChild(span);
+      });
+    }
   }
 
   return { line, scatter };
