@@ -79,3 +79,72 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             assert page.text_content("#progress-text") == "8 / 8 units"
         finally:
             browser.close()
+
+
+ATTENDED = """\
+protocol: dash-attended
+attended: true
+steps:
+  - pull: {intruder: wire, velocity: 2 mm/s, distance: 2 mm, return: true, vibration: 50 %}
+  - operator: {message: "glue the 2 mm bead"}
+  - pull: {intruder: wire, velocity: 2 mm/s, distance: 2 mm, return: true, vibration: 50 %}
+"""
+
+
+def test_each_state_is_shown_as_such_on_the_dashboard(tmp_path):
+    """Running, paused, waiting for the operator, faulted: the badge, the job line and the
+    ETA say it; a screenshot of each for a person to look at."""
+    sync_api = pytest.importorskip("playwright.sync_api",
+                                   reason="playwright is in the [test] extra")
+    slow, attended = tmp_path / "dash.yaml", tmp_path / "attended.yaml"
+    slow.write_text(SLOW_SWEEP)
+    attended.write_text(ATTENDED)
+    shots = Path(os.environ.get("SONORIG_SCREENSHOT_DIR", tmp_path))
+    shots.mkdir(parents=True, exist_ok=True)
+
+    def badge(page, text: str) -> None:
+        page.wait_for_function(f"document.getElementById('state').textContent"
+                               f".startsWith({text!r})", timeout=30000)
+
+    with DaemonProcess(tmp_path / "state") as d, sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
+        try:
+            page = browser.new_page(viewport={"width": 1180, "height": 1000})
+            page.goto(d.info["url"] + "/")
+            job = d.client.post("/api/jobs", {"protocol": str(slow)})
+            badge(page, "running")
+            page.screenshot(path=str(shots / "dashboard-running.png"), full_page=True)
+            d.client.post("/api/pause")
+            badge(page, "paused")
+            assert "(paused)" in page.text_content("#job")
+            assert "frozen: paused" in page.text_content("#eta")
+            page.wait_for_function("document.querySelector('#queue tbody').textContent"
+                                   ".includes('paused')", timeout=15000)  # the queue row
+            page.screenshot(path=str(shots / "dashboard-paused.png"), full_page=True)
+            d.client.post("/api/abort", {"reason": "test"})
+            d.wait_job(job["id"], ("aborted",), timeout=60)
+            d.client.post("/api/resume")
+            op = d.client.post("/api/jobs", {"protocol": str(attended)})
+            badge(page, "waiting for the operator")
+            assert "glue the 2 mm bead" in page.text_content("#prompt")
+            assert "frozen: waiting for operator" in page.text_content("#eta")
+            page.wait_for_function("document.querySelector('#queue tbody').textContent"
+                                   ".includes('waiting for operator')", timeout=15000)
+            page.screenshot(path=str(shots / "dashboard-operator.png"), full_page=True)
+            prompt = d.status()["prompt"]
+            d.client.post("/api/confirm", {"prompt": prompt["id"]})
+            d.wait_job(op["id"], ("done",), timeout=60)
+            # a job whose protocol changed after it was queued faults before it runs
+            d.client.post("/api/pause")
+            bad = d.client.post("/api/jobs", {"protocol": str(slow)})
+            slow.write_text(SLOW_SWEEP.replace("seed: 2", "seed: 3"))
+            d.client.post("/api/resume")
+            d.wait_job(bad["id"], ("faulted",), timeout=60)
+            badge(page, "faulted")
+            assert "faulted" in page.text_content("#queue-state")
+            assert f"#{bad['id']} faulted" in page.text_content("#job")
+            page.wait_for_function("document.querySelector('#queue tbody').textContent"
+                                   ".includes('faulted')", timeout=15000)
+            page.screenshot(path=str(shots / "dashboard-faulted.png"), full_page=True)
+        finally:
+            browser.close()

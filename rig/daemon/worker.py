@@ -158,8 +158,8 @@ class Worker:
         info = self._queue_info
         queue_state = "faulted" if fault else "held" if held else "running"
         state = str(eng.state.value) if eng is not None else "idle"
-        doing = activity(state, prompt=cur.prompt is not None,
-                         unsafe=bool(eng is not None and eng.progress.unsafe))
+        doing = (activity(state, prompt=cur.prompt is not None, unsafe=bool(eng.progress.unsafe))
+                 if eng is not None else "faulted" if fault else "idle")
         return {
             "state": state,
             "activity": doing,  # what a person is told: rig.daemon.activity

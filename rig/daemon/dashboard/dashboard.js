@@ -4,7 +4,7 @@
 const MAX_SAMPLES = 600, MAX_POINTS = 500, MAX_EVENTS = 200;
 const samples = { t: [], force: [], lid: [], accel: [] };
 const points = [];
-let nSamples = 0, dirty = false, currentUnit = null, etaFrozen = null;
+let nSamples = 0, dirty = false, currentUnit = null, etaFrozen = null, currentJob = null;
 
 const $ = (id) => document.getElementById(id);
 // People read accelerations in g and velocities in µm/s, as the paper and the CLI do.
@@ -29,8 +29,17 @@ function onStatus(s) {
     (s.waiting ? ", " + s.waiting + " waiting" : "") + ")";
   $("queue-state").className = "badge " + s.queue_state;
   const j = s.job;
-  const shown = j && j.status === "running" ? (s.activity || j.status) : (j ? j.status : "");
+  if (j && j.id !== currentJob) {  // a new job: its traces start empty (rig time from 0)
+    currentJob = j.id;
+    for (const k of Object.keys(samples)) { samples[k].length = 0; }
+    points.length = 0; dirty = true;
+  }
+  const shown = (j && j.status === "running" ? (s.activity || j.status) : (j ? j.status : ""))
+    .replace(/_/g, " ");
   $("job").textContent = j ? ("#" + j.id + " " + j.name + " (" + shown + ") " + (j.run_file || "")) : "none";
+  if (!j && s.fault_job) {
+    $("job").textContent = "#" + s.fault_job + " faulted and stopped the queue (its reason in the queue below; `rig clear` lets the queue go on)";
+  }
   const p = s.progress;
   if (p) { onProgress(p); }
   const pr = s.prompt;
@@ -110,7 +119,7 @@ function refreshQueue() {
       body.textContent = "";
       for (const j of [...q.active, ...q.history]) {
         const tr = document.createElement("tr");
-        for (const v of ["#" + j.id, j.activity || j.status, j.name, j.reason || ""]) {
+        for (const v of ["#" + j.id, (j.activity || j.status).replace(/_/g, " "), j.name, j.reason || ""]) {
           const td = document.createElement("td"); td.textContent = v; tr.appendChild(td);
         }
         body.appendChild(tr);

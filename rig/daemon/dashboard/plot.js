@@ -1,7 +1,8 @@
 // Minimal canvas plots: a line trace with autoscaled axes, and a scatter with a log x.
 "use strict";
 const Plot = (() => {
-  const PAD = { l: 58, r: 10, t: 8, b: 22 };
+  // The x label sits below the tick labels, outside the frame: no text over the data.
+  const PAD = { l: 58, r: 10, t: 8, b: 34 };
 
   function ticks(lo, hi, n) {
     if (!(hi > lo)) { return [lo]; }
@@ -46,9 +47,9 @@ const Plot = (() => {
     const xstep = xt.length > 1 ? xt[1] - xt[0] : 0;
     for (const t of xt) {
       const v = xlog ? Math.pow(10, t) : t;
-      ctx.fillText(xlog ? String(Number(v.toPrecision(2))) : fmt(v, xstep), X(v), h - 6);
+      ctx.fillText(xlog ? String(Number(v.toPrecision(2))) : fmt(v, xstep), X(v), h - PAD.b + 13);
     }
-    ctx.textAlign = "left"; ctx.fillText(xlabel, w - PAD.r - 70, h - PAD.b - 4);
+    ctx.textAlign = "right"; ctx.fillText(xlabel, w - PAD.r, h - 3);
     return { X, Y };
   }
 
