@@ -90,20 +90,26 @@ def _target(unit: str) -> pint.Unit:
     return _unit(parse_unit(unit))
 
 
-def to_si(value: object, unit: str, *, where: str = "value") -> float:
+def to_si(value: object, unit: str, *, where: str = "value",
+          likely: tuple[str, ...] | None = None) -> float:
     """``value`` (a number already in ``unit``, or a string with its own unit) in ``unit``.
 
     ``unit`` is the SI unit expected, e.g. "m/s", "s", "m", "V", "Hz", "m/s**2", "" for a
     pure number (so "60 %" is 0.6). A bare "g" means standard gravity where an
     acceleration is expected (in the lab "0.2 g" is never 0.2 gram).
+
+    A number without a unit (``4``, ``"4"``) is a ConfigError naming ``where`` and the
+    likely forms (``"4 h" or "4 s"``, or those of ``likely``: ``("s", "ms")`` for a
+    time-out) wherever ``unit`` has a dimension, except 0; where a pure number is
+    expected it is the number itself.
     """
     target = _target(unit)
     if isinstance(value, bool) or value is None:
         raise ConfigError(f"{where}: expected a quantity in {unit or 'no unit'}, got {value!r}")
     if isinstance(value, int | float):
-        number = _unitless(float(value))
+        number = _unitless(float(value), value, unit, target, where, likely)
     elif isinstance(value, str):
-        number = _from_text(value, unit, target, where)
+        number = _from_text(value, unit, target, where, likely)
     else:
         raise ConfigError(f"{where}: expected a quantity in {unit or 'no unit'}, got "
                           f"{_shown(value)}")
@@ -112,19 +118,68 @@ def to_si(value: object, unit: str, *, where: str = "value") -> float:
     return number
 
 
-def _unitless(number: float) -> float:
-    """What a number written without a unit means: SI. (The one place to change when
-    dimensional quantities must carry their unit.)"""
-    return number
+def _unitless(number: float, written: object, unit: str, target: pint.Unit,
+              where: str, likely: tuple[str, ...] | None = None) -> float:
+    """What a number written without a unit means: itself where a pure number is expected
+    (a count, a fraction: ``0.1`` is ``10 %``), and 0 in any unit (0 s, 0 m: the same in
+    every unit, and ``settle: 0`` is what people write). Any other bare number where a
+    dimensional quantity is expected is refused: ``duration: 4`` would be 4 s to the code
+    and 4 h to the person who forgot the unit."""
+    if target.dimensionless or number == 0 or not math.isfinite(number):
+        return number  # not finite: refused by the caller, as with a unit
+    raise ConfigError(f"{where}: {_bare(written)} has no unit: write e.g. "
+                      f"{_suggest(written, unit, likely)}")
 
 
-def _from_text(value: str, unit: str, target: pint.Unit, where: str) -> float:
+def _bare(written: object) -> str:
+    """The number as written: 4, 0.001, '4' (a quoted one, as YAML gave it)."""
+    return _shown(written) if isinstance(written, str) else (
+        str(written) if isinstance(written, int) else f"{written:.12g}")
+
+
+#: The forms a person likely meant, per SI unit: a bare 4 as a duration is 4 h or 4 s.
+_LIKELY = {"s": ("h", "s"), "m/s": ("mm/s", "um/s"), "m": ("mm",), "Hz": ("Hz",),
+           "m/s**2": ("g", "m/s**2"), "V": ("Vpp", "V"), "m**2": ("mm**2", "m**2"),
+           "kg": ("kg",), "kg/m**3": ("kg/m**3",), "N": ("N", "mN"),
+           "N/m": ("N/m",), "ohm": ("ohm",)}
+
+
+def _suggest(written: object, unit: str, likely: tuple[str, ...] | None = None) -> str:
+    """``"4 h" or "4 s"``; and, where the SI unit is not among those, the number read in
+    SI: a bare velocity 0.001 adds ``("1 mm/s" if it was meant in m/s)``."""
+    number = written.strip() if isinstance(written, str) else _bare(written)
+    likely = likely or _LIKELY.get(unit, (unit,))
+    text = " or ".join(f'"{number} {u}"' for u in likely)
+    si = None if unit in likely else _in_si(number, unit, likely)
+    if si is not None:
+        text += f' ("{si}" if it was meant in {unit})'
+    return text
+
+
+def _in_si(number: str, unit: str, likely: tuple[str, ...]) -> str | None:
+    """``number`` read in ``unit``, said in the one of ``likely`` (or ``unit``) where it
+    reads between 1 and 1000: 0.001 m/s is "1 mm/s"."""
+    try:
+        value = float(number)
+        target = _target(unit)
+        for name in (*likely, unit):
+            scale, offset = _conversion(target, _target(name))
+            said = value * scale + offset
+            if 1 <= abs(said) < 1000:
+                return f"{said:.6g} {name}"
+    except (ValueError, pint.errors.PintError, OverflowError, ZeroDivisionError):
+        pass
+    return None
+
+
+def _from_text(value: str, unit: str, target: pint.Unit, where: str,
+               likely: tuple[str, ...] | None = None) -> float:
     try:
         number, terms = parse_quantity(value)
     except ValueError as exc:
         raise ConfigError(f"{where}: cannot read {_shown(value)} as a quantity ({exc})") from None
     if not terms:
-        return _unitless(number)
+        return _unitless(number, value, unit, target, where, likely)
     if target.dimensionality == _target("m/s**2").dimensionality:
         terms = tuple(("g_n" if n == "g" else n, e) for n, e in terms)
     try:

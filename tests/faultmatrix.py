@@ -53,13 +53,13 @@ interlocks: {{accel_rms: {{min: 0.2 g}}, lid_jump: 0.5 mm, settle: 5 s}}
 """
 
 #: Driver time-outs short enough that a delayed reply costs a fraction of a second.
-TIMEOUTS = {"generator": "timeout: 0.3", "stage": "reply_timeout_s: 0.15"}
+TIMEOUTS = {"generator": "timeout: 0.3 s", "stage": "reply_timeout_s: 0.15"}
 
 
 def matrix_rig(folder: Path) -> Path:
     """The simulated rig's config with short driver time-outs, written into ``folder``."""
     text = SIM_RIG.read_text(encoding="utf-8")
-    text = text.replace("voltage_limit_high: 2.5}", f"voltage_limit_high: 2.5, "
+    text = text.replace("voltage_limit_high: 2.5 V}", f"voltage_limit_high: 2.5 V, "
                         f"{TIMEOUTS['generator']}}}")
     text = text.replace("microstep_m: 4.7625e-08}", f"microstep_m: 4.7625e-08, "
                         f"{TIMEOUTS['stage']}}}")

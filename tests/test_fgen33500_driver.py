@@ -59,17 +59,17 @@ def test_config_from_dict_defaults_and_inf_load():
                                      "output_load": "INF", "channels": [1, 2]})
     assert cfg.frequency == 400.0 and cfg.antiphase == "phase" and cfg.channels == (1, 2)
     assert math.isinf(cfg.output_load)
-    assert GeneratorConfig.from_dict({"resource": "A::B", "output_load": 50}).output_load == 50
+    assert GeneratorConfig.from_dict({"resource": "A::B", "output_load": "50 ohm"}).output_load == 50
 
 
 @pytest.mark.parametrize(
     ("data", "key"),
-    [({"frequency": "fast"}, "frequency"), ({"frequency": 5e7}, "frequency"),
+    [({"frequency": "fast"}, "frequency"), ({"frequency": "50 MHz"}, "frequency"),
      ({"antiphase": "mirror"}, "antiphase"), ({"channels": [1, 3]}, "channels"),
      ({"output_load": "open"}, "output_load"), ({"timeout": True}, "timeout"),
      ({"max_drive_vpp": 12.0}, "max_drive_vpp"),
-     ({"voltage_limit_low": 6.0}, "voltage_limit_high"),
-     ({"output_load": 50, "voltage_limit_high": 8.0}, "voltage_limit_high"),
+     ({"voltage_limit_low": "6 V"}, "voltage_limit_high"),
+     ({"output_load": "50 ohm", "voltage_limit_high": "8 V"}, "voltage_limit_high"),
      ({"amplitude_vpp": 11.0}, "amplitude_vpp"), ({"colour": "red"}, "colour"),
      ({"resource": 5}, "resource")],
 )

@@ -91,7 +91,7 @@ def test_missing_endpoints_file_says_to_start_the_simulator(tmp_path):
      r"rig\.yaml:10 daq\.force\.newtons: must have exactly 2 numbers"),
     (("  grpc_address: ${daq}", "  grpc_address: ${daq}\n  timeout_s: 0"),
      r"rig\.yaml:9 daq\.timeout_s: must be positive \(got 0\)"),
-    (("  resource: ${fgen}", "  resource: ${fgen}\n  channels: [3]\n  timeout: 1"),
+    (("  resource: ${fgen}", "  resource: ${fgen}\n  channels: [3]\n  timeout: 1 s"),
      r"rig\.yaml:5 generator\.channels: channels are 1 and/or 2"),
     (("rig: bench-test", "rig: 7"), r"rig\.yaml:1 rig: the rig needs a name"),
 ])
@@ -106,8 +106,8 @@ def test_driver_errors_name_the_line_of_the_offending_key(tmp_path):
     text = MINIMAL.replace("  resource: ${fgen}", "  resource: ${fgen}\n  frequency: fast")
     with pytest.raises(ConfigError) as err:
         load_rig_config(_write(tmp_path, text))
-    assert re.search(r"rig\.yaml:5 generator\.frequency: expected a finite number "
-                     r"\(got 'fast'\)", str(err.value))
+    assert re.search(r"rig\.yaml:5 generator\.frequency: cannot read 'fast' as a "
+                     r"quantity", str(err.value))
 
 
 def test_a_key_on_its_own_line_deep_in_the_daq_section_is_named_by_that_line(tmp_path):

@@ -66,16 +66,16 @@ def test_config_defaults_and_the_high_impedance_load():
     cfg = SdgConfig.from_dict({"resource": "TCPIP::10.0.0.6::5025::SOCKET", "output_load": "HZ"})
     assert (cfg.frequency, cfg.antiphase, cfg.channels) == (400.0, "phase", (1, 2))
     assert math.isinf(cfg.output_load) and cfg.max_drive_vpp == 10.0
-    assert SdgConfig.from_dict({"resource": "A::B", "output_load": 50,
+    assert SdgConfig.from_dict({"resource": "A::B", "output_load": "50 ohm",
                                 "max_drive_vpp": 10}).output_load == 50.0
 
 
 @pytest.mark.parametrize(("data", "key"), [
-    ({"frequency": "fast"}, "frequency"), ({"frequency": 3e7}, "frequency"),
+    ({"frequency": "fast"}, "frequency"), ({"frequency": "30 MHz"}, "frequency"),
     ({"antiphase": "mirror"}, "antiphase"), ({"channels": [1, 3]}, "channels"),
-    ({"output_load": 20}, "output_load"), ({"output_load": 75.5}, "output_load"),
+    ({"output_load": "20 ohm"}, "output_load"), ({"output_load": "75.5 ohm"}, "output_load"),
     ({"max_drive_vpp": 21.0}, "max_drive_vpp"),
-    ({"output_load": 50, "max_drive_vpp": 12.0}, "max_drive_vpp"),
+    ({"output_load": "50 ohm", "max_drive_vpp": 12.0}, "max_drive_vpp"),
     ({"amplitude_vpp": 11.0}, "amplitude_vpp"), ({"voltage_limit_high": 5.0}, "voltage_limit_high"),
     ({"timeout": True}, "timeout"), ({"resource": 5}, "resource"),
 ])

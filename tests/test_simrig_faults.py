@@ -39,7 +39,7 @@ def quick(bench: Bench) -> Iterator[tuple[Generator33500, ZaberStage]]:
     """A generator and a stage driver with short reply time-outs (20 and 50 ms), so a
     withheld reply costs little wall time."""
     gen = Generator33500(GeneratorConfig.from_dict({**bench.sections["generator"],
-                                                    "timeout": 0.02}))
+                                                    "timeout": "20 ms"}))
     stage = ZaberStage(StageConfig.from_dict({**bench.sections["stage"],
                                               "reply_timeout_s": 0.05}))
     gen.configure()

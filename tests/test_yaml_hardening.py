@@ -93,7 +93,7 @@ def test_a_file_over_the_size_limit_is_refused_without_reading_it_all(tmp_path):
     ("3 Vpp", "V", 3.0), ("400 Hz", "Hz", 400.0), ("200 g", "kg", 0.2), ("13 mm", "m", 0.013),
     ("6e-5 m**2", "m**2", 6e-5), ("2600 kg/m**3", "kg/m**3", 2600.0), ("1e5 N/m", "N/m", 1e5),
     ("5 s^-1", "Hz", 5.0), ("2 m·s^-1", "m/s", 2.0), ("2 m * s**-1", "m/s", 2.0),
-    ("1/s", "Hz", 1.0), ("+.5 kHz", "Hz", 500.0), ("400", "Hz", 400.0), (" 7 mm ", "m", 7e-3),
+    ("1/s", "Hz", 1.0), ("+.5 kHz", "Hz", 500.0), ("0", "Hz", 0.0), (" 7 mm ", "m", 7e-3),
 ])
 def test_every_form_the_project_uses_still_reads(text, unit, si):
     assert to_si(text, unit) == pytest.approx(si, rel=1e-12)

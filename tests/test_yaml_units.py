@@ -51,7 +51,8 @@ def test_missing_file_is_a_config_error(tmp_path):
 @pytest.mark.parametrize("text,unit,si", [
     ("33 um/s", "m/s", 33e-6), ("4 h", "s", 14400.0), ("13 mm", "m", 0.013),
     ("60 %", "", 0.6), ("0.2 g", "m/s**2", 0.2 * 9.80665), ("10 Vpp", "V", 10.0),
-    ("400 Hz", "Hz", 400.0), ("1 min", "s", 60.0), ("5 mm/s", "m/s", 5e-3), (7, "m", 7.0),
+    ("400 Hz", "Hz", 400.0), ("1 min", "s", 60.0), ("5 mm/s", "m/s", 5e-3), (0, "m", 0.0),
+    (0.25, "", 0.25),
 ])
 def test_quantities_as_people_write_them(text, unit, si):
     assert to_si(text, unit) == pytest.approx(si, rel=1e-12)

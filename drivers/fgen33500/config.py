@@ -8,7 +8,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from rig.errors import ConfigError
-from rig.yamlsource import KeyPath, Source
+from rig.units import to_si
+from rig.yamlsource import KeyPath, Source, format_path
 
 
 def _problem(source: str | Source, path: KeyPath, key: str | None, value: Any,
@@ -23,6 +24,10 @@ def _problem(source: str | Source, path: KeyPath, key: str | None, value: Any,
     return ConfigError(f"{source}: generator {key} = {value!r}: {why}")
 
 ANTIPHASE_METHODS = ("phase", "polarity")
+#: The keys whose value is written with its unit in a rig config ("400 Hz", "-5 V"); the
+#: others are counts, words, or name their unit (max_drive_vpp: peak-to-peak volts).
+UNITS = {"timeout": "s", "frequency": "Hz", "output_load": "ohm",
+         "voltage_limit_low": "V", "voltage_limit_high": "V"}
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,7 @@ class GeneratorConfig:
                            "(e.g. 'TCPIP::192.168.1.20::5025::SOCKET')")
         values: dict[str, Any] = {}
         for key, value in data.items():
-            values[key] = _convert(key, value, source, path)
+            values[key] = _convert(key, _quantity(key, value, source, path), source, path)
         config = object.__new__(cls)
         for f in fields(cls):
             object.__setattr__(config, f.name, values.get(f.name, f.default))
@@ -113,6 +118,20 @@ class GeneratorConfig:
 def _vmax(load: float) -> float:
     """Largest |level| in V the 33522B reaches at ``load`` (5 V into 50 ohm)."""
     return 10.0 if math.isinf(load) else 10.0 * load / (load + 50.0)
+
+
+def _quantity(key: str, value: Any, source: str | Source, path: KeyPath) -> Any:
+    """A rig config's value of a key of `UNITS` in SI ("2 s", "400 Hz", "50 ohm"); a
+    number without its unit is refused (but 0, the same in every unit); an infinite load
+    ("INF", ``.inf``) and every other key go to `_convert` as written."""
+    if key not in UNITS or isinstance(value, bool) or value is None or (
+            key == "output_load" and (value == math.inf or isinstance(value, str) and
+                                      value.strip().upper() in ("INF", "INFINITY"))):
+        return value
+    where = (source.where((*path, key)) if isinstance(source, Source)
+             else f"{source}: {format_path((*path, key)) if path else 'generator ' + key}")
+    return to_si(value, UNITS[key], where=where,
+                 likely=("s", "ms") if key == "timeout" else None)
 
 
 def _convert(key: str, value: Any, source: str | Source, path: KeyPath = ()) -> Any:

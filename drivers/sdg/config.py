@@ -9,7 +9,8 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from rig.errors import ConfigError
-from rig.yamlsource import KeyPath, Source
+from rig.units import to_si
+from rig.yamlsource import KeyPath, Source, format_path
 
 ANTIPHASE_METHODS = ("phase", "polarity")
 #: The SDG's output impedance and the numeric loads it accepts (OUTP LOAD).
@@ -18,6 +19,9 @@ LOAD_MIN, LOAD_MAX = 50.0, 100_000.0  # ohm
 #: A square wave of the SDG1000X / SDG2000X (the SDG2042X's 25 MHz is the lowest top).
 FREQUENCY_MIN, FREQUENCY_MAX = 1e-6, 25e6  # Hz
 LEVEL_MAX_OPEN = 10.0  # V: +-10 V into a high impedance, 20 Vpp
+#: The keys whose value is written with its unit in a rig config ("400 Hz", "50 ohm");
+#: the others are counts, words, or name their unit (max_drive_vpp: peak-to-peak volts).
+UNITS = {"timeout": "s", "frequency": "Hz", "output_load": "ohm"}
 
 
 def level_max(load: float) -> float:
@@ -68,7 +72,8 @@ class SdgConfig:
                                                "'TCPIP::192.168.1.21::5025::SOCKET')")
         config = object.__new__(cls)
         for f in fields(cls):
-            value = data[f.name] if f.name in data else f.default
+            value = _quantity(f.name, data[f.name], source, path) if f.name in data \
+                else f.default
             object.__setattr__(config, f.name, _convert(f.name, value, source, path))
         config.validate(source, path)
         return config
@@ -107,6 +112,20 @@ def _problem(source: str | Source, path: KeyPath, key: str | None, why: str) -> 
         return source.error(path if key is None else (*path, key), why)
     return ConfigError(f"{source}: {why}" if key is None else
                        f"{source}: generator {key}: {why}")
+
+
+def _quantity(key: str, value: Any, source: str | Source, path: KeyPath) -> Any:
+    """A rig config's value of a key of `UNITS` in SI ("2 s", "400 Hz", "50 ohm"); a
+    number without its unit is refused (but 0, the same in every unit); a high impedance
+    ("INF", "HZ", ``.inf``) and every other key go to `_convert` as written."""
+    if key not in UNITS or isinstance(value, bool) or value is None or (
+            key == "output_load" and (value == math.inf or isinstance(value, str) and
+                                      value.strip().upper() in ("INF", "INFINITY", "HZ"))):
+        return value
+    where = (source.where((*path, key)) if isinstance(source, Source)
+             else f"{source}: {format_path((*path, key)) if path else 'generator ' + key}")
+    return to_si(value, UNITS[key], where=where,
+                 likely=("s", "ms") if key == "timeout" else None)
 
 
 def _convert(key: str, value: Any, source: str | Source, path: KeyPath) -> Any:

@@ -6,12 +6,12 @@ rig: lab-1
 generator:                      # Keysight/Agilent 33522B, raw SCPI socket
   model: keysight-33500b        # or siglent-sdg (its keys: README, "Instruments")
   resource: "REPLACE: the generator's LAN address, e.g. TCPIP::192.168.1.20::5025::SOCKET"
-  frequency: 400.0              # Hz, square wave
+  frequency: 400 Hz             # square wave
   antiphase: phase              # channel 2 at 180 degrees (or: polarity)
   output_load: .inf             # the piezo amplifier input is high impedance
-  voltage_limit_low: -5.0       # V: the generator refuses anything outside these,
-  voltage_limit_high: 5.0       # V  so no command can over-drive the piezos
-  max_drive_vpp: 10.0           # V peak-to-peak at 100 % vibration
+  voltage_limit_low: -5 V       # the generator refuses anything outside these,
+  voltage_limit_high: 5 V       # so no command can over-drive the piezos
+  max_drive_vpp: 10.0           # V peak-to-peak at 100 % vibration (the key names its unit)
 
 stage:                          # Zaber stage on its serial line
   model: zaber-ascii

@@ -8,7 +8,7 @@
 rig: simulated
 endpoints: sim-endpoints.json
 
-generator: {model: keysight-33500b, resource: '${fgen}', max_drive_vpp: 5.0, voltage_limit_low: -2.5, voltage_limit_high: 2.5}
+generator: {model: keysight-33500b, resource: '${fgen}', max_drive_vpp: 5.0, voltage_limit_low: -2.5 V, voltage_limit_high: 2.5 V}
 stage: {model: zaber-ascii, port: '${stage}', microstep_m: 4.7625e-08}
 daq:
   model: ni-daqmx

@@ -59,9 +59,10 @@ class GeneratorServer(Protocol):
 
 
 def _keysight_section(resource: str, max_vpp: float) -> dict[str, Any]:
-    # A zero-offset square wave of max_vpp stays inside the 33522B's VOLT:LIM.
+    # A zero-offset square wave of max_vpp stays inside the 33522B's VOLT:LIM. The
+    # limits are written as a rig config has them, with their unit.
     return {"resource": resource, "max_drive_vpp": max_vpp,
-            "voltage_limit_low": -max_vpp / 2, "voltage_limit_high": max_vpp / 2}
+            "voltage_limit_low": f"{-max_vpp / 2!r} V", "voltage_limit_high": f"{max_vpp / 2!r} V"}
 
 
 def _sdg_section(resource: str, max_vpp: float) -> dict[str, Any]:
