@@ -134,7 +134,7 @@ def _unitless(number: float, written: object, unit: str, target: pint.Unit,
 def _bare(written: object) -> str:
     """The number as written: 4, 0.001, '4' (a quoted one, as YAML gave it)."""
     return _shown(written) if isinstance(written, str) else (
-        str(written) if isinstance(written, int) else f"{written:.12g}")
+        str(written) if isinstance(written, int) else repr(written))
 
 
 #: The forms a person likely meant, per SI unit: a bare 4 as a duration is 4 h or 4 s.

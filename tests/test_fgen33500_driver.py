@@ -59,7 +59,8 @@ def test_config_from_dict_defaults_and_inf_load():
                                      "output_load": "INF", "channels": [1, 2]})
     assert cfg.frequency == 400.0 and cfg.antiphase == "phase" and cfg.channels == (1, 2)
     assert math.isinf(cfg.output_load)
-    assert GeneratorConfig.from_dict({"resource": "A::B", "output_load": "50 ohm"}).output_load == 50
+    cfg = GeneratorConfig.from_dict({"resource": "A::B", "output_load": "50 ohm"})
+    assert cfg.output_load == 50
 
 
 @pytest.mark.parametrize(

@@ -124,9 +124,10 @@ def _quantity(key: str, value: Any, source: str | Source, path: KeyPath) -> Any:
     """A rig config's value of a key of `UNITS` in SI ("2 s", "400 Hz", "50 ohm"); a
     number without its unit is refused (but 0, the same in every unit); an infinite load
     ("INF", ``.inf``) and every other key go to `_convert` as written."""
+    infinite = value == math.inf or (isinstance(value, str) and
+                                     value.strip().upper() in ("INF", "INFINITY"))
     if key not in UNITS or isinstance(value, bool) or value is None or (
-            key == "output_load" and (value == math.inf or isinstance(value, str) and
-                                      value.strip().upper() in ("INF", "INFINITY"))):
+            key == "output_load" and infinite):
         return value
     where = (source.where((*path, key)) if isinstance(source, Source)
              else f"{source}: {format_path((*path, key)) if path else 'generator ' + key}")
