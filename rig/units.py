@@ -7,6 +7,11 @@ unit. The text is read by a small grammar of its own (a signed decimal number, t
 names joined by ``*``, ``/``, ``·`` or spaces, each with an optional small integer power
 ``**2`` or ``^-1``), and pint only looks up the names and converts. pint's own parser
 evaluates arithmetic ("9**9**9 m" never finishes), so no text reaches it whole.
+
+A number without a unit where a dimensional quantity is expected (``duration: 4``) is an
+error naming where it is and the forms meant (``"4 h" or "4 s"``): read in SI, it would
+be a valid and wrong protocol. 0 is accepted bare (the same in every unit), and where a
+pure number is expected (a fraction: ``0.1`` or ``10 %``) a bare number is that number.
 """
 
 from __future__ import annotations

@@ -60,6 +60,8 @@ class GeneratorConfig:
     def from_dict(cls, data: Mapping[str, Any], source: str | Source = "<config>",
                   path: KeyPath = ()) -> GeneratorConfig:
         """Build from a YAML mapping; ConfigError names ``source``, the key and the value.
+        The keys of `UNITS` carry their unit ("400 Hz", "-5 V"; a bare number but 0 is
+        refused); the direct constructor takes SI numbers.
         With the document's `Source` and the section's key ``path`` in it, each error
         names the offending key's own line."""
         if not isinstance(data, Mapping):

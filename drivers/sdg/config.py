@@ -57,7 +57,8 @@ class SdgConfig:
     @classmethod
     def from_dict(cls, data: Any, source: str | Source = "<config>",
                   path: KeyPath = ()) -> SdgConfig:
-        """Build from a YAML mapping; every ConfigError names the key (with the
+        """Build from a YAML mapping (the keys of `UNITS` with their unit, "400 Hz":
+        a bare number but 0 is refused); every ConfigError names the key (with the
         document's `Source`, the key's own line) and the value."""
         if not isinstance(data, Mapping):
             raise _problem(source, path, None, f"the generator section must be a mapping, "
