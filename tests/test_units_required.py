@@ -159,6 +159,22 @@ def test_the_message_names_the_key_and_the_forms_meant():
     assert problem.startswith("u.yaml:3 steps[0].wait.duration: '30' has no unit")
 
 
+def test_record_rates_and_intervals_carry_their_units():
+    problems = _problems(_protocol("  - pull: {vibration: 0 %, velocity: 1 mm/s, distance: "
+                                   "5 mm,\n      record: {force: 1000, lid: {stats: 1}, "
+                                   "accel: '5 s every 60'}}\n"))
+    assert problems == [
+        'u.yaml:4 steps[0].pull.record.force: 1000 has no unit: write e.g. "1000 Hz"',
+        'u.yaml:4 steps[0].pull.record.lid: 1 has no unit: write e.g. "1 h" or "1 s"',
+        "u.yaml:4 steps[0].pull.record.accel: '60' has no unit: write e.g. \"60 h\" or "
+        '"60 s"']
+    plan = loads_protocol(_protocol("  - pull: {vibration: 0 %, velocity: 1 mm/s, distance: "
+                                    "5 mm, record: {force: 1 kHz, lid: {stats: 1 s}}}\n"),
+                          "u.yaml")
+    assert plan.units[0].steps[0].record["force"].rate_hz == 1000.0
+    assert plan.units[0].steps[0].record["lid"].interval_s == 1.0
+
+
 def test_zero_is_accepted_bare_and_counts_and_fractions_stay_bare():
     plan = loads_protocol(_protocol(
         "  - pull: {vibration: 0 %, velocity: 1 mm/s, distance: 5 mm, settle: 0}\n"

@@ -144,6 +144,8 @@ def parse_record(value: Any, where: str) -> Record:
         if key == "stats":
             return Record("stats", interval_s=_interval(arg, where, "stats interval"))
         raise ConfigError(f"{where}: unknown record form {key!r}; known: decimate, stats")
+    if isinstance(value, int | float) and not isinstance(value, bool) and value != 0:
+        return Record("raw", rate_hz=_rate(value, where, "record rate"))  # 1000: no unit
     if not isinstance(value, str):
         raise ConfigError(f"{where}: cannot read record policy {value!r}: expected off, raw, "
                           "auto, a rate '1 kHz', {decimate: 10 Hz}, {stats: 1 s} or "
