@@ -32,7 +32,7 @@ _PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.]*)\}")
 #: A value still to be entered in a rig template: ``"REPLACE: what to put here"``.
 _REPLACE = re.compile(r"\s*REPLACE\b\s*:?(.*)\Z", re.S)
 _SECTION_LIKE = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,31}")  # safe to quote back
-SECTIONS = ("rig", "endpoints", "generator", "stage", "daq", "cell")
+SECTIONS = ("rig", "endpoints", "generator", "stage", "daq", "cell", "notify")
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,8 @@ class RigConfig:
     daq: Any  # the DAQ's config (roles(): the sensors and their rates) or None
     cell: CellConfig
     models: dict[str, str] = field(default_factory=dict)  # section -> model name
+    #: where messages go when a run faults, waits or ends (`rig.notify`); None: nowhere
+    notify: Any = None
 
     def model(self, section: str) -> str:
         """The model of the instrument of ``section`` (generator, stage, daq)."""
@@ -114,8 +116,13 @@ def rig_config_from(data: Any, src: Source, path: Path,
         raise src.error(("daq", "force", "range_n"),
                         f"the force channel's range {force.range_n:g} N is below the "
                         f"tension limit (M2 - M1) g = {cell.force_limit:g} N")
+    notify = None
+    if data.get("notify") is not None:
+        from rig.notify import read_notify
+
+        notify = read_notify(data["notify"], src, path.parent)
     return RigConfig(data["rig"], path, sections.get("generator"), sections.get("stage"),
-                     sections.get("daq"), cell, models)
+                     sections.get("daq"), cell, models, notify)
 
 
 def _check_shape(data: Any, src: Source) -> None:

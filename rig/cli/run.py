@@ -44,6 +44,7 @@ def add_parsers(sub: Any) -> None:
     run.add_argument("--sim-seed", type=int, default=0, help="noise seed of the simulated rig")
     run.add_argument("--sim-config", type=Path, default=None,
                      help="simulated rig YAML (physics and sensors; see `rig sim serve`)")
+    _notify_argument(run)
     res = sub.add_parser("resume", help="continue an interrupted run with its first unit "
                                         "not done (or, with no run, the daemon's queue)")
     res.add_argument("run", type=Path, nargs="?", default=None,
@@ -54,6 +55,16 @@ def add_parsers(sub: Any) -> None:
     res.add_argument("--recorded", action="store_true",
                      help="resume with the protocol and rig config recorded in the run "
                           "file, even where the originals exist")
+    _notify_argument(res)
+
+
+def _notify_argument(p: Any) -> None:
+    p.add_argument("--notify", action="append", default=[], metavar="URL",
+                   help="send a message there when the run faults, stays suspended, waits "
+                        "for the operator, cannot confirm the safe state, or ends: an "
+                        "Apprise URL (mailtos://, ntfy://, matrixs://, slack://, json:// ...), "
+                        "env:NAME or file:PATH; repeatable, added to the rig config's "
+                        "notify: section")
 
 
 # ---- progress ------------------------------------------------------------------------
@@ -187,7 +198,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     paths = new_run_paths(args.out, plan.name)
     return _execute(plan, paths, sim=args.sim, sim_seed=args.sim_seed, resume=False,
-                    sim_config=args.sim_config, rig_path=rig_path)
+                    sim_config=args.sim_config, rig_path=rig_path,
+                    notify=getattr(args, "notify", None) or [])
 
 
 def _library_rig(path: Path | None) -> Path | None:
@@ -246,7 +258,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     cfg = started.get("sim_config")
     return _execute(plan, paths, sim=sim, sim_seed=int(started.get("sim_seed", 0)),
                     resume=True, sim_config=Path(cfg) if cfg else None,
-                    rig_path=rig_path)
+                    rig_path=rig_path, notify=getattr(args, "notify", None) or [])
 
 
 def _recorded_sim_rig(started: dict[str, Any], notes: list[str]) -> Path:
@@ -274,9 +286,11 @@ def _sim_rig(path: Path | None = None) -> Any:
 
 
 def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
-             sim_config: Path | None = None, rig_path: Path | None = None) -> int:
+             sim_config: Path | None = None, rig_path: Path | None = None,
+             notify: list[str] | None = None) -> int:
     """Run or resume on the rig; errors not handled here reach `rig.cli`, which prints
-    them as `rig <verb>: ...` with their exit code."""
+    them as `rig <verb>: ...` with their exit code. ``notify``: the --notify URLs, added
+    to the rig config's ``notify:`` section (`rig.notify`)."""
     from rig.config import load_rig_config
     from rig.engine.session import run_plan
     from rig.storage.schema import Entry  # /entry attributes (and the journal's keys)
@@ -285,9 +299,18 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     progress: ProgressLog = (ProgressDisplay() if sys.stdout.isatty() else ProgressLog())
     box: list[Any] = []
 
+    notifier: Any = None
+
     def hook(engine: Any) -> None:
         box.append(engine)
         progress.engine = engine
+        if notifier is not None:
+            notifier.attach(engine)
+
+    def listener(kind: str, message: str, data: dict[str, Any]) -> None:
+        progress(kind, message, data)
+        if notifier is not None:
+            notifier(kind, message, data)
 
     print(f"run file: {paths.run_file}", flush=True)
     try:
@@ -303,15 +326,30 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
                     raise ConfigError(f"{plan.path}: the protocol names no rig config "
                                       "('rig: rigs/lab.yaml'); use --sim for the simulated rig")
                 rig_cfg = load_rig_config(rig_file)
-            outcome = run_plan(plan, rig_cfg, paths, resume=resume,
-                               operator=hooks.operator if hooks else _terminal_operator(plan,
-                                                                                         box),
-                               mount=hooks.mount if hooks else None,
-                               restore_world=hooks.restore_world if hooks else None,
-                               listener=progress, engine_hook=hook,
-                               extra={Entry.SIM: sim, Entry.SIM_SEED: sim_seed,
-                                      Entry.SIM_CONFIG: str(sim_config.resolve())
-                                      if sim_config else ""})
+            notifier = _notifier(rig_cfg, notify or [], plan, paths)
+            try:
+                outcome = run_plan(
+                    plan, rig_cfg, paths, resume=resume,
+                    operator=hooks.operator if hooks else _terminal_operator(plan, box),
+                    mount=hooks.mount if hooks else None,
+                    restore_world=hooks.restore_world if hooks else None,
+                    listener=listener, engine_hook=hook,
+                    extra={Entry.SIM: sim, Entry.SIM_SEED: sim_seed,
+                           Entry.SIM_CONFIG: str(sim_config.resolve()) if sim_config else ""})
+            except BaseException as exc:
+                if notifier is not None:  # the run did not start (or stopped outside it)
+                    interrupted = isinstance(exc, KeyboardInterrupt)
+                    notifier.finish("interrupted" if interrupted else "faulted",
+                                    f"the run did not start: {exc}" if not box else
+                                    f"{type(exc).__name__}: {exc}")
+                    notifier.close()
+                raise
+            if notifier is not None:
+                notifier.finish(outcome.status, outcome.reason,
+                                unsafe=[c.line() for c in outcome.unsafe],
+                                safety=[c.line() for c in outcome.safety],
+                                counts=outcome.counts)
+                notifier.close()
     except KeyboardInterrupt:
         if box:
             raise  # the engine ran: its outcome is lost, the cli says so
@@ -328,6 +366,20 @@ def _execute(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool,
     if outcome.status == "interrupted":
         print(f"resume with: rig resume {paths.run_file}", flush=True)
     return outcome.exit_code
+
+
+def _notifier(rig_cfg: Any, urls: list[str], plan: Any, paths: Any) -> Any:
+    """The run's `rig.notify.Notifier` (the rig config's ``notify:`` and ``--notify``),
+    or None when no URL is given; its problems (an unset variable ...) are logged as
+    warnings, never fatal."""
+    from rig.notify import from_options
+
+    notifier = from_options(getattr(rig_cfg, "notify", None), urls)
+    if not notifier:
+        return None
+    print(f"notify: {', '.join(notifier.labels)}", flush=True)
+    notifier.start_run(plan.name, paths.run_file)
+    return notifier
 
 
 def _terminal_operator(plan: Any, box: list[Any]) -> Any:

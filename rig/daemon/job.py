@@ -28,7 +28,8 @@ class JobRunner:
     def __init__(self, current: Current, rig: RigHandle, runs_dir: Path, *,
                  operator: Callable[[str], None],
                  listener: Callable[[str, str, dict[str, Any]], None],
-                 starting: Callable[[], None], changed: Callable[[], None]) -> None:
+                 starting: Callable[[], None], changed: Callable[[], None],
+                 notifier: Any = None) -> None:
         self.current = current
         self.db = current.db
         self.rig = rig
@@ -36,6 +37,8 @@ class JobRunner:
         self.operator, self.listener = operator, listener
         self.starting = starting  # a new run starts: the displays forget the last one's
         self.changed = changed
+        #: `rig.notify.Notifier` (or None): told every event and each job's end
+        self.notifier = notifier
 
     def run(self, job: dict[str, Any]) -> str:
         """Run the claimed ``job``; its status at the end."""
@@ -44,6 +47,9 @@ class JobRunner:
         self.starting()
         self.changed()
         resume = bool(job["resume"]) and bool(job.get("run_file"))
+        note = self.notifier
+        if note is not None:
+            note.start_run(str(job.get("name") or job["protocol"]), job.get("run_file"), jid)
         try:
             plan, paths = self._load(job, resume)
             self.db.log("start", f"job {jid} {'resumes' if resume else 'starts'}: "
@@ -52,6 +58,8 @@ class JobRunner:
         except RigError as exc:
             self.db.update(jid, status="faulted", ended=time.time(), reason=str(exc))
             self.db.log("fault", f"job {jid}: {exc}", jid)
+            if note is not None:
+                note.finish("faulted", f"job {jid} did not run: {exc}")
             return "faulted"
         status = outcome.status
         fields: dict[str, Any] = {"ended": time.time(), "reason": outcome.reason,
@@ -68,6 +76,9 @@ class JobRunner:
             fields["resume"] = 1
         self.db.update(jid, status=status, **fields)
         self.db.log("end", f"job {jid} {status}: {outcome.reason}", jid)
+        if note is not None:
+            note.finish(status, outcome.reason, unsafe=[c.line() for c in outcome.unsafe],
+                        safety=[c.line() for c in outcome.safety], counts=outcome.counts)
         return status
 
     def _load(self, job: dict[str, Any], resume: bool) -> tuple[Any, Any]:
@@ -99,13 +110,25 @@ class JobRunner:
     def _run_plan(self, plan: Any, paths: Any, resume: bool, jid: int) -> Any:
         from rig.engine.session import run_plan
 
+        note = self.notifier
+        if note is not None:
+            note.start_run(plan.name, paths.run_file, jid)
+
         def attach(engine: Any) -> None:
             self.current.attach(engine)
+            if note is not None:
+                note.attach(engine)
             self.changed()
+
+        listener = self.listener
+        if note is not None:
+            def listener(kind: str, message: str, data: dict[str, Any]) -> None:
+                self.listener(kind, message, data)
+                note(kind, message, data)
 
         return run_plan(plan, self.rig.config, paths, resume=resume,
                         operator=self.operator, mount=self.rig.mount,
-                        restore_world=self.rig.restore_world, listener=self.listener,
+                        restore_world=self.rig.restore_world, listener=listener,
                         engine_hook=attach,
                         extra={"sim": self.rig.sim_flag, "sim_seed": self.rig.sim_seed,
                                "daemon_job": jid})

@@ -78,6 +78,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="S", help="a client's request (line, headers, body) must arrive "
                    "within this time, and an idle connection is closed after it (default "
                    f"{REQUEST_TIMEOUT_S:g} s)")
+    p.add_argument("--notify", action="append", default=[], metavar="URL",
+                   help="send a message there when a job faults, stays suspended, waits "
+                        "for the operator, cannot confirm the safe state, or ends: an "
+                        "Apprise URL (mailtos://, ntfy://, matrixs://, slack://, json:// ...), "
+                        "env:NAME or file:PATH; repeatable, added to the rig config's "
+                        "notify: section")
     p.add_argument("--log-level", default="INFO")
 
 
@@ -208,8 +214,9 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
     with RigHandle(sim=args.sim, rig_path=args.rig, sim_seed=args.sim_seed) as rig:
         validator = Validator.for_rig(rig, time_limit_s=args.validate_timeout,
                                       memory_mib=args.validate_memory)
+        notifier = _notifier(rig, getattr(args, "notify", None) or [])
         worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure,
-                        validator=validator)
+                        validator=validator, notifier=notifier)
         validator.warm()
         worker.recover()  # safe state and the decisions about interrupted runs: first
         if not args.no_tcp and not is_loopback(args.host):
@@ -262,8 +269,22 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
                     Path(info["socket"]).unlink()
             db.log("stop", reason)
             db.close()
+            if notifier is not None:
+                notifier.close()
     log.info("stopped")
     return 0
+
+
+def _notifier(rig: Any, urls: list[str]) -> Any:
+    """The daemon's `rig.notify.Notifier`: its rig config's ``notify:`` section and the
+    ``--notify`` URLs; None when there is none. Its problems are logged, never fatal."""
+    from rig.notify import from_options
+
+    notifier = from_options(getattr(rig.config, "notify", None), urls, daemon=True)
+    if not notifier:
+        return None
+    log.info("notifications to %s", ", ".join(notifier.labels))
+    return notifier
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,8 @@ __all__ = ["FAULT_KINDS", "ON_FAILURE", "Refused", "UnknownJob", "Worker",
 
 class Worker:
     def __init__(self, db: StateDB, rig: RigHandle, bus: Broadcaster, runs_dir: Path, *,
-                 on_failure: str = "stop", validator: Any = None) -> None:
+                 on_failure: str = "stop", validator: Any = None,
+                 notifier: Any = None) -> None:
         self.db, self.rig, self.bus = db, rig, bus
         self.validator = validator  # rig.daemon.validation.Validator; None: made at need
         self.current = Current(db)
@@ -47,7 +48,7 @@ class Worker:
         self.controls = Controls(self.current, self._changed)
         runner = JobRunner(self.current, rig, runs_dir, operator=self.prompts.ask,
                            listener=self.feed.on_event, starting=self.feed.new_run,
-                           changed=self._changed)
+                           changed=self._changed, notifier=notifier)
         self.queue = QueueLoop(self.current, runner, on_failure=on_failure,
                                changed=self._changed)
         self._thread: threading.Thread | None = None

@@ -99,7 +99,7 @@ class RunLock:
     def _write_holder(self) -> None:
         assert self._fd is not None
         info = {"pid": os.getpid(), "host": socket.gethostname(),
-                "command": " ".join(sys.argv) or sys.executable,
+                "command": " ".join(_masked(sys.argv)) or sys.executable,
                 "since": datetime.now(UTC).isoformat(timespec="seconds"),
                 "run_file": str(self.run_file)}
         data = (json.dumps(info, sort_keys=True) + "\n").encode()
@@ -203,3 +203,21 @@ def reserve_run_paths(out_dir: str | os.PathLike[str], protocol_name: str, *,
         return lock
     raise StorageError(f"{out}: {MAX_SUFFIX} runs named {protocol_name}-{stamp} already; "
                        f"wait a second and try again ({time.strftime('%H:%M:%S')})")
+
+
+def _masked(argv: list[str]) -> list[str]:
+    """The command line without the values of ``--notify`` (URLs may hold tokens)."""
+    out: list[str] = []
+    hide = False
+    for arg in argv:
+        if hide:
+            out.append("***")
+            hide = False
+        elif arg == "--notify":
+            out.append(arg)
+            hide = True
+        elif arg.startswith("--notify="):
+            out.append("--notify=***")
+        else:
+            out.append(arg)
+    return out
