@@ -395,6 +395,8 @@ def _merge(msg: Message | None, held: Sequence[Message], extra: int, ch: Channel
 
 
 def _duration(s: float) -> str:
+    if s < 10:
+        return f"{s:.1f} s"
     if s < 120:
         return f"{s:.0f} s"
     if s < 7200:

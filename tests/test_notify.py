@@ -224,7 +224,7 @@ def test_a_long_suspension_is_told_and_its_end_too(tmp_path, sink):
     n = notifier(sink.url(), suspend_after_s=0.2)
 
     def inject(sim, engine, kind, message, data):
-        if kind == "unit_start" and "pull" in message:
+        if kind == "unit_start" and "pull attempt 1" in message:
             sim.drop_generator_link()
         elif kind == "suspended":
             def mend() -> None:
@@ -237,7 +237,7 @@ def test_a_long_suspension_is_told_and_its_end_too(tmp_path, sink):
     n.close()
     told = sink.wait_for("suspended for")
     assert "suspended on link_lost" in told["message"]
-    assert "goes on by itself once it clears" in told["message"]
+    assert "going on by itself once it clears" in told["message"]
     assert "Ctrl-C" in told["message"]  # rig run's hint (the daemon's: rig abort)
     # the lost link doubted the instruments: the generator could not confirm it was safe
     unsafe = sink.wait_for("generator NOT confirmed safe")
@@ -252,7 +252,7 @@ def test_a_short_suspension_is_not_told(tmp_path, sink):
     n = notifier(sink.url(), suspend_after_s=3600.0, on=frozenset({"suspended", "end"}))
 
     def inject(sim, engine, kind, message, data):
-        if kind == "unit_start" and "pull" in message:
+        if kind == "unit_start" and "pull attempt 1" in message:
             sim.drop_generator_link()
         elif kind == "suspended":
             sim.restore_generator_link()
