@@ -46,14 +46,15 @@ log = logging.getLogger("rig.notify")
 
 #: What can be notified (the ``events:`` list): a fault (a unit skipped on a fault, or the
 #: run stopped on one), a suspension longer than ``suspend_after`` (and its end), the
-#: operator asked to act, an instrument not confirmed safe, the end of the run.
-KINDS = ("fault", "suspended", "operator", "unsafe", "end")
+#: operator asked to act, an instrument not confirmed safe, the end of the run, the
+#: daemon started again with interrupted jobs (after a crash, a power cut or a stop).
+KINDS = ("fault", "suspended", "operator", "unsafe", "end", "restart")
 DEFAULT_SUSPEND_AFTER_S = 600.0
 DEFAULT_RATE_MESSAGES = 5
 DEFAULT_RATE_PER_S = 600.0
 DEFAULT_TIMEOUT_S = 10.0
 QUEUE_SIZE = 32  # messages waiting per channel before new ones are dropped
-HELD_MAX = 100  # messages kept for the summary (beyond: counted only)
+HELD_MAX = 20  # messages listed in the summary (beyond: counted only)
 CLOSE_TIMEOUT_S = 15.0  # how long the end of `rig run` waits for the last messages
 KEYS = ("urls", "suspend_after", "rate", "timeout", "events")
 
@@ -289,16 +290,24 @@ class Channel:
         self._thread.start()
 
     def offer(self, msg: Message) -> bool:
-        """Queue ``msg`` without waiting; False (and counted) when the buffer is full."""
+        """Queue ``msg`` without waiting (over the rate limit: hold it for the summary);
+        False (and counted) when the buffer is full: the endpoint is slow or down."""
         with self._cond:
-            if self._closing or len(self._buf) >= self.queue_size:
+            now = self.clock()
+            full = self._closing or len(self._buf) >= self.queue_size
+            if not full and self._free_at(now) is not None:
+                self._hold(msg)  # over the rate limit: for the summary, not the queue
+                return True
+            if full:
                 self.counts["dropped"] += 1
                 dropped = self.counts["dropped"]
-                full = True
             else:
+                self._times.append(now)  # its place in the rate window, taken now
+                if self._held:  # what was held goes with it
+                    msg = _merge(msg, self._held, self._held_extra, self)
+                    self._held, self._held_extra = [], 0
                 self._buf.append(msg)
                 self._cond.notify()
-                full = False
         if full and (dropped == 1 or dropped % 100 == 0):
             log.warning("notify %s: %d message(s) dropped: the queue of %d is full (the "
                         "endpoint is slow or down)", self.label, dropped, self.queue_size)
@@ -332,30 +341,33 @@ class Channel:
         while True:
             with self._cond:
                 while True:
-                    now = self.clock()
-                    free = self._free_at(now)
-                    if free is not None:  # over the limit: held for the summary
-                        while self._buf:
-                            self._hold(self._buf.popleft())
-                    if free is None and (self._buf or self._held):
-                        msg = self._buf.popleft() if self._buf else None
+                    if self._buf:  # admitted by offer() within the rate limit
+                        msg: Message | None = self._buf.popleft()
+                        held: list[Message] = []
+                        extra = 0
                         break
-                    if self._closing:
-                        if self._held:  # one last summary, whatever the limit
+                    if self._held:  # the summary, once the window allows (or at the end)
+                        now = self.clock()
+                        free = self._free_at(now)
+                        if free is None or self._closing:
                             msg = None
+                            self._times.append(now)
+                            held, self._held = self._held, []
+                            extra, self._held_extra = self._held_extra, 0
                             break
+                        self._cond.wait(free - now)
+                        continue
+                    if self._closing:
                         return
-                    self._cond.wait(free - now if free is not None and self._held else None)
-                held, self._held = self._held, []
-                extra, self._held_extra = self._held_extra, 0
-                self._times.append(self.clock())
+                    self._cond.wait()
             self._send(_merge(msg, held, extra, self))
 
     def _hold(self, msg: Message) -> None:
         self.counts["held"] += 1
         if len(self._held) < HELD_MAX:
             self._held.append(msg)
-        else:
+        else:  # the first ones and the latest are kept, those between counted
+            self._held[-1] = msg
             self._held_extra += 1
 
     def _send(self, msg: Message) -> None:
@@ -382,10 +394,13 @@ def _merge(msg: Message | None, held: Sequence[Message], extra: int, ch: Channel
     n = len(held) + extra
     lines = [f"{n} message(s) held back by the rate limit ({ch.rate_messages} per "
              f"{_duration(ch.rate_per_s)}):"]
-    lines += [f"- {time.strftime('%H:%M:%S', time.localtime(m.wall))} {m.title}"
-              for m in held]
+    def line(m: Message) -> str:
+        return f"- {time.strftime('%H:%M:%S', time.localtime(m.wall))} {m.title}"
+
+    lines += [line(m) for m in held[:-1]]
     if extra:
         lines.append(f"- ... and {extra} more")
+    lines.append(line(held[-1]))
     if msg is None:
         last = held[-1]
         return Message(last.kind, f"{last.title} (+{n - 1} more)" if n > 1 else last.title,
@@ -613,6 +628,26 @@ class Notifier:
         except Exception as exc:
             self.errors += 1
             log.warning("notify: the end message failed: %s", exc)
+
+    def restarted(self, notes: Sequence[str]) -> None:
+        """The daemon started: ``notes`` (`rig.daemon.recovery.recover`), the safe state
+        at start first, then one decision per interrupted job. Told when a job was
+        interrupted or the safe state could not be confirmed."""
+        if not self.channels or not notes:
+            return
+        unsafe = "NOT confirmed" in notes[0]
+        if len(notes) < 2 and not unsafe:
+            return
+        lines = [f"What: the daemon started with {len(notes) - 1} interrupted job(s) "
+                 "(a crash, a power cut or a stop).", f"Safe state at start: {notes[0]}."]
+        lines += [f"- {n}" for n in notes[1:]]
+        lines.append(f"Sent by {self.where}.")
+        lines.append("To do: " + ("check the instruments named above before anyone touches "
+                                  "the cell; " if unsafe else "")
+                     + "`rig status` and `rig queue` say what runs now.")
+        self._post("unsafe" if unsafe else "restart",
+                   "daemon restarted" + (", rig NOT confirmed safe" if unsafe else ""),
+                   lines, "failure" if unsafe else "warning", force=unsafe)
 
     def _end_hint(self, status: str, unsafe: bool) -> str:
         first = ("check the instruments named above before anyone touches the cell; "

@@ -39,7 +39,7 @@ class Sink:
         sink = self
 
         class Handler(BaseHTTPRequestHandler):
-            def do_POST(self) -> None:  # noqa: N802 (http.server's name)
+            def do_POST(self) -> None:
                 body = self.rfile.read(int(self.headers.get("Content-Length", 0)))
                 with sink.cond:
                     sink.messages.append(json.loads(body))
@@ -172,8 +172,8 @@ def test_secrets_are_read_late_and_never_logged_whole(tmp_path, monkeypatch):
     assert got == [f"ntfy://{secret}", f"json://bot:{secret}@127.0.0.1:9/a"]
     assert problems == ["cli: the environment variable UNSET_X is not set: no notification "
                         "through it"]
-    for url in got + [f"slack://{secret}/B1/C1", f"mailtos://lab:{secret}@mail.example.org",
-                      f"json://127.0.0.1:8080/hook?token={secret}"]:
+    for url in [*got, f"slack://{secret}/B1/C1", f"mailtos://lab:{secret}@mail.example.org",
+                f"json://127.0.0.1:8080/hook?token={secret}"]:
         assert secret not in mask(url), mask(url)
     assert mask("json://127.0.0.1:8080/hook?token=x").startswith("json://127.0.0.1:8080/...")
     assert mask(f"slack://{secret}/B1/C1").startswith("slack://***/...")
@@ -376,6 +376,18 @@ def test_the_rate_limit_holds_and_sends_what_it_held_as_one_summary(sink):
     assert "press Enter" in sink.messages[0]["message"]
 
 
+def test_a_burst_over_the_rate_limit_is_held_not_dropped(sink):
+    n = notifier(sink.url(), rate_messages=2, rate_per_s=3600.0)
+    n.start_run("burst")
+    for i in range(50):  # faster than any endpoint: the limit holds them, the queue not
+        n("operator", f"asked the operator: step {i}", {"unit_id": f"u{i}"})
+    n.close()
+    assert n.counts == {"sent": 3, "failed": 0, "dropped": 0, "held": 48}
+    summary = sink.messages[-1]["message"]
+    assert "48 message(s) held back" in summary and "... and 28 more" in summary
+    assert "step 49" in summary
+
+
 def test_a_notifier_that_fails_inside_never_raises_into_the_run(sink):
     n = notifier(sink.url())
     n._labels = None  # type: ignore[assignment]  # broken: every unit_start fails
@@ -435,7 +447,28 @@ def test_the_daemon_tells_who_waits_for_the_operator_and_how_the_job_ended(tmp_p
         failed = sink.wait_for("run faulted")
         assert f"job {job2['id']} did not run" in failed["message"]
         assert "`rig clear`" in failed["message"]
+        # a power cut while the operator is asked: the next start says what it decided
+        d.client.post("/api/clear", {})
+        proto.write_text(ATTENDED, encoding="utf-8")
+        job3 = d.client.post("/api/jobs", {"protocol": str(proto)})
+        d.wait(lambda s: s["prompt"] and s["job"]["id"] == job3["id"], what="the prompt")
+        d.kill9()
+        d.start()
+        back = sink.wait_for("daemon restarted")
+        assert f"job {job3['id']}: run " in back["message"] and "wait" in back["message"]
+        assert "Safe state at start: generator" in back["message"]
     assert "notifications to json://127.0.0.1:" in d.log_text()
+
+
+def test_a_restart_is_told_only_when_something_was_interrupted(sink):
+    n = notifier(sink.url(), daemon=True)
+    n.restarted(["generator outputs off (read back); stage at rest"])  # nothing to say
+    n.restarted(["safe state NOT confirmed: stage: no answer",
+                 "job 4: run a.h5 interrupted with 3 units finished: resume (unattended)"])
+    n.close()
+    assert sink.titles() == ["sonorig: daemon restarted, rig NOT confirmed safe"]
+    body = sink.messages[0]["message"]
+    assert "job 4: run a.h5 interrupted" in body and "before anyone touches" in body
 
 
 def test_the_daemon_and_rig_run_accept_notify_on_the_command_line():

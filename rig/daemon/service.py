@@ -218,7 +218,9 @@ def _serve(args: argparse.Namespace, state_dir: Path) -> int:
         worker = Worker(db, rig, bus, runs_dir, on_failure=args.on_failure,
                         validator=validator, notifier=notifier)
         validator.warm()
-        worker.recover()  # safe state and the decisions about interrupted runs: first
+        notes = worker.recover()  # safe state, decisions about interrupted runs: first
+        if notifier is not None:
+            notifier.restarted(notes)
         if not args.no_tcp and not is_loopback(args.host):
             log.warning("listening on %s: the API and dashboard are reachable from the "
                         "network (reads need the token from non-loopback clients)", args.host)
