@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak,pull} [options]``."""
+"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak,pull,notify} [options]``."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ BENCHMARKS = {
     "daemon": "rig.bench.daemon",
     "soak": "rig.bench.soak",
     "pull": "rig.bench.pull",
+    "notify": "rig.bench.notify",
 }
 
 
