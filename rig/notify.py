@@ -605,8 +605,8 @@ class Notifier:
                 self._cancel_timer()
                 self._suspension = None
             kind = "unsafe" if unsafe else "fault" if status == "faulted" else "end"
-            if kind not in self.on and not (kind == "unsafe" and (
-                    "fault" in self.on if status == "faulted" else "end" in self.on)):
+            wanted = {"fault" if status == "faulted" else "end"} | ({kind} if unsafe else set())
+            if not wanted & self.on:
                 return
             lines = [f"What: the run ended {status}: {reason}."]
             p = getattr(self._engine, "progress", None)
