@@ -1,6 +1,12 @@
-# A short demonstration on the simulated rig: a 2 min preparation, a tare, then 4
-# pulls of 5 mm (2 velocities x 2 vibration levels). A few minutes of rig time, well
-# under a minute of wall time on the simulated rig.
+# A short demonstration on the simulated rig: figure 3 of the paper in miniature.
+# A 2 min preparation at the maximal drive, a tare, then 12 pulls of 10 mm: 3 velocities
+# (100 um/s, 330 um/s, 1 mm/s) x 2 vibration levels (0 %, 100 %) x 2 repeats, in a
+# shuffled order. Each pull is long enough for the report's steady-window rule (the
+# wire's overshoot relaxes over about 1 mm, the rule needs about 7 mm past it), and the
+# velocities straddle the vibrated packing's V* (about 0.85 mm/s): vibration lowers the
+# friction 3 to 25 times and makes it grow almost linearly with V, while without
+# vibration it barely changes. About 14 min of rig time; a few seconds on the simulated
+# rig.
 #   rig validate protocols/demo.yaml
 #   rig run protocols/demo.yaml --sim
 protocol: demo
@@ -12,13 +18,14 @@ steps:
   - prepare: {vibration: 100 %, duration: 2 min, record: {lid: {stats: 1 s}}}
   # Zero the force probe with the wire at rest.
   - tare: {duration: 1 s}
-  # Four pulls: every velocity at every vibration level, in a shuffled order.
+  # Every velocity at every vibration level, twice (the error bars: rms over repeats).
   - sweep:
-      over: {vibration: [0 %, 100 %], velocity: [1 mm/s, 3.3 mm/s]}
+      over: {vibration: [0 %, 100 %], velocity: [100 um/s, 330 um/s, 1 mm/s]}
+      repeats: 2
       order: shuffled
       each:
-        # The stage goes back to its start after each pull, so the 4 pulls fit the travel.
-        - pull: {intruder: wire, distance: 5 mm, return: true, settle: 2 s,
-                 record: {force: auto, lid: auto, accel: 1 s every 10 s}}
+        # The stage goes back to its start after each pull, so the 12 pulls fit the travel.
+        - pull: {intruder: wire, distance: 10 mm, return: true, settle: 2 s,
+                 record: {force: auto, lid: auto, accel: 1 s every 30 s}}
 
 on_fault: {link_lost: suspend, overload: skip_unit, default: abort}

@@ -6,7 +6,14 @@
   line mu = V / V*;
 - figure 5: beads: (a) mu_eff against V per D, (b) F_b against D with the fitted lines,
   (c) mu_eff against D on log-log axes with a 1/D guide, (d) beta_est against vibration;
-- compaction: lid height and packing fraction against time during the preparations.
+- compaction: lid height and packing fraction against time during the preparations;
+- pulls: force against travel of a few pulls with the window the mean was taken over.
+
+A point that is not steady (`Point.steady` False: none of its pulls reached a steady
+state) is never drawn like a measurement: hollow and faded (alpha `NOT_STEADY_ALPHA`), not
+joined to its curve, with a legend entry saying it is left out of the fits (which
+`rig.report.tables.fits` does). A pull that is not steady has its averaged part shaded
+grey and labelled as such, never as a "steady window".
 
 Each function returns the written path, or None when the campaign has no data for it.
 """
@@ -22,6 +29,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.lines import Line2D
 
 from rig.report.runs import Campaign, PullRecord
 from rig.report.tables import FitRow, Point, curves
@@ -41,6 +49,30 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
     return path
+
+
+NOT_STEADY_ALPHA = 0.4
+NOT_STEADY_LABEL = "not steady (hollow, faded): left out of the fits"
+NOT_STEADY_GID = "not steady"
+
+
+def _not_steady(ax: plt.Axes, x: Sequence[float], y: Sequence[float],
+                yerr: Sequence[float], color: object, ms: float = 5) -> None:
+    """Points that are not steady: hollow, faded, not joined (see the module doc)."""
+    if len(x):
+        ax.errorbar(x, y, yerr=yerr, fmt="o", ls="none", ms=ms, mfc="none", mec=color,
+                    color=color, ecolor=color, alpha=NOT_STEADY_ALPHA, capsize=3, lw=1,
+                    gid=NOT_STEADY_GID, label="_nolegend_")
+
+
+def _not_steady_handle() -> Line2D:
+    return Line2D([], [], marker="o", ls="none", ms=5, mfc="none", mec="0.3",
+                  alpha=NOT_STEADY_ALPHA + 0.2, label=NOT_STEADY_LABEL)
+
+
+def _split(pts: Sequence[Point]) -> tuple[list[Point], list[Point]]:
+    """(steady, not steady)."""
+    return [p for p in pts if p.steady], [p for p in pts if not p.steady]
 
 
 def _level_label(vib: str, pts: Sequence[Point]) -> str:
@@ -103,14 +135,20 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     colors = _colors(len(wire), "plasma")
     lo, hi = _linear_range(vs) if vs is not None else (math.nan, math.nan)
+    any_bad = False
     for (vib, cp), c in zip(wire.items(), colors, strict=True):
-        cp = [p for p in cp if math.isfinite(p.mu_eff)]
-        v = np.array([p.velocity_m_s for p in cp])
-        m = np.array([p.mu_eff for p in cp])
-        e = np.array([_bar(p) for p in cp])
+        good, bad = _split([p for p in cp if math.isfinite(p.mu_eff)])
+        any_bad = any_bad or bool(bad)
         for ax, scale in zip(axes, (1e3, 1e3, 1.0), strict=True):
-            ax.errorbar(v * scale, m, yerr=e, fmt="o-", ms=4, lw=1, capsize=3, color=c,
-                        label=_level_label(vib, cp))
+            if good:
+                ax.errorbar([p.velocity_m_s * scale for p in good], [p.mu_eff for p in good],
+                            yerr=[_bar(p) for p in good], fmt="o-", ms=4, lw=1, capsize=3,
+                            color=c, label=_level_label(vib, good))
+            else:  # the level's colour still needs its legend entry
+                ax.plot([], [], "o", mfc="none", color=c,
+                        label=f"vibration {vib}: no steady point")
+            _not_steady(ax, [p.velocity_m_s * scale for p in bad], [p.mu_eff for p in bad],
+                        [_bar(p) for p in bad], c, ms=4)
     if vs is not None:
         label = (f"fit mu = V / V*, V* = {vs.value * 1e3:.4g} ± {vs.stderr * 1e3:.2g} mm/s "
                  f"({vs.n} points, vibration {vs.vibration})")
@@ -145,6 +183,9 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
             ax.set_ylim(bottom=0)
     axes[0].set_xlim(left=0)
     handles, labels = axes[0].get_legend_handles_labels()
+    if any_bad:
+        handles.append(_not_steady_handle())
+        labels.append(NOT_STEADY_LABEL)
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8,
                bbox_to_anchor=(0.5, -0.06), frameon=False)
     fig.suptitle("Figure 3: wire, effective friction against velocity "
@@ -182,17 +223,24 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     dcol = dict(zip(series, _colors(len(series), "viridis"), strict=True))
     fig, axes = plt.subplots(2, 2, figsize=(12, 9.5))
     ax = axes[0, 0]
+    any_bad = any(not p.steady for p in beads)
     for s in series:
         for vib, cp in curves(beads, s).items():
             ls, fill = styles[vib]
-            ax.errorbar([p.velocity_m_s for p in cp], [p.mu_eff for p in cp],
-                        yerr=[_bar(p) for p in cp], fmt="o", ls=ls, fillstyle=fill, ms=5,
+            good, bad = _split(cp)
+            ax.errorbar([p.velocity_m_s for p in good], [p.mu_eff for p in good],
+                        yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
                         lw=1, capsize=3, color=dcol[s], label=f"D = {s[5:]}, vib {vib}")
+            _not_steady(ax, [p.velocity_m_s for p in bad], [p.mu_eff for p in bad],
+                        [_bar(p) for p in bad], dcol[s])
     ax.set_xscale("log")
     ax.set_xlabel("pulling velocity V (m/s), log scale")
     ax.set_ylabel("bead mu_eff = F_b / (pi D^2) / P(h)")
     ax.set_title("(a) bead effective friction against velocity")
     ax.set_ylim(bottom=0)
+    if any_bad:
+        ax.plot([], [], ls="none", label=NOT_STEADY_LABEL, marker="o", mfc="none", mec="0.3",
+                alpha=NOT_STEADY_ALPHA + 0.2)
     ax.legend(fontsize=6, ncol=2)
 
     vels = sorted({round(p.velocity_m_s, 12) for p in beads})
@@ -209,10 +257,15 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
                          key=lambda p: p.bead_diameter_m)
             if not grp:
                 continue
+            good, bad = _split(grp)
             d = np.array([p.bead_diameter_m for p in grp])
-            fb = np.array([p.bead_force_n for p in grp])
-            ax.errorbar(d * 1e3, fb * 1e3, yerr=[_bar(p, "bead_force") * 1e3 for p in grp],
+            ax.errorbar([p.bead_diameter_m * 1e3 for p in good],
+                        [p.bead_force_n * 1e3 for p in good],
+                        yerr=[_bar(p, "bead_force") * 1e3 for p in good],
                         fmt="o", fillstyle=fill, ms=5, capsize=3, color=vcol[v])
+            _not_steady(ax, [p.bead_diameter_m * 1e3 for p in bad],
+                        [p.bead_force_n * 1e3 for p in bad],
+                        [_bar(p, "bead_force") * 1e3 for p in bad], vcol[v])
             fit = next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
                         and f.parameter == "slope b"
                         and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
@@ -224,9 +277,11 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
                 ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
                         color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}: "
                         f"{fit.value:.3g} ± {fit.stderr:.2g} N/m")
-            ax3.errorbar(d * 1e3, [p.mu_eff for p in grp], yerr=[_bar(p) for p in grp],
-                         fmt="o", ls=ls, fillstyle=fill, ms=5, lw=1, capsize=3,
-                         color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}")
+            ax3.errorbar([p.bead_diameter_m * 1e3 for p in good], [p.mu_eff for p in good],
+                         yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
+                         lw=1, capsize=3, color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}")
+            _not_steady(ax3, [p.bead_diameter_m * 1e3 for p in bad], [p.mu_eff for p in bad],
+                        [_bar(p) for p in bad], vcol[v])
     ax.set_xlim(left=0)
     ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
     ax.set_xlabel("bead diameter D (mm)")
@@ -239,6 +294,9 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
         mid = np.exp(np.mean(np.log([p.mu_eff for p in beads if p.mu_eff > 0])))
         guide = mid * np.exp(np.mean(np.log(dd))) / dd
         ax3.plot(dd * 1e3, guide, "k:", lw=1.5, label="~ 1/D")
+    if any_bad:
+        ax3.plot([], [], ls="none", label=NOT_STEADY_LABEL, marker="o", mfc="none",
+                 mec="0.3", alpha=NOT_STEADY_ALPHA + 0.2)
     ax3.set_xscale("log")
     ax3.set_yscale("log")
     from matplotlib.ticker import FormatStrFormatter, NullFormatter, ScalarFormatter
@@ -358,10 +416,18 @@ def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
             continue
         x, f = trace
         ax.plot(x * 1e3, f * 1e3, lw=0.6, color="tab:blue")
-        ax.axvspan(r.window_start_m * 1e3, r.window_end_m * 1e3, color="tab:green",
-                   alpha=0.15, label="steady window")
-        ax.axhline(r.force_n * 1e3, color="k", lw=1, ls="--",
-                   label=f"mean {r.force_n * 1e3:.4g} ± {r.force_stderr * 1e3:.2g} mN")
+        if r.steady:
+            ax.axvspan(r.window_start_m * 1e3, r.window_end_m * 1e3, color="tab:green",
+                       alpha=0.15, label="steady window")
+            mean = f"mean {r.force_n * 1e3:.4g} ± {r.force_stderr * 1e3:.2g} mN"
+        else:  # what was averaged, named as what it is
+            ax.axvspan(r.window_start_m * 1e3, r.window_end_m * 1e3, facecolor="0.85",
+                       edgecolor="0.6", hatch="//", alpha=0.5,
+                       label="averaged, NO steady state reached")
+            mean = (f"mean {r.force_n * 1e3:.4g} ± {r.force_stderr * 1e3:.2g} mN "
+                    "(not a steady value)")
+        ax.axhline(r.force_n * 1e3, color="k" if r.steady else "0.5", lw=1, ls="--",
+                   label=mean)
         ax.set_title(f"{r.series}, vib {r.vibration}, V = {r.velocity_m_s:.3g} m/s"
                      + ("" if r.steady else " (NOT steady)"), fontsize=9)
         ax.set_xlabel("travel (mm)")
@@ -370,8 +436,10 @@ def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(chosen):]:
         ax.set_visible(False)
+    n_bad = sum(not r.steady for r in chosen)
     fig.suptitle("Pulls: force against travel, the steady window and its mean "
-                 "(error: blocking)")
+                 "(error: blocking)" + (f"; {n_bad} of these {len(chosen)} pulls did not "
+                                        "reach a steady state (hatched)" if n_bad else ""))
     fig.tight_layout()
     return _save(fig, path)
 

@@ -103,9 +103,18 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
                      "preparation.</p>")
     bad = [r for r in campaign.pulls if r.note]
     if bad:
-        parts.append(f"<p class=warn>{len(bad)} pull(s) with a remark (kept in the "
-                     "points): " + "; ".join(f"{_e(r.unit_id)}: {_e(r.note)}" for r in bad[:20])
-                     + ("; ..." if len(bad) > 20 else "") + "</p>")
+        parts.append(f"<p class=warn>{len(bad)} pull(s) with a remark: "
+                     + "; ".join(f"{_e(r.unit_id)}: {_e(r.note)}" for r in bad[:20])
+                     + ("; ..." if len(bad) > 20 else "") + ". A pull that is not steady is "
+                     "left out of its point's mean when the point has a steady pull.</p>")
+    unsteady = [p for p in pts if not p.steady]
+    if unsteady:
+        parts.append(f"<p class=warn>{len(unsteady)} point(s) not steady, drawn hollow and "
+                     "faded and left out of every fit (rows <i>left out: not steady</i> in "
+                     "the fits): " + "; ".join(
+                         f"{_e(p.series)} {_e(p.vibration)} V = {p.velocity_m_s:.3g} m/s"
+                         for p in unsteady[:20]) + ("; ..." if len(unsteady) > 20 else "")
+                     + "</p>")
     if campaign.notes:
         parts.append("<h2>Assumptions</h2><ul>" + "".join(f"<li>{_e(n)}</li>"
                                                         for n in campaign.notes) + "</ul>")
@@ -116,13 +125,15 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
     parts.append("<h2>Figures</h2>")
     captions = {
         "figure3": "Figure 3: wire mu_eff against V; error bars: rms over repeats; dashed: "
-                   "the fitted mu = V / V*.",
+                   "the fitted mu = V / V*; hollow faded points: not steady, left out of "
+                   "the fits.",
         "figure5": "Figure 5: beads. F_b = F(wire + bead) - F(wire alone) at the same V and "
                    "vibration.",
         "figure2": "Figure 2: accelerometer rms against the drive frequency.",
         "compaction": "Compaction: lid height (and packing fraction) during preparation.",
         "pulls": "Example pulls: the raw (or decimated) force, the steady window the "
-                 "analysis chose, and its mean.",
+                 "analysis chose (green; hatched grey where the pull reached no steady "
+                 "state), and its mean.",
     }
     for name, path in figures.items():
         parts.append(f"<figure>{_img(path, name)}<figcaption>{_e(captions.get(name, name))}"

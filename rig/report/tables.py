@@ -4,6 +4,12 @@
   bar) and standard error of the force and of mu_eff; for a bead, F_b = F(wire + bead) -
   F(wire) paired with the wire's point at the same vibration and velocity, and its
   mu_eff = F_b / (pi D^2) / P(h).
+- Steadiness: a pull whose force never reached a steady state (`PullRecord.steady` False)
+  is left out of its point's mean when the point has a steady pull; a point with no
+  steady pull is averaged over its pulls and marked not steady (``steady`` False, a
+  bead point also when its wire partner is): the figures draw it hollow and grey, and
+  `fits` leaves it out of every fit and says so (one "left out" row per point, and the
+  note of each fit on that curve).
 - `fits`: V* of the wire's linear regime at the maximal vibration, mu0 and beta of the
   logarithmic regime per vibration level, beta_est from two velocities, the vibration
   level at which the wire's threshold vanishes, F_b against D (slope, linearity) and
@@ -22,7 +28,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +80,8 @@ class Point:
     lid_height_m: float
     pressure_pa: float
     units: str  # the unit ids, ";"-separated
+    steady: bool = True  # False: no pull of the point reached a steady state
+    note: str = ""  # which pulls were left out of the mean, or why the point is not steady
 
 
 @dataclass(frozen=True)
@@ -105,9 +113,35 @@ def _nanmean(values: Iterable[float]) -> float:
     return float(a.mean()) if a.size else math.nan
 
 
+def _steady_pulls(pulls: Sequence[PullRecord]) -> list[PullRecord]:
+    """The pulls the points average: per (intruder, vibration, velocity) the steady ones,
+    or all of them when none is steady (the point is then marked not steady)."""
+    groups = aggregate((Repeat(r.series, r.vibration, r.velocity_m_s, 0.0) for r in pulls),
+                       velocity_rtol=VELOCITY_RTOL)
+    keep: dict[int, PullRecord] = {}
+    for g in groups:
+        mem = _members(pulls, g)
+        for r in [r for r in mem if r.steady] or mem:
+            keep[id(r)] = r
+    return [r for r in pulls if id(r) in keep]
+
+
+def _steadiness_note(mem: Sequence[PullRecord], used: Sequence[PullRecord]) -> str:
+    bad = [r for r in mem if not r.steady]
+    if not bad:
+        return ""
+    if len(bad) == len(mem):
+        why = "; ".join(dict.fromkeys(r.note or "not steady" for r in bad))
+        return (f"NOT steady: none of its {len(mem)} pull(s) reached a steady state "
+                f"({why}); left out of the fits")
+    return (f"{len(bad)} of {len(mem)} pulls not steady, left out of the mean: "
+            + ", ".join(r.unit_id for r in bad))
+
+
 def points(campaign: Campaign) -> list[Point]:
     """Aggregate the campaign's pulls over repeats (see the module doc)."""
-    pulls = campaign.pulls
+    every = campaign.pulls
+    pulls = _steady_pulls(every)
     forces = aggregate(
         (Repeat(r.series, r.vibration, r.velocity_m_s, r.force_n, r.force_stderr)
          for r in pulls), velocity_rtol=VELOCITY_RTOL)
@@ -115,10 +149,15 @@ def points(campaign: Campaign) -> list[Point]:
         (Repeat(r.series, r.vibration, r.velocity_m_s, r.mu_eff, r.mu_stderr)
          for r in pulls if r.intruder != "bead"), velocity_rtol=VELOCITY_RTOL)}
     wire = [f for f in forces if f.intruder == "wire"]
+    wire_steady = {(w.vibration, round(w.velocity_m_s, 12)):
+                   any(r.steady for r in _members(pulls, w)) for w in wire}
     out: list[Point] = []
     for f in forces:
         mem = _members(pulls, f)
+        everyone = _members(every, f)
         first = mem[0]
+        steady = any(r.steady for r in mem)
+        note = _steadiness_note(everyone, mem)
         lid = _nanmean(r.lid_height_m for r in mem)
         pres = _nanmean(r.pressure_pa for r in mem)
         mu = mus.get((f.intruder, f.vibration, round(f.velocity_m_s, 12)))
@@ -136,14 +175,20 @@ def points(campaign: Campaign) -> list[Point]:
                               campaign.cell, phi=phi if math.isfinite(phi) else None)
                 mu_v, mu_s = est.value, est.stderr
                 mu_r = fb_r * (est.value / fb) if fb != 0 else math.nan
+                if not wire_steady[(partner.vibration, round(partner.velocity_m_s, 12))]:
+                    steady = False
+                    note = "; ".join(filter(None, [
+                        note, "NOT steady: its wire-alone partner point (F_b = F(wire + "
+                        "bead) - F(wire)) has no steady pull; left out of the fits"]))
         out.append(Point(
             series=f.intruder, intruder=first.intruder, bead_diameter_m=first.bead_diameter_m,
             vibration=str(f.vibration), level=_nanmean(r.drive_fraction for r in mem),
             velocity_m_s=f.velocity_m_s, count=f.count,
-            n_not_steady=sum(1 for r in mem if not r.steady), force_n=f.mean,
+            n_not_steady=sum(1 for r in everyone if not r.steady), force_n=f.mean,
             force_rms=f.rms, force_stderr=f.stderr, mu_eff=mu_v, mu_rms=mu_r, mu_stderr=mu_s,
             bead_force_n=fb, bead_force_rms=fb_r, bead_force_stderr=fb_s, lid_height_m=lid,
-            pressure_pa=pres, units=";".join(r.unit_id for r in mem),
+            pressure_pa=pres, units=";".join(r.unit_id for r in mem), steady=steady,
+            note=note,
         ))
     return out
 
@@ -267,9 +312,43 @@ def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
                 min(lo.count, hi.count), note=note)
 
 
+LEFT_OUT = "left out: not steady"
+
+
 def fits(pts: Sequence[Point]) -> list[FitRow]:
     """Every fit the points allow (see the module doc); a fit the data cannot give is
-    left out, and a row with ``note`` says why when the figure needs it."""
+    left out, and a row with ``note`` says why when the figure needs it.
+
+    Points that are not steady are used by no fit: each has a `LEFT_OUT` row (its mu_eff,
+    and why), and every fit row of its curve says how many were left out."""
+    left_out = [p for p in pts if not p.steady]
+    rows = _fits([p for p in pts if p.steady])
+    for p in left_out:
+        rows.append(_row(LEFT_OUT, p.series, p.vibration, p.velocity_m_s, "mu_eff",
+                         p.mu_eff, p.mu_stderr, "", p.count,
+                         note=p.note or "no steady pull; used by no fit"))
+    if not left_out:
+        return rows
+    out: list[FitRow] = []
+    for r in rows:
+        mine = [p for p in left_out if _on_curve(r, p)]
+        if r.fit != LEFT_OUT and mine:
+            vs = ", ".join(f"{p.velocity_m_s:.3g}" for p in mine)
+            r = replace(r, note=(f"{r.note}; " if r.note else "") + f"{len(mine)} not-steady "
+                        f"point(s) left out (V = {vs} m/s)")
+        out.append(r)
+    return out
+
+
+def _on_curve(row: FitRow, p: Point) -> bool:
+    """Whether the fit of ``row`` would have used point ``p``."""
+    if row.series == "bead":  # F_b and mu_eff against D at one vibration and velocity
+        return (p.intruder == "bead" and p.vibration == row.vibration
+                and math.isclose(p.velocity_m_s, row.velocity_m_s, rel_tol=VELOCITY_RTOL))
+    return p.series == row.series and (not row.vibration or p.vibration == row.vibration)
+
+
+def _fits(pts: Sequence[Point]) -> list[FitRow]:
     rows: list[FitRow] = []
     wire = curves(pts, "wire")
     levels = list(wire)
