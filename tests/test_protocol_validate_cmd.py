@@ -30,7 +30,7 @@ def test_valid_protocol_prints_the_plan(capsys):
     out = capsys.readouterr().out
     plan = load_protocol(path)
     assert "protocol   demo" in out
-    assert re.search(r"^units\s+6$", out, re.M)
+    assert re.search(r"^units\s+14$", out, re.M)
     for unit in plan.units:  # the table: one row per unit, in execution order
         assert re.search(rf"^\s*{unit.index}\s+{unit.id}\s+\d+:\d\d:\d\d\s+", out, re.M)
     rows = [line.split()[1] for line in out.splitlines() if re.match(r"^\s*\d+\s+u\d{4}", line)]

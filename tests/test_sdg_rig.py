@@ -44,7 +44,7 @@ def test_rig_run_demo_on_the_sdg_finishes_done_with_a_report(tmp_path, capsys):
     out = tmp_path / "runs"
     assert main(["run", "demo", "--sim", "--rig", str(SIM_SDG), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "done: every unit ran (done 6" in printed
+    assert "done: every unit ran (done 14" in printed
     (run_file,) = out.glob("demo-*.h5")
     with h5py.File(run_file, "r") as f:
         gen = dict(f["/entry/instrument/generator"].attrs)
