@@ -1,0 +1,69 @@
+"""The first README command: `rig run demo --sim` then `rig report` shows the physics.
+
+Every pull of the demo reaches a steady state under the report's own rule, and its
+figure 3 data (points.csv) has the vibrated packing below the unvibrated one at every
+velocity, with a friction that grows almost linearly with V once vibrated and barely
+without: the paper's figure 3 in miniature.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import h5py
+import pytest
+
+from rig.cli import main
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp = tmp_path_factory.mktemp("demo")
+    assert main(["run", "demo", "--sim", "--out", str(tmp / "runs")]) == 0
+    (run,) = (tmp / "runs").glob("demo-*.h5")
+    assert main(["report", str(run), "--out", str(tmp / "report")]) == 0
+    return run, tmp / "report"
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_every_demo_pull_is_steady(demo: tuple[Path, Path]):
+    run, report = demo
+    with h5py.File(run, "r") as f:
+        pulls = [u for u in f["/entry/units"] if "-s1-" in u]
+    units = _rows(report / "units.csv")
+    assert [r for r in units if r["note"].startswith("GAP")] == []
+    got = [r for r in units if r["intruder"] == "wire"]
+    assert sorted(r["unit_id"] for r in got) == sorted(pulls) and len(got) == 12
+    for r in got:
+        assert r["steady"] == "True", (r["unit_id"], r["window_rule"])
+        assert r["note"] == "", (r["unit_id"], r["note"])
+    fits = _rows(report / "fits.csv")
+    assert not [r for r in fits if r["fit"].startswith("left out")]
+    assert all(r["steady"] == "True" for r in _rows(report / "points.csv"))
+
+
+def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path]):
+    _, report = demo
+    assert (report / "figure3-wire.png").stat().st_size > 10_000
+    mu: dict[str, dict[float, float]] = {}
+    for p in _rows(report / "points.csv"):
+        assert p["series"] == "wire" and int(p["count"]) == 2
+        mu.setdefault(p["vibration"], {})[round(float(p["velocity_m_s"]), 6)] = float(
+            p["mu_eff"])
+    assert sorted(mu) == ["0 %", "100 %"]
+    assert sorted(mu["0 %"]) == sorted(mu["100 %"]) == [1e-4, 3.3e-4, 1e-3]
+    for v in mu["0 %"]:
+        assert mu["100 %"][v] < 0.5 * mu["0 %"][v], v  # vibration lowers the friction
+    quiet, shaken = (sorted(mu[k].items()) for k in ("0 %", "100 %"))
+    # vibrated: grows with V, about as V / V* (x 10 in V gives x 8 .. 14 in mu) ...
+    assert [m for _, m in shaken] == sorted(m for _, m in shaken)
+    assert 8 < shaken[-1][1] / shaken[0][1] < 14
+    # ... unvibrated: barely (the paper's weak logarithmic hardening, within the scatter)
+    assert 0.85 < quiet[-1][1] / quiet[0][1] < 1.25
+    (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
+    assert vstar["vibration"] == "100 %" and 6e-4 < float(vstar["value"]) < 1.1e-3
