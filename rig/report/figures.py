@@ -44,6 +44,15 @@ def _bar(p: Point, attr: str = "mu") -> float:
     return float(v) if math.isfinite(v) else 0.0
 
 
+def _spaced(fig: plt.Figure, rows: int) -> None:
+    """Room between panels for their labels and above them for the suptitle; the outer
+    margins are `_save`'s tight bounding box. (Cheaper than tight_layout, which lays the
+    text out once more: a third of a small figure's time.)"""
+    height = fig.get_figheight()
+    fig.subplots_adjust(wspace=0.28, hspace=0.55 if rows > 1 else 0.2,
+                        top=1.0 - 0.62 / height, bottom=0.5 / height)
+
+
 def _save(fig: plt.Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
@@ -376,7 +385,7 @@ def compaction(campaign: Campaign, path: Path) -> Path | None:
     fig.suptitle("Compaction curve" + ("" if has_phi else
                                        " (no packing fraction: grain mass and cell section "
                                        "unknown)"))
-    fig.tight_layout()
+    _spaced(fig, rows=1)
     return _save(fig, path)
 
 
@@ -440,7 +449,7 @@ def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
     fig.suptitle("Pulls: force against travel, the steady window and its mean "
                  "(error: blocking)" + (f"; {n_bad} of these {len(chosen)} pulls did not "
                                         "reach a steady state (hatched)" if n_bad else ""))
-    fig.tight_layout()
+    _spaced(fig, rows=nrow)
     return _save(fig, path)
 
 
