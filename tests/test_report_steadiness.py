@@ -115,7 +115,8 @@ def test_figure3_draws_a_not_steady_point_hollow_and_faded(drawn, tmp_path: Path
     (ln,) = faded
     assert list(ln.get_xdata()) == pytest.approx([1.0])  # 1 mm/s
     assert list(ln.get_ydata()) == pytest.approx([_point(pts, "100 %", 1e-3).mu_eff])
-    assert _hollow(ln) and ln.get_alpha() == figures.NOT_STEADY_ALPHA
+    assert _hollow(ln) and ln.get_alpha() == figures.NOT_STEADY_ALPHA < 1
+    assert to_rgba(ln.get_markeredgecolor()) == to_rgba(figures.NOT_STEADY_COLOR)  # grey
     assert ln.get_linestyle() in ("None", "none", "")  # not joined to its curve
     curves = {c.get_label(): c.lines[0] for c in ax.containers
               if c.lines[0].get_gid() != figures.NOT_STEADY_GID}

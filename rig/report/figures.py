@@ -10,8 +10,8 @@
 - pulls: force against travel of a few pulls with the window the mean was taken over.
 
 A point that is not steady (`Point.steady` False: none of its pulls reached a steady
-state) is never drawn like a measurement: hollow and faded (alpha `NOT_STEADY_ALPHA`), not
-joined to its curve, with a legend entry saying it is left out of the fits (which
+state) is never drawn like a measurement: a hollow grey marker (alpha `NOT_STEADY_ALPHA`),
+not joined to its curve, with a legend entry saying it is left out of the fits (which
 `rig.report.tables.fits` does). A pull that is not steady has its averaged part shaded
 grey and labelled as such, never as a "steady window".
 
@@ -60,23 +60,26 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
-NOT_STEADY_ALPHA = 0.4
-NOT_STEADY_LABEL = "not steady (hollow, faded): left out of the fits"
+NOT_STEADY_ALPHA = 0.7
+NOT_STEADY_COLOR = "0.35"  # grey: whatever the curve's colour (a pale one would vanish)
+NOT_STEADY_LABEL = "not steady (hollow, grey): left out of the fits"
 NOT_STEADY_GID = "not steady"
 
 
 def _not_steady(ax: plt.Axes, x: Sequence[float], y: Sequence[float],
                 yerr: Sequence[float], color: object, ms: float = 5) -> None:
-    """Points that are not steady: hollow, faded, not joined (see the module doc)."""
+    """Points that are not steady: hollow, grey, faded, not joined (see the module doc);
+    the error bar keeps the curve's ``color``, the marker does not."""
     if len(x):
-        ax.errorbar(x, y, yerr=yerr, fmt="o", ls="none", ms=ms, mfc="none", mec=color,
-                    color=color, ecolor=color, alpha=NOT_STEADY_ALPHA, capsize=3, lw=1,
-                    gid=NOT_STEADY_GID, label="_nolegend_")
+        ax.errorbar(x, y, yerr=yerr, fmt="o", ls="none", ms=ms + 2, mfc="none",
+                    mec=NOT_STEADY_COLOR, mew=1.3, color=NOT_STEADY_COLOR, ecolor=color,
+                    alpha=NOT_STEADY_ALPHA, capsize=3, lw=1, gid=NOT_STEADY_GID,
+                    label="_nolegend_")
 
 
 def _not_steady_handle() -> Line2D:
-    return Line2D([], [], marker="o", ls="none", ms=5, mfc="none", mec="0.3",
-                  alpha=NOT_STEADY_ALPHA + 0.2, label=NOT_STEADY_LABEL)
+    return Line2D([], [], marker="o", ls="none", ms=7, mfc="none", mec=NOT_STEADY_COLOR,
+                  mew=1.3, alpha=NOT_STEADY_ALPHA, label=NOT_STEADY_LABEL)
 
 
 def _split(pts: Sequence[Point]) -> tuple[list[Point], list[Point]]:
@@ -248,8 +251,7 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     ax.set_title("(a) bead effective friction against velocity")
     ax.set_ylim(bottom=0)
     if any_bad:
-        ax.plot([], [], ls="none", label=NOT_STEADY_LABEL, marker="o", mfc="none", mec="0.3",
-                alpha=NOT_STEADY_ALPHA + 0.2)
+        ax.add_line(_not_steady_handle())
     ax.legend(fontsize=6, ncol=2)
 
     vels = sorted({round(p.velocity_m_s, 12) for p in beads})
@@ -304,8 +306,7 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
         guide = mid * np.exp(np.mean(np.log(dd))) / dd
         ax3.plot(dd * 1e3, guide, "k:", lw=1.5, label="~ 1/D")
     if any_bad:
-        ax3.plot([], [], ls="none", label=NOT_STEADY_LABEL, marker="o", mfc="none",
-                 mec="0.3", alpha=NOT_STEADY_ALPHA + 0.2)
+        ax3.add_line(_not_steady_handle())
     ax3.set_xscale("log")
     ax3.set_yscale("log")
     from matplotlib.ticker import FormatStrFormatter, NullFormatter, ScalarFormatter

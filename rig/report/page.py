@@ -110,7 +110,7 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
     unsteady = [p for p in pts if not p.steady]
     if unsteady:
         parts.append(f"<p class=warn>{len(unsteady)} point(s) not steady, drawn hollow and "
-                     "faded and left out of every fit (rows <i>left out: not steady</i> in "
+                     "grey and left out of every fit (rows <i>left out: not steady</i> in "
                      "the fits): " + "; ".join(
                          f"{_e(p.series)} {_e(p.vibration)} V = {p.velocity_m_s:.3g} m/s"
                          for p in unsteady[:20]) + ("; ..." if len(unsteady) > 20 else "")
@@ -125,7 +125,7 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
     parts.append("<h2>Figures</h2>")
     captions = {
         "figure3": "Figure 3: wire mu_eff against V; error bars: rms over repeats; dashed: "
-                   "the fitted mu = V / V*; hollow faded points: not steady, left out of "
+                   "the fitted mu = V / V*; hollow grey points: not steady, left out of "
                    "the fits.",
         "figure5": "Figure 5: beads. F_b = F(wire + bead) - F(wire alone) at the same V and "
                    "vibration.",
