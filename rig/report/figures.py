@@ -89,7 +89,7 @@ def _split(pts: Sequence[Point]) -> tuple[list[Point], list[Point]]:
 
 def _level_label(vib: str, pts: Sequence[Point]) -> str:
     n = sum(p.count for p in pts)
-    return f"vibration {vib} ({len(pts)} V, {n} pulls)"
+    return f"vibration {vib} ({len(pts)} velocities, {n} pulls)"
 
 
 def _colors(n: int, cmap: str = "viridis") -> list[tuple[float, float, float, float]]:
@@ -151,7 +151,7 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     for (vib, cp), c in zip(wire.items(), colors, strict=True):
         good, bad = _split([p for p in cp if math.isfinite(p.mu_eff)])
         any_bad = any_bad or bool(bad)
-        for ax, scale in zip(axes, (1e3, 1e3, 1.0), strict=True):
+        for ax, scale in zip(axes, (1e3, 1e3, 1e3), strict=True):  # V in mm/s on all three
             if good:
                 ax.errorbar([p.velocity_m_s * scale for p in good], [p.mu_eff for p in good],
                             yerr=[_bar(p) for p in good], fmt="o-", ms=4, lw=1, capsize=3,
@@ -166,7 +166,7 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
                  f"({vs.n} points, vibration {vs.vibration})")
         vmax = max(p.velocity_m_s for cp in wire.values() for p in cp)
         for ax, scale, top in ((axes[0], 1e3, min(vmax, hi * 3)), (axes[1], 1e3, hi * 1.15),
-                               (axes[2], 1.0, hi * 3)):
+                               (axes[2], 1e3, hi * 3)):
             xx = np.linspace(0, top, 200) if ax is not axes[2] else np.geomspace(lo / 2, top)
             yy = xx / vs.value
             ymax = max(p.mu_eff + _bar(p) for cp in wire.values() for p in cp
@@ -186,7 +186,7 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     axes[2].set_title("(c) lin-log axes")
     axes[0].set_xlabel("pulling velocity V (mm/s)")
     axes[1].set_xlabel("pulling velocity V (mm/s)")
-    axes[2].set_xlabel("pulling velocity V (m/s), log scale")
+    axes[2].set_xlabel("pulling velocity V (mm/s), log scale")
     axes[2].set_xscale("log")
     for ax in axes:
         ax.set_ylabel("wire effective friction mu_eff = sigma_t / P(h)")
@@ -240,13 +240,13 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
         for vib, cp in curves(beads, s).items():
             ls, fill = styles[vib]
             good, bad = _split(cp)
-            ax.errorbar([p.velocity_m_s for p in good], [p.mu_eff for p in good],
+            ax.errorbar([p.velocity_m_s * 1e3 for p in good], [p.mu_eff for p in good],
                         yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
                         lw=1, capsize=3, color=dcol[s], label=f"D = {s[5:]}, vib {vib}")
-            _not_steady(ax, [p.velocity_m_s for p in bad], [p.mu_eff for p in bad],
+            _not_steady(ax, [p.velocity_m_s * 1e3 for p in bad], [p.mu_eff for p in bad],
                         [_bar(p) for p in bad], dcol[s])
     ax.set_xscale("log")
-    ax.set_xlabel("pulling velocity V (m/s), log scale")
+    ax.set_xlabel("pulling velocity V (mm/s), log scale")
     ax.set_ylabel("bead mu_eff = F_b / (pi D^2) / P(h)")
     ax.set_title("(a) bead effective friction against velocity")
     ax.set_ylim(bottom=0)
@@ -286,11 +286,11 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
             if fit is not None and icpt is not None:
                 xx = np.linspace(0, d.max() * 1.05, 50)
                 ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
-                        color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}: "
+                        color=vcol[v], label=f"V = {v * 1e3:.3g} mm/s, vib {vib}: "
                         f"{fit.value:.3g} ± {fit.stderr:.2g} N/m")
             ax3.errorbar([p.bead_diameter_m * 1e3 for p in good], [p.mu_eff for p in good],
                          yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
-                         lw=1, capsize=3, color=vcol[v], label=f"V = {v:.3g} m/s, vib {vib}")
+                         lw=1, capsize=3, color=vcol[v], label=f"V = {v * 1e3:.3g} mm/s, vib {vib}")
             _not_steady(ax3, [p.bead_diameter_m * 1e3 for p in bad], [p.mu_eff for p in bad],
                         [_bar(p) for p in bad], vcol[v])
     ax.set_xlim(left=0)
@@ -438,7 +438,7 @@ def pulls(campaign: Campaign, path: Path, max_panels: int = 6) -> Path | None:
                     "(not a steady value)")
         ax.axhline(r.force_n * 1e3, color="k" if r.steady else "0.5", lw=1, ls="--",
                    label=mean)
-        ax.set_title(f"{r.series}, vib {r.vibration}, V = {r.velocity_m_s:.3g} m/s"
+        ax.set_title(f"{r.series}, vib {r.vibration}, V = {r.velocity_m_s * 1e3:.3g} mm/s"
                      + ("" if r.steady else " (NOT steady)"), fontsize=9)
         ax.set_xlabel("travel (mm)")
         ax.set_ylabel("force (mN)")
