@@ -30,23 +30,11 @@ from rig.errors import ConfigError
 from simulators.simrig import SimulatedRig
 from simulators.simrig.config import SimConfigError
 from simulators.simrig.models import DEFAULT_GENERATOR, simulated_generators
+from tests.rigtexts import MINIMAL_RIG, PORTS
 
 RIGS = Path(__file__).resolve().parents[1] / "protocols" / "rigs"
 
-MINIMAL = """\
-rig: bench-test
-endpoints: ports.json
-generator:
-  resource: ${fgen}
-stage:
-  port: ${stage}
-daq:
-  grpc_address: ${daq}
-  force: {physical_channel: "${daq_channels.force}", rate_hz: 1000.0, mode: bridge,
-          electrical_mv_per_v: [0.0, 2.0], newtons: [0.0, 10.0], range_n: 10.0}
-"""
-PORTS = {"fgen": "TCPIP::127.0.0.1::5025::SOCKET", "stage": "socket://127.0.0.1:4001",
-         "daq": "127.0.0.1:31763", "daq_channels": {"force": "cDAQ1Mod1/ai0"}}
+MINIMAL = MINIMAL_RIG.split("cell:")[0]  # no cell section
 
 
 def _write(tmp_path: Path, text: str) -> Path:

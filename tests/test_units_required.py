@@ -19,6 +19,7 @@ from rig.config import load_rig_config
 from rig.errors import EXIT_INVALID, ConfigError
 from rig.protocol import ProtocolError, loads_protocol
 from rig.units import to_si
+from tests.rigtexts import MINIMAL_RIG, PORTS
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = settings(derandomize=True, max_examples=40, deadline=None)
@@ -209,23 +210,7 @@ def test_rig_validate_refuses_a_forgotten_unit_with_the_invalid_code(tmp_path):
 
 
 # ---- rig configs --------------------------------------------------------------------------
-RIG = """\
-rig: units-test
-endpoints: ports.json
-generator:
-  resource: ${fgen}
-stage:
-  port: ${stage}
-daq:
-  grpc_address: ${daq}
-  force: {physical_channel: "${daq_channels.force}", rate_hz: 1000.0, mode: bridge,
-          electrical_mv_per_v: [0.0, 2.0], newtons: [0.0, 10.0], range_n: 10.0}
-cell:
-  mass_light: 200 g
-  mass_heavy: 0.5 kg
-"""
-PORTS = {"fgen": "TCPIP::127.0.0.1::5025::SOCKET", "stage": "socket://127.0.0.1:4001",
-         "daq": "127.0.0.1:31763", "daq_channels": {"force": "cDAQ1Mod1/ai0"}}
+RIG = MINIMAL_RIG.replace("rig: bench-test", "rig: units-test")
 # key, unit written, SI per unit, range of the number, the value read back
 CELL = [("wire_depth", "mm", 1e-3, (1, 100)), ("grain_diameter", "um", 1e-6, (10, 5000)),
         ("grain_density", "kg/m**3", 1.0, (100, 20000)), ("probe_stiffness", "N/m", 1.0,
