@@ -419,25 +419,40 @@ def _notifier(rig_cfg: Any, urls: list[str], plan: Any, paths: Any) -> Any:
 
 class _Tee(io.TextIOBase):
     """A terminal stream that also writes its finished lines to a log file (a progress
-    line redrawn with ``\r`` is logged as it last read)."""
+    line redrawn with ``\r`` is logged as it last read). Once detached (the run is over)
+    it only passes text on: a library that kept a reference to it during the run
+    (colorama does, at import) must not write into a closed log."""
 
     def __init__(self, stream: TextIO, log_file: TextIO) -> None:
-        self._stream, self._log, self._line = stream, log_file, ""
+        self._stream, self._line = stream, ""
+        self._log: TextIO | None = log_file
+
+    def detach_log(self) -> None:
+        self._log = None
 
     def write(self, text: str) -> int:
         self._stream.write(text)
-        self._line += text
-        *done, self._line = self._line.split("\n")
-        for line in done:
-            self._log.write(line.rsplit("\r", 1)[-1] + "\n")
+        if self._log is not None:
+            self._line += text
+            *done, self._line = self._line.split("\n")
+            for line in done:
+                self._log.write(line.rsplit("\r", 1)[-1] + "\n")
         return len(text)
 
     def flush(self) -> None:
         self._stream.flush()
-        self._log.flush()
+        if self._log is not None:
+            self._log.flush()
 
     def isatty(self) -> bool:
-        return self._stream.isatty()
+        try:
+            return self._stream.isatty()
+        except ValueError:  # the stream under us was closed (at interpreter exit)
+            return False
+
+    @property
+    def closed(self) -> bool:
+        return bool(getattr(self._stream, "closed", False))
 
 
 @contextlib.contextmanager
@@ -455,12 +470,14 @@ def _log_beside(path: Path, *, resume: bool) -> Iterator[None]:
     stamp = time.strftime("%Y-%m-%d %H:%M:%S")
     log_file.write(f"--- {'rig resume' if resume else 'rig run'} {stamp} ---\n")
     out, err = sys.stdout, sys.stderr
-    sys.stdout, sys.stderr = _Tee(out, log_file), _Tee(err, log_file)  # type: ignore[assignment]
+    tees = _Tee(out, log_file), _Tee(err, log_file)
+    sys.stdout, sys.stderr = tees  # type: ignore[assignment]
     try:
         yield
     finally:
-        sys.stdout.flush()
-        sys.stderr.flush()
+        for tee in tees:
+            tee.flush()
+            tee.detach_log()
         sys.stdout, sys.stderr = out, err
         with contextlib.suppress(OSError):
             log_file.close()
