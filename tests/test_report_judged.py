@@ -15,10 +15,10 @@ import pytest
 
 matplotlib.use("Agg")
 
-from rig.cli import main  # noqa: E402
-from rig.report import figures  # noqa: E402
-from rig.report.runs import Options, load_campaign  # noqa: E402
-from rig.report.tables import fits, points  # noqa: E402
+from rig.cli import main
+from rig.report import figures
+from rig.report.runs import Options, load_campaign
+from rig.report.tables import fits, points
 
 #: A unit in parentheses, or a quantity that has none (friction coefficients, counts).
 UNIT = re.compile(r"\([^)]*[A-Za-zµ°%][^)]*\)")
