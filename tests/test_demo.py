@@ -67,3 +67,28 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
     assert 0.85 < quiet[-1][1] / quiet[0][1] < 1.25
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
     assert vstar["vibration"] == "100 %" and 6e-4 < float(vstar["value"]) < 1.1e-3
+
+
+def test_the_readme_s_claims_about_the_run_file_hold_on_the_demo_s(demo):
+    """README, "The run file": NX_class on every group, units on every numeric dataset,
+    appendable datasets chunked and deflate-compressed (gzip level 1, docs/run-file.md)."""
+    run, _ = demo
+    problems: list[str] = []
+
+    def visit(name: str, obj: object) -> None:
+        if isinstance(obj, h5py.Group) and "NX_class" not in obj.attrs:
+            problems.append(f"group {name}: no NX_class")
+        if isinstance(obj, h5py.Dataset):
+            if obj.dtype.kind in "fiu" and obj.dtype.names is None and "units" not in obj.attrs:
+                problems.append(f"dataset {name}: no units")
+            if obj.maxshape and obj.maxshape[0] is None:
+                if obj.chunks is None or (obj.compression, obj.compression_opts) != ("gzip", 1):
+                    problems.append(f"dataset {name}: {obj.chunks} {obj.compression}")
+
+    with h5py.File(run, "r") as f:
+        f.visititems(visit)
+        appendable = []
+        f.visititems(lambda n, o: appendable.append(n) if isinstance(o, h5py.Dataset)
+                     and o.maxshape and o.maxshape[0] is None else None)
+    assert not problems, problems[:10]
+    assert len(appendable) > 20  # the claim was tested on the channels, not on nothing
