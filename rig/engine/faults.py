@@ -4,7 +4,7 @@ and their exceptions are `rig.vocabulary.faults`'s), and the action the protocol
 from __future__ import annotations
 
 from rig.errors import RigError
-from rig.vocabulary.faults import fixed_action, kind_of
+from rig.vocabulary.faults import fixed_action
 
 
 class RunFaulted(RigError):
@@ -13,10 +13,6 @@ class RunFaulted(RigError):
     def __init__(self, kind: str, message: str) -> None:
         super().__init__(message)
         self.kind = kind
-
-
-def fault_kind(exc: BaseException) -> str:
-    return kind_of(exc)
 
 
 def action_for(policy: object, kind: str) -> str:

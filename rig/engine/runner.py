@@ -23,7 +23,7 @@ import numpy as np
 
 from drivers.roles import Block
 from rig.engine.executor import Executor, Instruments, Interrupted
-from rig.engine.faults import RunFaulted, action_for, fault_kind
+from rig.engine.faults import RunFaulted, action_for
 from rig.engine.interlocks import Interlocks, InterlockTrip, Limits
 from rig.engine.rigstate import RigState
 from rig.engine.safety import SafeCheck, safe_state
@@ -40,7 +40,7 @@ from rig.errors import (
 )
 from rig.steps.registry import commands_of
 from rig.storage.schema import Status, Summary
-from rig.vocabulary.faults import clears_at_once, doubts_instruments
+from rig.vocabulary.faults import clears_at_once, doubts_instruments, kind_of
 from rig.vocabulary.plan import Plan, Step, Unit
 from rig.vocabulary.values import Intruder
 
@@ -313,6 +313,15 @@ class Engine:
             self.event("safe_state", "rig safe, each instrument confirmed: "
                        + "; ".join(f"{c.instrument} {c.detail}" for c in checks))
 
+    def _trip(self, exc: BaseException, where: str, **data: Any) -> tuple[str, str]:
+        """A fault: its kind, the protocol's action for it, counted and recorded."""
+        kind = kind_of(exc)
+        action = action_for(self.plan.on_fault, kind)
+        self.counts["trips"] += 1
+        self.event("fault", f"{kind} {where}{exc}; policy: {action}" if where else
+                   f"{kind}: {exc}; policy: {action}", fault=kind, action=action, **data)
+        return kind, action
+
     def _configure_by_policy(self) -> None:
         """Program the generator at the start, as the protocol's policy says when an
         instrument does not answer then (a lost link suspends like in a unit)."""
@@ -322,11 +331,7 @@ class Engine:
                 self._configure()
                 return
             except RigError as exc:
-                kind = fault_kind(exc)
-                action = action_for(self.plan.on_fault, kind)
-                self.counts["trips"] += 1
-                self.event("fault", f"{kind} at the start of the run: {exc}; policy: "
-                           f"{action}", fault=kind, action=action)
+                kind, action = self._trip(exc, "at the start of the run: ")
                 if action == "suspend" and suspensions < MAX_SUSPENSIONS_PER_UNIT:
                     suspensions += 1
                     self._record_safety(self.safe_state(), final=False)
@@ -387,11 +392,7 @@ class Engine:
                 self._journal_end(unit, "interrupted", attempt, None)
                 raise
             except (RigError, OSError) as exc:
-                kind = fault_kind(exc)
-                action = action_for(self.plan.on_fault, kind)
-                self.counts["trips"] += 1
-                self.event("fault", f"{kind}: {exc}; policy: {action}", fault=kind,
-                           action=action, attempt=attempt)
+                kind, action = self._trip(exc, "", attempt=attempt)
                 self._end_unit(unit, writer, f"{Status.FAILED}{kind}", attempt)
                 self._journal_end(unit, "failed", attempt, kind)
                 self._contain(kind)

@@ -135,13 +135,25 @@ class RunLock:
         return f"RunLock({str(self.run_file)!r}, held={self.held})"
 
 
+def _holder_info(run_file: str | os.PathLike[str]) -> dict[str, object] | None:
+    """What the lock file of ``run_file`` says of its holder; None when unreadable.
+    Raises FileNotFoundError when there is no lock file."""
+    try:
+        info = json.loads(lock_path(run_file).read_bytes() or b"{}")
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError):
+        return None
+    return info if isinstance(info, dict) else None
+
+
 def holder_is_this_process(run_file: str | os.PathLike[str]) -> bool:
     """True if the lock of ``run_file`` names this process as its holder."""
     try:
-        info = json.loads(lock_path(run_file).read_bytes() or b"{}")
-    except (OSError, ValueError):
+        info = _holder_info(run_file)
+    except FileNotFoundError:
         return False
-    return (isinstance(info, dict) and info.get("pid") == os.getpid()
+    return (info is not None and info.get("pid") == os.getpid()
             and info.get("host") == socket.gethostname())
 
 
@@ -151,17 +163,14 @@ def writer_alive(run_file: str | os.PathLike[str]) -> bool | None:
     when the writer is on another host (cannot tell from here). Reads the lock file
     only: taking the lock to ask would refuse a writer starting at that moment."""
     try:
-        info = json.loads(lock_path(run_file).read_bytes() or b"{}")
+        info = _holder_info(run_file)
     except FileNotFoundError:
         return False
-    except (OSError, ValueError):
-        return None
-    if not isinstance(info, dict) or not isinstance(info.get("pid"), int):
-        return None
-    if info.get("host") != socket.gethostname():
+    pid = info.get("pid") if info is not None else None
+    if info is None or not isinstance(pid, int) or info.get("host") != socket.gethostname():
         return None
     try:
-        os.kill(info["pid"], 0)
+        os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
