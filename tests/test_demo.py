@@ -53,10 +53,10 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
     mu: dict[str, dict[float, float]] = {}
     for p in _rows(report / "points.csv"):
         assert p["series"] == "wire" and int(p["count"]) == 2
-        mu.setdefault(p["vibration"], {})[round(float(p["velocity_m_s"]), 6)] = float(
+        mu.setdefault(p["vibration"], {})[round(float(p["velocity_mm_s"]), 2)] = float(
             p["mu_eff"])
     assert sorted(mu) == ["0 %", "100 %"]
-    assert sorted(mu["0 %"]) == sorted(mu["100 %"]) == [1e-4, 3.3e-4, 1e-3]
+    assert sorted(mu["0 %"]) == sorted(mu["100 %"]) == [0.1, 0.33, 1.0]  # mm/s
     for v in mu["0 %"]:
         assert mu["100 %"][v] < 0.5 * mu["0 %"][v], v  # vibration lowers the friction
     quiet, shaken = (sorted(mu[k].items()) for k in ("0 %", "100 %"))
@@ -66,7 +66,25 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
     # ... unvibrated: barely (the paper's weak logarithmic hardening, within the scatter)
     assert 0.85 < quiet[-1][1] / quiet[0][1] < 1.25
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    assert vstar["vibration"] == "100 %" and 6e-4 < float(vstar["value"]) < 1.1e-3
+    assert vstar["vibration"] == "100 %" and vstar["unit"] == "mm/s"
+    assert 0.6 < float(vstar["value"]) < 1.1
+
+
+def test_the_demo_s_csv_files_speak_the_figures_units(demo: tuple[Path, Path]):
+    """Every CSV header names its unit, in the units of the figures and the CLI:
+    velocities in mm/s, lengths in mm, accelerations in g (never a bare SI suffix)."""
+    _, report = demo
+    for name in ("units.csv", "points.csv", "fits.csv"):
+        header = (report / name).read_text().splitlines()[0].split(",")
+        assert not [h for h in header if h.endswith(("_m", "_m_s", "_m_s2"))], (name, header)
+    units = _rows(report / "units.csv")
+    assert {round(float(r["velocity_mm_s"]), 2) for r in units} == {0.1, 0.33, 1.0}
+    assert all(abs(float(r["travel_mm"]) - 10.0) < 0.1 for r in units)  # 10 mm pulls
+    shaken = [r for r in units if r["vibration"] == "100 %"]
+    assert all(0.2 < float(r["accel_rms_g"]) < 0.5 for r in shaken)  # 0.35 g at full drive
+    assert all(float(r["lid_height_mm"]) > 10 for r in units)
+    for r in _rows(report / "fits.csv"):
+        assert "m/s" not in r["note"].replace("mm/s", ""), r["note"]
 
 
 def test_the_readme_s_claims_about_the_run_file_hold_on_the_demo_s(demo):

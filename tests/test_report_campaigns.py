@@ -68,7 +68,8 @@ def _report(tmp: Path, *runs: Path) -> list[dict[str, str]]:
 def _fit(rows: list[dict[str, str]], parameter: str, **match: str) -> tuple[float, float]:
     (row,) = [r for r in rows if r["parameter"] == parameter
               and all(r[k] == v for k, v in match.items())]
-    return float(row["value"]), float(row["stderr"])
+    si = 1e-3 if row["unit"] == "mm/s" else 1.0  # fits.csv gives velocities in mm/s
+    return float(row["value"]) * si, float(row["stderr"]) * si
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +144,7 @@ def test_bead_force_linear_in_d_and_mu_like_one_over_d(tmp_path: Path) -> None:
     model = DragModel(params)
     d = np.array(diameters) * 1e-3
     points = list(csv.DictReader((tmp_path / "report" / "points.csv").open()))
-    v = float(next(p["velocity_m_s"] for p in points if p["intruder"] == "bead"))
+    v = 1e-3 * float(next(p["velocity_mm_s"] for p in points if p["intruder"] == "bead"))
     fb = [model.steady(v, params.accel_rms_max, bead_diameter=x).bead for x in d]
     expected_slope = float(np.polyfit(d, fb, 1)[0])
     assert abs(slope - expected_slope) < 3 * slope_err, (slope, slope_err, expected_slope)

@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from rig.report.columns import fit_value
     from rig.report.figures import write_figures
     from rig.report.page import write_page
     from rig.report.runs import Geometry, Options, ReportError, load_campaign
@@ -133,17 +134,10 @@ def _run(args: argparse.Namespace) -> int:
               + (" ..." if len(campaign.gaps) > 5 else ""), file=sys.stderr)
     for f in fit_rows:
         if f.parameter in ("V*", "V* (V -> 0)", "beta", "slope b") and f.value == f.value:
-            value, err, unit = _for_people(f.value, f.stderr, f.unit)
+            value, err, unit = fit_value(f.value, f.stderr, f.unit)
             print(f"{f.fit} [{f.series} {f.vibration}]: {f.parameter} = {value:.4g} ± "
                   f"{err:.2g} {unit}", file=sys.stderr)
     return 0
-
-
-def _for_people(value: float, err: float, unit: str) -> tuple[float, float, str]:
-    """A velocity in mm/s, as the paper and the figures give it (the CSV keeps SI)."""
-    if unit == "m/s":
-        return value * 1e3, err * 1e3, "mm/s"
-    return value, err, unit
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -127,14 +127,12 @@ def _vstar(fits: Sequence[FitRow]) -> FitRow | None:
     return next((f for f in fits if f.parameter == "V*" and math.isfinite(f.value)), None)
 
 
-def _linear_range(fit: FitRow) -> tuple[float, float]:
-    # the note says "the k lowest velocities, A .. B m/s"
-    try:
-        span = fit.note.split(", ")[1].split(" m/s")[0]
-        lo, hi = (float(s) for s in span.split(" .. "))
-        return lo, hi
-    except (IndexError, ValueError):
-        return math.nan, math.nan
+def _linear_range(fit: FitRow, wire: dict[str, list[Point]]) -> tuple[float, float]:
+    """The velocities the V* fit spans: its ``n`` lowest steady points at its level (the
+    points `rig.report.tables.fits` gave it)."""
+    used = [p.velocity_m_s for p in wire.get(fit.vibration, [])
+            if p.steady and math.isfinite(p.mu_eff)][:fit.n]
+    return (min(used), max(used)) if used else (math.nan, math.nan)
 
 
 def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | None:
@@ -146,7 +144,7 @@ def figure3(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     vs = _vstar(fits)
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     colors = _colors(len(wire), "plasma")
-    lo, hi = _linear_range(vs) if vs is not None else (math.nan, math.nan)
+    lo, hi = _linear_range(vs, wire) if vs is not None else (math.nan, math.nan)
     any_bad = False
     for (vib, cp), c in zip(wire.items(), colors, strict=True):
         good, bad = _split([p for p in cp if math.isfinite(p.mu_eff)])

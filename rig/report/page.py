@@ -13,8 +13,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from rig import __version__
+from rig.report import columns
 from rig.report.runs import Campaign
-from rig.report.tables import FitRow, Point, unit_rows
+from rig.report.tables import FitRow, Point, mm_s, unit_rows
 
 CSS = """
 body{font-family:system-ui,sans-serif;margin:1.5em auto;max-width:1300px;color:#222}
@@ -112,7 +113,7 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
         parts.append(f"<p class=warn>{len(unsteady)} point(s) not steady, drawn hollow and "
                      "grey and left out of every fit (rows <i>left out: not steady</i> in "
                      "the fits): " + "; ".join(
-                         f"{_e(p.series)} {_e(p.vibration)} V = {p.velocity_m_s:.3g} m/s"
+                         f"{_e(p.series)} {_e(p.vibration)} V = {mm_s(p.velocity_m_s)} mm/s"
                          for p in unsteady[:20]) + ("; ..." if len(unsteady) > 20 else "")
                      + "</p>")
     if campaign.notes:
@@ -120,7 +121,8 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
                                                         for n in campaign.notes) + "</ul>")
     parts.append("<h2>Fits</h2>")
     fnames = [f.name for f in fields(FitRow)]
-    parts.append(_table(fnames, [[getattr(f, n) for n in fnames] for f in fits])
+    parts.append(_table(*columns.fit_table(fnames, [[getattr(f, n) for n in fnames]
+                                                    for f in fits]))
                  if fits else "<p>No fit: too few points.</p>")
     parts.append("<h2>Figures</h2>")
     captions = {
@@ -142,10 +144,11 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
         parts.append("<p>No figure: no data yet.</p>")
     parts.append("<h2>Points (mean over repeats)</h2>")
     pnames = [f.name for f in fields(Point) if f.name != "units"]
-    parts.append(_table(pnames, [[getattr(p, n) for n in pnames] for p in pts]))
+    parts.append(_table(*columns.table(pnames, [[getattr(p, n) for n in pnames]
+                                                for p in pts])))
     parts.append("<h2>Units</h2><details><summary>one row per unit "
                  f"({len(campaign.pulls)} pulls, {len(campaign.gaps)} gaps)</summary>")
-    header, urows = unit_rows(campaign)
+    header, urows = columns.table(*unit_rows(campaign))
     parts.append(_table(header, urows, ["gap" if str(r[header.index("note")]).startswith(
         "GAP") else "" for r in urows]))
     parts.append("</details>")

@@ -51,6 +51,7 @@ from rig.analysis import (
 )
 from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
 from rig.config import STANDARD_GRAVITY
+from rig.report import columns
 from rig.report.runs import Campaign, PullRecord
 
 VELOCITY_RTOL = 1e-3  # pulls at one planned velocity differ only by the stage's quantisation
@@ -279,6 +280,11 @@ def linear_points(pts: Sequence[Point]) -> int:
     return 0
 
 
+def mm_s(v: float) -> str:
+    """A velocity in m/s written in mm/s, as every note and figure gives it."""
+    return f"{float(v) * 1e3:.3g}"
+
+
 def _row(fit: str, series: str, vib: str, vel: float, par: str, value: float, err: float,
          unit: str, n: int, rchi2: float = math.nan, p: float = math.nan,
          note: str = "") -> FitRow:
@@ -307,8 +313,9 @@ def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
                    v_low_m_s=lo.velocity_m_s, v_high_m_s=hi.velocity_m_s)
     paper = (math.isclose(lo.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[0], rel_tol=0.05)
              and math.isclose(hi.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[1], rel_tol=0.05))
-    note = (f"two-point slope between V = {lo.velocity_m_s:.3g} and {hi.velocity_m_s:.3g} m/s"
-            + ("" if paper else " (the paper's 3.3e-5 and 5e-4 m/s were not both measured)"))
+    note = (f"two-point slope between V = {mm_s(lo.velocity_m_s)} and "
+            f"{mm_s(hi.velocity_m_s)} mm/s"
+            + ("" if paper else " (the paper's 0.033 and 0.5 mm/s were not both measured)"))
     return _row("beta_est", series, vib, math.nan, "beta_est", est.value, est.stderr, "",
                 min(lo.count, hi.count), note=note)
 
@@ -334,9 +341,9 @@ def fits(pts: Sequence[Point]) -> list[FitRow]:
     for r in rows:
         mine = [p for p in left_out if _on_curve(r, p)]
         if r.fit != LEFT_OUT and mine:
-            vs = ", ".join(f"{p.velocity_m_s:.3g}" for p in mine)
+            vs = ", ".join(mm_s(p.velocity_m_s) for p in mine)
             r = replace(r, note=(f"{r.note}; " if r.note else "") + f"{len(mine)} not-steady "
-                        f"point(s) left out (V = {vs} m/s)")
+                        f"point(s) left out (V = {vs} mm/s)")
         out.append(r)
     return out
 
@@ -372,7 +379,7 @@ def _fits(pts: Sequence[Point]) -> list[FitRow]:
             g = lf.goodness
             pool = _pool_dof(tp)
             scale, dof = error_scale(g.chi2, g.dof, pool)
-            rng = (f"the {k} lowest velocities, {v[0]:.3g} .. {v[-1]:.3g} m/s, of {len(tp)} "
+            rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
                    "at the highest vibration")
             err_note = (f"; error: 68.3 % interval (Student t, {dof} dof: scatter of the "
                         "repeats and about the line)" if pool > 0 else "")
@@ -461,8 +468,8 @@ def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
         except AnalysisError:
             continue
         g = lg.goodness
-        note = (f"{label}: {sel[0].velocity_m_s:.3g} .. {sel[-1].velocity_m_s:.3g} m/s; "
-                f"V0 = {lg.v0_m_s:.3g} m/s fixed (geometric mean)")
+        note = (f"{label}: {mm_s(sel[0].velocity_m_s)} .. {mm_s(sel[-1].velocity_m_s)} mm/s; "
+                f"V0 = {mm_s(lg.v0_m_s)} mm/s fixed (geometric mean)")
         fit = f"{LOG_FIT}, {label}"
         rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta, lg.beta_stderr, "",
                          lg.n, g.reduced_chi2, g.p_value, note))
@@ -557,7 +564,8 @@ def unit_rows(campaign: Campaign) -> tuple[list[str], list[list[object]]]:
 def write_tables(out: Path, campaign: Campaign, pts: Sequence[Point],
                  fit_rows: Sequence[FitRow]) -> list[Path]:
     """units.csv, points.csv, fits.csv in ``out``; frequency-response.csv when the runs
-    hold frequency responses (figure 2's data)."""
+    hold frequency responses (figure 2's data). The people's units (`rig.report.columns`):
+    velocities in mm/s, lengths in mm, accelerations in g, the unit in every name."""
     header, rows = unit_rows(campaign)
     pnames = [f.name for f in fields(Point)]
     fnames = [f.name for f in fields(FitRow)]
@@ -570,8 +578,9 @@ def write_tables(out: Path, campaign: Campaign, pts: Sequence[Point],
              for r in campaign.responses
              for f, a in zip(r.frequency_hz, r.rms_m_s2, strict=True))))
     return [*extra,
-        write_csv(out / "units.csv", header, rows),
-        write_csv(out / "points.csv", pnames, ([getattr(p, n) for n in pnames] for p in pts)),
-        write_csv(out / "fits.csv", fnames, ([getattr(f, n) for n in fnames]
-                                             for f in fit_rows)),
+        write_csv(out / "units.csv", *columns.table(header, rows)),
+        write_csv(out / "points.csv", *columns.table(
+            pnames, ([getattr(p, n) for n in pnames] for p in pts))),
+        write_csv(out / "fits.csv", *columns.fit_table(
+            fnames, ([getattr(f, n) for n in fnames] for f in fit_rows))),
     ]
