@@ -220,9 +220,38 @@ def _vib_styles(levels: list[str]) -> dict[str, tuple[str, str]]:
     return out
 
 
+def _bead_fit(fits: Sequence[FitRow], vib: str, v: float, parameter: str) -> FitRow | None:
+    return next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
+                 and f.parameter == parameter
+                 and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
+
+
+def _below(ax: plt.Axes, handles: list, ncol: int) -> None:
+    """A legend under the panel's x label: never over the data, whatever its number."""
+    if handles:
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.16),
+                  ncol=ncol, fontsize=7, frameon=False)
+
+
+def _velocity_bar(fig: plt.Figure, ax: plt.Axes, vels: Sequence[float]) -> dict[float, object]:
+    """Colour by velocity on a log colour bar (mm/s) beside ``ax``: one legend entry per
+    velocity would outnumber the points."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, LogNorm, Normalize
+
+    cmap = ListedColormap(plt.get_cmap("plasma")(np.linspace(0.0, 0.85, 256)))  # as _colors
+    lo, hi = min(vels) * 1e3, max(vels) * 1e3
+    norm = LogNorm(lo / 1.5, hi * 1.5) if hi > lo else Normalize(lo * 0.5, hi * 1.5)
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, pad=0.02, fraction=0.05)
+    bar.set_label("pulling velocity V (mm/s)")
+    return {v: cmap(float(norm(v * 1e3))) for v in vels}
+
+
 def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | None:
     """Beads: (a) mu_eff vs V per D, (b) F_b vs D with the line fits, (c) mu_eff vs D on
-    log-log axes with a 1/D guide, (d) beta_est vs vibration level."""
+    log-log axes with a 1/D guide, (d) beta_est vs vibration level. Colours: D in (a),
+    V in (b) and (c) (a colour bar); line style and fill: the vibration level. With one
+    bead diameter, (b) and (c) say so instead of drawing a fit that cannot exist."""
     beads = [p for p in pts if p.intruder == "bead" and math.isfinite(p.mu_eff)]
     if not beads:
         return None
@@ -231,16 +260,21 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
                     key=lambda v: np.nanmean([p.level for p in beads if p.vibration == v]))
     styles = _vib_styles(levels)
     dcol = dict(zip(series, _colors(len(series), "viridis"), strict=True))
-    fig, axes = plt.subplots(2, 2, figsize=(12, 9.5))
-    ax = axes[0, 0]
+    fig, axes = plt.subplots(2, 2, figsize=(13, 11), layout="constrained")
+    fig.get_layout_engine().set(h_pad=0.12, hspace=0.08)
     any_bad = any(not p.steady for p in beads)
+    vib_handles = [Line2D([], [], color="k", ls=styles[v][0], marker="o",
+                          fillstyle=styles[v][1], label=f"vibration {v}") for v in levels]
+    bad_handles = [_not_steady_handle()] if any_bad else []
+
+    ax = axes[0, 0]
     for s in series:
         for vib, cp in curves(beads, s).items():
             ls, fill = styles[vib]
             good, bad = _split(cp)
             ax.errorbar([p.velocity_m_s * 1e3 for p in good], [p.mu_eff for p in good],
                         yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
-                        lw=1, capsize=3, color=dcol[s], label=f"D = {s[5:]}, vib {vib}")
+                        lw=1, capsize=3, color=dcol[s])
             _not_steady(ax, [p.velocity_m_s * 1e3 for p in bad], [p.mu_eff for p in bad],
                         [_bar(p) for p in bad], dcol[s])
     ax.set_xscale("log")
@@ -248,77 +282,86 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     ax.set_ylabel("bead mu_eff = F_b / (pi D^2) / P(h)")
     ax.set_title("(a) bead effective friction against velocity")
     ax.set_ylim(bottom=0)
-    if any_bad:
-        ax.add_line(_not_steady_handle())
-    ax.legend(fontsize=6, ncol=2)
-
-    vels = sorted({round(p.velocity_m_s, 12) for p in beads})
-    vcol = dict(zip(vels, _colors(len(vels), "plasma"), strict=True))
-    ax = axes[0, 1]
-    ax3 = axes[1, 0]
-    # (b) and (c) at the lowest and the highest level only: every level is in (a) and the
-    # fits table, and more lines would hide the straight lines
-    for vib in sorted({levels[0], levels[-1]}, key=levels.index):
-        ls, fill = styles[vib]
-        for v in vels:
-            grp = sorted((p for p in beads if p.vibration == vib
-                          and math.isclose(p.velocity_m_s, v, rel_tol=1e-3)),
-                         key=lambda p: p.bead_diameter_m)
-            if not grp:
-                continue
-            good, bad = _split(grp)
-            d = np.array([p.bead_diameter_m for p in grp])
-            ax.errorbar([p.bead_diameter_m * 1e3 for p in good],
-                        [p.bead_force_n * 1e3 for p in good],
-                        yerr=[_bar(p, "bead_force") * 1e3 for p in good],
-                        fmt="o", fillstyle=fill, ms=5, capsize=3, color=vcol[v])
-            _not_steady(ax, [p.bead_diameter_m * 1e3 for p in bad],
-                        [p.bead_force_n * 1e3 for p in bad],
-                        [_bar(p, "bead_force") * 1e3 for p in bad], vcol[v])
-            fit = next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
-                        and f.parameter == "slope b"
-                        and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
-            icpt = next((f for f in fits if f.fit.startswith("F_b") and f.vibration == vib
-                         and f.parameter == "intercept a"
-                         and math.isclose(f.velocity_m_s, v, rel_tol=1e-3)), None)
-            if fit is not None and icpt is not None:
-                xx = np.linspace(0, d.max() * 1.05, 50)
-                ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
-                        color=vcol[v], label=f"V = {v * 1e3:.3g} mm/s, vib {vib}: "
-                        f"{fit.value:.3g} ± {fit.stderr:.2g} N/m")
-            ax3.errorbar([p.bead_diameter_m * 1e3 for p in good], [p.mu_eff for p in good],
-                         yerr=[_bar(p) for p in good], fmt="o", ls=ls, fillstyle=fill, ms=5,
-                         lw=1, capsize=3, color=vcol[v], label=f"V = {v * 1e3:.3g} mm/s, vib {vib}")
-            _not_steady(ax3, [p.bead_diameter_m * 1e3 for p in bad], [p.mu_eff for p in bad],
-                        [_bar(p) for p in bad], vcol[v])
-    ax.set_xlim(left=0)
-    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
-    ax.set_xlabel("bead diameter D (mm)")
-    ax.set_ylabel("bead force F_b = F(wire + bead) - F(wire) (mN)")
-    ax.set_title("(b) F_b against D, straight-line fits (slopes in the legend)")
-    ax.legend(fontsize=6)
     ax.grid(alpha=0.3)
+    d_handles = [Line2D([], [], color=dcol[s], marker="o", ls="-", label=f"D = {s[5:]}")
+                 for s in series]
+    _below(ax, d_handles + vib_handles + bad_handles, 4)
+
+    ax, ax3 = axes[0, 1], axes[1, 0]
     dd = np.array(sorted({p.bead_diameter_m for p in beads}))
-    if dd.size:
+    if dd.size < 2:
+        for a, what in ((ax, "(b) F_b against D"), (ax3, "(c) mu_eff against D")):
+            a.set_title(f"{what}: not drawn")
+            a.text(0.5, 0.5, f"one bead diameter measured (D = {dd[0] * 1e3:.3g} mm):\n"
+                   "a dependence on D needs two or more;\nits mu_eff against V is in (a)",
+                   ha="center", va="center", transform=a.transAxes, fontsize=10)
+            a.set_axis_off()
+    else:
+        vels = sorted({round(p.velocity_m_s, 12) for p in beads})
+        vcol = _velocity_bar(fig, ax, vels)
+        _velocity_bar(fig, ax3, vels)
+        slopes = []
+        # (b) and (c) at the lowest and the highest level only: every level is in (a) and
+        # the fits table, and more lines would hide the straight lines
+        for vib in sorted({levels[0], levels[-1]}, key=levels.index):
+            ls, fill = styles[vib]
+            for v in vels:
+                grp = sorted((p for p in beads if p.vibration == vib
+                              and math.isclose(p.velocity_m_s, v, rel_tol=1e-3)),
+                             key=lambda p: p.bead_diameter_m)
+                if not grp:
+                    continue
+                good, bad = _split(grp)
+                d = np.array([p.bead_diameter_m for p in grp])
+                ax.errorbar([p.bead_diameter_m * 1e3 for p in good],
+                            [p.bead_force_n * 1e3 for p in good],
+                            yerr=[_bar(p, "bead_force") * 1e3 for p in good],
+                            fmt="o", fillstyle=fill, ms=5, capsize=3, color=vcol[v])
+                _not_steady(ax, [p.bead_diameter_m * 1e3 for p in bad],
+                            [p.bead_force_n * 1e3 for p in bad],
+                            [_bar(p, "bead_force") * 1e3 for p in bad], vcol[v])
+                fit = _bead_fit(fits, vib, v, "slope b")
+                icpt = _bead_fit(fits, vib, v, "intercept a")
+                if fit is not None and icpt is not None:
+                    xx = np.linspace(0, d.max() * 1.05, 50)
+                    ax.plot(xx * 1e3, (icpt.value + fit.value * xx) * 1e3, ls=ls, lw=1,
+                            color=vcol[v])
+                    slopes.append(fit.value)
+                ax3.errorbar([p.bead_diameter_m * 1e3 for p in good],
+                             [p.mu_eff for p in good], yerr=[_bar(p) for p in good],
+                             fmt="o", ls=ls, fillstyle=fill, ms=5, lw=1, capsize=3,
+                             color=vcol[v])
+                _not_steady(ax3, [p.bead_diameter_m * 1e3 for p in bad],
+                            [p.mu_eff for p in bad], [_bar(p) for p in bad], vcol[v])
+        ax.set_xlim(left=0)
+        ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
+        ax.set_xlabel("bead diameter D (mm)")
+        ax.set_ylabel("bead force F_b = F(wire + bead) - F(wire) (mN)")
+        span = (f"slopes {min(slopes):.3g} .. {max(slopes):.3g} N/m" if len(slopes) > 1
+                else f"slope {slopes[0]:.3g} N/m" if slopes else "no line fitted")
+        ax.set_title(f"(b) F_b against D, straight-line fits: {span}\n"
+                     "(each slope with its error in fits.csv)", fontsize=10)
+        ax.grid(alpha=0.3)
+        shown = [h for h in vib_handles if h.get_label()[10:] in (levels[0], levels[-1])]
+        _below(ax, shown + bad_handles, 3)
         mid = np.exp(np.mean(np.log([p.mu_eff for p in beads if p.mu_eff > 0])))
         guide = mid * np.exp(np.mean(np.log(dd))) / dd
-        ax3.plot(dd * 1e3, guide, "k:", lw=1.5, label="~ 1/D")
-    if any_bad:
-        ax3.add_line(_not_steady_handle())
-    ax3.set_xscale("log")
-    ax3.set_yscale("log")
-    from matplotlib.ticker import FormatStrFormatter, NullFormatter, ScalarFormatter
+        ax3.plot(dd * 1e3, guide, "k:", lw=1.5)
+        ax3.set_xscale("log")
+        ax3.set_yscale("log")
+        from matplotlib.ticker import FormatStrFormatter, NullFormatter, ScalarFormatter
 
-    ax3.set_xticks(dd * 1e3)
-    ax3.xaxis.set_major_formatter(ScalarFormatter())
-    ax3.xaxis.set_minor_formatter(NullFormatter())
-    ax3.yaxis.set_major_formatter(FormatStrFormatter("%g"))
-    ax3.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
-    ax3.set_xlabel("bead diameter D (mm), log scale")
-    ax3.set_ylabel("bead mu_eff, log scale")
-    ax3.set_title("(c) mu_eff against D (1/D: geometrical hardening)")
-    ax3.legend(fontsize=6, ncol=2)
-    ax3.grid(alpha=0.3, which="both")
+        ax3.set_xticks(dd * 1e3)
+        ax3.xaxis.set_major_formatter(ScalarFormatter())
+        ax3.xaxis.set_minor_formatter(NullFormatter())
+        ax3.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax3.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
+        ax3.set_xlabel("bead diameter D (mm), log scale")
+        ax3.set_ylabel("bead mu_eff, log scale")
+        ax3.set_title("(c) mu_eff against D (1/D: geometrical hardening)")
+        ax3.grid(alpha=0.3, which="both")
+        _below(ax3, [Line2D([], [], color="k", ls=":", label="~ 1/D"), *shown,
+                     *bad_handles], 3)
 
     ax = axes[1, 1]
     rows = [f for f in fits if f.fit == "beta_est"]
@@ -338,13 +381,12 @@ def figure5(pts: Sequence[Point], fits: Sequence[FitRow], path: Path) -> Path | 
     ax.set_xlabel("vibration level (% of the maximal drive)")
     ax.set_ylabel("beta_est = d mu_eff / d ln V")
     if rows:
-        ax.legend(fontsize=7)
+        _below(ax, ax.get_legend_handles_labels()[0], 4)
     else:
         ax.set_title("(d) beta_est: needs two velocities per bead")
     ax.grid(alpha=0.3)
     fig.suptitle("Figure 5: bead intruders (error bars: rms over repeats; open symbols and "
                  "broken lines: lower vibration)")
-    fig.tight_layout()
     return _save(fig, path)
 
 
