@@ -77,6 +77,11 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             page.wait_for_function("document.getElementById('state').textContent"
                                    " === 'idle'", timeout=15000)
             assert page.text_content("#progress-text") == "8 / 8 units"
+            # 1.5 mm pulls reach no steady state under the report's rule: the mu_eff
+            # plot draws them hollow and grey and says so beside the plot
+            page.wait_for_function("document.getElementById('mu-legend').textContent"
+                                   ".includes('not steady')", timeout=15000)
+            page.screenshot(path=str(shots / "dashboard-done.png"), full_page=True)
         finally:
             browser.close()
 

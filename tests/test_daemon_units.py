@@ -10,6 +10,7 @@ import threading
 import time
 from types import SimpleNamespace
 
+import h5py
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -218,3 +219,43 @@ def test_a_finished_pull_is_shown_with_the_engines_mean_force(tmp_path):
               if f.startswith("event: point")]
     assert points == [{"unit_id": "u1", "velocity_m_s": 1e-3, "force_n": 0.25,
                        "vibration": "50 %", "intruder": "wire"}]
+
+
+TWO_PULLS = """\
+protocol: judged
+seed: 1
+steps:
+  - pull: {intruder: wire, velocity: 1 mm/s, distance: 10 mm, vibration: 100 %,
+           return: true, record: {force: raw}}
+  - pull: {intruder: wire, velocity: 1 mm/s, distance: 1.5 mm, vibration: 100 %,
+           return: true, record: {force: raw}}
+"""
+
+
+def test_the_dashboard_s_points_are_judged_by_the_report_s_rule(tmp_path):
+    """A finished pull's point carries the report's verdict, read back from the run file
+    the engine writes: a 10 mm pull is steady, a 1.5 mm one is not (the dashboard draws
+    it hollow and grey); its mu_eff is the report's, not the quick look's."""
+    from rig.cli import main
+    from rig.report.runs import Options, load_campaign
+    from rig.storage import RunFile
+
+    proto = tmp_path / "judged.yaml"
+    proto.write_text(TWO_PULLS)
+    assert main(["run", str(proto), "--sim", "--out", str(tmp_path / "runs")]) == 0
+    (run,) = (tmp_path / "runs").glob("judged-*.h5")
+    campaign = load_campaign([run], Options())
+    report = {r.unit_id: r for r in campaign.pulls}
+    short = next(g.unit_id for g in campaign.gaps) if len(report) < 2 else None
+    w = _worker(tmp_path)
+    with h5py.File(run, "r") as h5:  # the writer's handle, read-only here
+        eng = SimpleNamespace(run_file=RunFile(run, h5, "gzip"))
+        uids = sorted({*report, *([short] if short else [])})
+        verdicts = {u: w.feed._judged(eng, u) for u in uids}
+    long_uid, short_uid = uids
+    assert verdicts[long_uid]["judged"] and verdicts[long_uid]["steady"] is True
+    assert verdicts[long_uid]["mu_eff"] == pytest.approx(report[long_uid].mu_eff, rel=1e-9)
+    assert verdicts[short_uid]["judged"] and verdicts[short_uid]["steady"] is False
+    if short_uid in report:
+        assert report[short_uid].steady is False
+    assert w.feed._judged(SimpleNamespace(run_file=None), long_uid) == {"judged": False}

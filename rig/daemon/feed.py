@@ -3,9 +3,12 @@
 
 - every engine event to the daemon's log (but ``state`` and ``drive``) and the stream,
   and the recent faults and suspensions that ``rig status`` lists;
-- one mu_eff(V) point per finished wire pull, for display (not the analysis): the
-  engine's mean force over the second half of the pull (``last_pull_force_n``) over
-  S_t P(h);
+- one mu_eff(V) point per finished wire pull, judged by the report's own rule
+  (`rig.report.runs.pull_record` on the attempt just written: its steady window, mean
+  force and mu_eff, ``steady`` False when it reached no steady state, which the
+  dashboard draws hollow and grey); when the record cannot be read back, the engine's
+  mean force over the second half of the pull (``last_pull_force_n``) over S_t P(h),
+  marked ``judged`` False;
 - one decimated ``sample`` per display tick (`rig.daemon.stream.SAMPLE_HZ`), whatever
   the DAQ's rate.
 """
@@ -13,6 +16,7 @@
 from __future__ import annotations
 
 import collections
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -20,6 +24,8 @@ from typing import Any
 
 from rig.daemon.current import Current
 from rig.daemon.stream import SAMPLE_HZ, Broadcaster
+
+log = logging.getLogger(__name__)
 
 #: engine events that `rig status` lists as the run's recent faults and suspensions
 FAULT_KINDS = frozenset({"fault", "suspended", "recovered", "skip", "retry"})
@@ -78,7 +84,26 @@ class Feed:
             from rig.analysis.derived import pressure
 
             point["mu_eff"] = f / (cell.S_t * pressure(cell))
+            point.update(self._judged(eng, unit.id))
         self.bus.publish("point", point)
+
+    def _judged(self, eng: Any, unit_id: str) -> dict[str, Any]:
+        """The pull as `rig report` will judge it, read back from the run file."""
+        from rig.report.runs import pull_record
+
+        try:
+            rec = eng.run_file.read_attempt(unit_id, pull_record)
+        except Exception as exc:  # a display must never stop the run
+            log.warning("could not judge the pull of %s for the dashboard: %s", unit_id, exc)
+            return {"judged": False}
+        if rec is None:
+            return {"judged": False}
+        if isinstance(rec, str):  # no steady window could be found at all
+            return {"judged": True, "steady": False, "note": rec}
+        out: dict[str, Any] = {"judged": True, "steady": bool(rec.steady), "note": rec.note}
+        if rec.mu_eff == rec.mu_eff:
+            out["mu_eff"] = float(rec.mu_eff)
+        return out
 
     def sample_loop(self) -> None:
         """The sampler thread: one sample per tick while the rig time moves."""

@@ -26,7 +26,7 @@ import json
 import math
 import os
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -322,6 +322,16 @@ def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geom
     return Cell(phi=PAPER_PHI, **values), geometry, notes
 
 
+def _cell_of(f: h5py.File, where: str) -> tuple[Cell, Geometry | None, list[str]]:
+    """`cell_from_rig_text` of the rig config stored in run file ``f``."""
+    rig_text = ""
+    inst = _guarded("the instrument group", [], lambda: f.get(Instrument.PATH), None)
+    if inst is not None and RigConfig.basename() in inst:
+        rig_text = _guarded("the rig config", [],
+                            lambda: _dataset_text(inst[RigConfig.basename()], Note.DATA), "")
+    return cell_from_rig_text(rig_text, where=where)
+
+
 # ---- one run file -----------------------------------------------------------------------
 def _guarded(what: str, damage: list[str], read: Any, default: Any) -> Any:
     """``read()``, or ``default`` with the damage noted when the file is damaged there."""
@@ -501,6 +511,18 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
     )
 
 
+def pull_record(att: h5py.Group, options: Options | None = None) -> PullRecord | str:
+    """One recorded attempt's pull as `rig report` judges it (its steady window, mean
+    force, mu_eff, with the cell and geometry of the rig config stored in the same file),
+    or why there is none: for a display that shows a pull as the report will."""
+    cell, geometry, _ = _cell_of(att.file, "rig config")
+    opts = options or Options()
+    if opts.geometry is None and geometry is not None:
+        opts = replace(opts, geometry=geometry)
+    return _pull("", _text(_attr(att, Attempt.UNIT_ID, "")),
+                 _text(_attr(att, Attempt.LABEL, "")), att, cell, opts)
+
+
 def _vibration_label(params: Mapping[str, Any], att: h5py.Group) -> str:
     """The level as the protocol wrote it, else from the drive fraction the unit used."""
     if params.get("vibration"):
@@ -579,12 +601,7 @@ def _read_open_run(p: Path, f: h5py.File, state: FileState, campaign: Campaign,
     if info.damage:
         campaign.notes.append(f"{info.run_id}: {p} is damaged: {info.damage}. Units "
                               "that cannot be read whole are listed as gaps")
-    rig_text = ""
-    inst = _guarded("the instrument group", [], lambda: f.get(Instrument.PATH), None)
-    if inst is not None and RigConfig.basename() in inst:
-        rig_text = _guarded("the rig config", [],
-                            lambda: _dataset_text(inst[RigConfig.basename()], Note.DATA), "")
-    cell, geometry, notes = cell_from_rig_text(rig_text, where=f"{info.run_id} rig config")
+    cell, geometry, notes = _cell_of(f, f"{info.run_id} rig config")
     if len(campaign.runs) == 1:
         campaign.cell = cell
     elif cell != campaign.cell:

@@ -33,12 +33,12 @@ import socket
 import sys
 import time
 import weakref
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import h5py
 import numpy as np
@@ -91,6 +91,7 @@ from rig.storage.schema import (
 from rig.storage.superblock import clear_status
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 FLUSH_INTERVAL_S = 1.0
 #: Bytes the writer keeps free for a clean close (the buffered chunks, at most 512 KiB
@@ -452,6 +453,19 @@ class RunFile:
             raise self.failure
         if self.closed:
             raise StorageError(f"{self.path} is closed")
+
+    def read_attempt(self, unit_id: str, read: Callable[[h5py.Group], T]) -> T | None:
+        """``read`` of the last attempt group of ``unit_id`` through the writer's own handle
+        (for the thread that writes, between units: a display judging the pull just
+        recorded by the report's rule); None when the unit has no attempt."""
+        self._check_open()
+        path = unit_path(unit_id)
+        if path not in self._h5:
+            return None
+        ug = self._h5[path]
+        last = max((k for k in ug if attempt_number(k) is not None),
+                   key=lambda k: attempt_number(k) or 0, default=None)
+        return None if last is None else read(ug[last])
 
     # ---- writing -------------------------------------------------------------------
     def unit(self, unit_id: str, params: Mapping[str, Any], *,

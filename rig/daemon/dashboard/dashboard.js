@@ -80,7 +80,9 @@ function onSample(d) {
 }
 
 function onPoint(d) {
-  push(points, { x: d.velocity_m_s * UM, y: d.mu_eff ?? d.force_n, group: d.vibration }, MAX_POINTS);
+  // steady false: the report's rule found no steady state; drawn hollow and grey
+  push(points, { x: d.velocity_m_s * UM, y: d.mu_eff ?? d.force_n, group: d.vibration,
+                 steady: d.steady !== false }, MAX_POINTS);
   dirty = true;
 }
 

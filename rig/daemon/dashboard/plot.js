@@ -77,8 +77,13 @@ const Plot = (() => {
     const colours = ["#1f6fb4", "#d9541e", "#2a9d3a", "#8e44ad", "#b8860b"];
     const groups = [...new Set(good.map((p) => p.group))];
     for (const p of good) {
-      ctx.fillStyle = colours[groups.indexOf(p.group) % colours.length];
-      ctx.beginPath(); ctx.arc(X(p.x), Y(p.y), 4, 0, 2 * Math.PI); ctx.fill();
+      ctx.beginPath(); ctx.arc(X(p.x), Y(p.y), 4, 0, 2 * Math.PI);
+      if (p.steady === false) {  // not steady: hollow and faded, never like a measurement
+        ctx.globalAlpha = 0.6; ctx.strokeStyle = colours[groups.indexOf(p.group) % colours.length];
+        ctx.lineWidth = 1.5; ctx.stroke(); ctx.globalAlpha = 1;
+      } else {
+        ctx.fillStyle = colours[groups.indexOf(p.group) % colours.length]; ctx.fill();
+      }
     }
     // The legend beside the plot, in the page, never over the data.
     if (legend) {
@@ -89,6 +94,14 @@ const Plot = (() => {
         span.textContent = "● vibration " + g + "  ";
         legend.appendChild(span);
       });
+      const bad = good.filter((p) => p.steady === false).length;
+      if (bad) {
+        const span = document.createElement("span");
+        span.className = "not-steady";
+        span.style.color = "#777";
+        span.textContent = "○ hollow: not steady (" + bad + "), left out of the report's fits";
+        legend.appendChild(span);
+      }
     }
   }
 
