@@ -16,8 +16,11 @@ pure number is expected (a fraction: ``0.1`` or ``10 %``) a bare number is that 
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
 import re
+from collections.abc import Iterator
 from functools import lru_cache
 
 import pint
@@ -123,6 +126,22 @@ def to_si(value: object, unit: str, *, where: str = "value",
     return number
 
 
+_BARE_IN_SI = contextvars.ContextVar("bare_numbers_in_si", default=False)
+
+
+@contextlib.contextmanager
+def bare_numbers_in_si() -> Iterator[None]:
+    """Within: a bare number where a dimensional quantity is expected is read in SI, as
+    before units were required. Only for a protocol a run already started with (its
+    copy in the run file), so that resuming it measures what it measured; never for a
+    new protocol."""
+    token = _BARE_IN_SI.set(True)
+    try:
+        yield
+    finally:
+        _BARE_IN_SI.reset(token)
+
+
 def _unitless(number: float, written: object, unit: str, target: pint.Unit,
               where: str, likely: tuple[str, ...] | None = None) -> float:
     """What a number written without a unit means: itself where a pure number is expected
@@ -130,7 +149,7 @@ def _unitless(number: float, written: object, unit: str, target: pint.Unit,
     every unit, and ``settle: 0`` is what people write). Any other bare number where a
     dimensional quantity is expected is refused: ``duration: 4`` would be 4 s to the code
     and 4 h to the person who forgot the unit."""
-    if target.dimensionless or number == 0 or not math.isfinite(number):
+    if target.dimensionless or number == 0 or not math.isfinite(number) or _BARE_IN_SI.get():
         return number  # not finite: refused by the caller, as with a unit
     raise ConfigError(f"{where}: {_bare(written)} has no unit: write e.g. "
                       f"{_suggest(written, unit, likely)}")

@@ -3,6 +3,8 @@ depend on (tare, intruder, drive, calibration, stage position) carries over."""
 
 from __future__ import annotations
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -89,3 +91,48 @@ def test_a_tare_refuses_to_zero_a_force_beyond_the_tension_limit(tmp_path):
     assert "overload" in res.outcome.reason
     tares = [d for k, _, d in res.events if k == "tare"]
     assert tares == []  # nothing was zeroed
+
+
+def test_a_run_begun_before_units_were_required_resumes_reading_its_numbers_in_si(
+        tmp_path, capsys):
+    """A protocol written with bare SI numbers (valid before units were required) that a
+    run started with: `rig resume RUN.h5` reads them in SI again, says so, and the resumed
+    pulls measure what an uninterrupted run of the same protocol with units does."""
+    from rig.cli import main
+    from rig.units import bare_numbers_in_si
+
+    with_units = run(protocol(_mkdir(tmp_path / "u"), ONE_TARE.format(rig=SIM_RIG)),
+                     out=tmp_path / "whole")
+    reference = pull_forces(with_units.paths.run_file)
+    bare = (ONE_TARE.format(rig=SIM_RIG).replace("duration: 20 s", "duration: 20")
+            .replace("duration: 1 s", "duration: 1")
+            .replace("[1 mm/s, 3.3 mm/s]", "[0.001, 0.0033]")
+            .replace("distance: 2 mm", "distance: 0.002"))
+    path = protocol(tmp_path, bare)
+    assert main(["validate", str(path)]) == 2  # a new run of it is refused
+
+    def stop(sim, engine, kind, message, data):
+        if kind == "unit_start" and message.startswith("u0004"):
+            engine.request_abort("SIGTERM received")
+
+    with bare_numbers_in_si():  # as the software before units were required read it
+        first = run(path, on_event=stop, out=tmp_path / "cut")
+    assert first.outcome.status == "interrupted"
+    journal = first.paths.journal  # an old journal: it says nothing of units
+    lines = journal.read_text().splitlines()
+    old = json.loads(lines[0])
+    assert old.pop("units_required") is True
+    journal.write_text("\n".join([json.dumps(old), *lines[1:]]) + "\n")
+    capsys.readouterr()
+    assert main(["resume", str(first.paths.run_file)]) == 0
+    out = capsys.readouterr().out
+    assert "before units were required" in out and "read in SI" in out
+    resumed = pull_forces(first.paths.run_file)
+    assert set(resumed) == set(reference)
+    for uid, f in reference.items():
+        assert resumed[uid] == pytest.approx(f, rel=0.2, abs=2e-3), uid
+
+
+def _mkdir(p):
+    p.mkdir(parents=True, exist_ok=True)
+    return p

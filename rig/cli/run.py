@@ -259,7 +259,6 @@ def _refuse_simulated_rig_without_sim(plan: Any, rig_path: Path | None = None) -
 def cmd_resume(args: argparse.Namespace) -> int:
     from rig.engine.resume import resume_sources
     from rig.engine.session import RunPaths
-    from rig.protocol import loads_protocol
 
     paths = RunPaths.of(Path(args.run).expanduser().resolve())
     try:
@@ -274,8 +273,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
             from rig.protocol.rigload import load_rig_for_validation
 
             rig = load_rig_for_validation(src.rig_path)[0]
-        plan = loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
-                              rig=rig)
+        plan = _resumed_plan(src, started, rig)
     except RigError as exc:
         print(f"rig resume: {exc}", file=sys.stderr)
         return EXIT_INVALID
@@ -285,6 +283,29 @@ def cmd_resume(args: argparse.Namespace) -> int:
     return _execute(plan, paths, sim=sim, sim_seed=int(started.get("sim_seed", 0)),
                     resume=True, sim_config=Path(cfg) if cfg else None,
                     rig_path=rig_path, notify=getattr(args, "notify", None) or [])
+
+
+def _resumed_plan(src: Any, started: dict[str, Any], rig: Any) -> Any:
+    """The plan of the protocol a run started with. A run begun before units were
+    required (its journal does not say ``units_required``) may hold bare numbers, which
+    meant SI then: they are read in SI again (and the operator told), so the resumed
+    units measure what the first ones did."""
+    from rig.protocol import loads_protocol
+    from rig.units import bare_numbers_in_si
+
+    try:
+        return loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
+                              rig=rig)
+    except ConfigError as exc:
+        if started.get("units_required") or "has no unit" not in str(exc):
+            raise
+    with bare_numbers_in_si():
+        plan = loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
+                              rig=rig)
+    src.notes.append(f"{src.protocol_path}: this run started before units were required; "
+                     "its protocol's bare numbers are read in SI, as they were then (a new "
+                     "run of it needs units: `rig validate` names each line)")
+    return plan
 
 
 def _recorded_sim_rig(started: dict[str, Any], notes: list[str]) -> Path:

@@ -286,7 +286,7 @@ def _run_locked(plan: Plan, rig: RigConfig, paths: RunPaths, resume: bool,
                         "protocol": str(Path(plan.path).resolve()), "sha256": plan.sha256,
                         "seed": plan.seed, "rig": str(Path(rig.path).resolve()),
                         "rig_sha256": sha256_of(rig.path), "wall": time.time(),
-                        **(extra or {})})
+                        "units_required": True, **(extra or {})})
         generator, stage = rig.generator, rig.stage
         assert generator is not None and stage is not None  # open_instruments checked
         engine = Engine(plan, inst, run, journal, rates=rig_rates(rig),
