@@ -82,6 +82,12 @@ def test_dashboard_shows_live_trace_and_progress(tmp_path):
             page.wait_for_function("document.getElementById('mu-legend').textContent"
                                    ".includes('not steady')", timeout=15000)
             page.screenshot(path=str(shots / "dashboard-done.png"), full_page=True)
+            # a long run's clock reads in hours (as in the report's figures), not 1e4 s
+            page.evaluate("""() => { for (const t of [10, 3600, 9000]) {
+                onSample({t_s: t, force_n: 1.0, lid_m: 0.07, accel_rms_m_s2: 3.4,
+                          state: 'idle', units_done: 8, units_total: 8}); } }""")
+            page.wait_for_function("document.getElementById('trace-info').textContent"
+                                   ".includes('2.50 h')", timeout=15000)
         finally:
             browser.close()
 

@@ -99,12 +99,17 @@ function onEvent(e) {
 function draw() {
   if (dirty) {
     dirty = false;
-    Plot.line($("c-force"), samples.t, samples.force, "rig time (s)");
-    Plot.line($("c-lid"), samples.t, samples.lid, "rig time (s)");
-    Plot.line($("c-accel"), samples.t, samples.accel, "rig time (s)");
+    // a long run's time axis in hours, as the report's figures give it
+    const span = samples.t.length ? samples.t[samples.t.length - 1] - samples.t[0] : 0;
+    const hours = span > 2 * 3600;
+    const tt = hours ? samples.t.map((v) => v / 3600) : samples.t;
+    const tlabel = hours ? "rig time (h)" : "rig time (s)";
+    Plot.line($("c-force"), tt, samples.force, tlabel);
+    Plot.line($("c-lid"), tt, samples.lid, tlabel);
+    Plot.line($("c-accel"), tt, samples.accel, tlabel);
     Plot.scatter($("c-mu"), points, "V (µm/s)", $("mu-legend"));
     const t = samples.t.length ? samples.t[samples.t.length - 1] : null;
-    $("trace-info").textContent = "samples received: " + nSamples + (t === null ? "" : ", last at rig time " + t.toFixed(1) + " s");
+    $("trace-info").textContent = "samples received: " + nSamples + (t === null ? "" : ", last at rig time " + (t > 2 * 3600 ? (t / 3600).toFixed(2) + " h" : t.toFixed(1) + " s"));
     $("trace-info").dataset.samples = String(nSamples);
   }
   requestAnimationFrame(draw);
