@@ -22,8 +22,9 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from scipy.constants import g as scipy_g
 
-STANDARD_GRAVITY = 9.80665  # m/s^2 per g
+STANDARD_GRAVITY = scipy_g  # m/s^2 per g (scipy.constants)
 
 
 # ---- the safe state, one answer for every role ----------------------------------------

@@ -22,12 +22,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from scipy.constants import g as scipy_g
+
 from drivers.registry import DEFAULTS, read_section
 from rig.errors import ConfigError
 from rig.units import to_si
 from rig.yamlsource import Source, load, read_text
 
-STANDARD_GRAVITY = 9.80665
+STANDARD_GRAVITY = scipy_g  # m/s^2 (scipy.constants: one value everywhere)
 _PLACEHOLDER = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_.]*)\}")
 #: A value still to be entered in a rig template: ``"REPLACE: what to put here"``.
 _REPLACE = re.compile(r"\s*REPLACE\b\s*:?(.*)\Z", re.S)

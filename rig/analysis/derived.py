@@ -16,9 +16,11 @@ from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
+from scipy.constants import g as scipy_g
+
 from rig.analysis.estimate import AnalysisError, Estimate
 
-G = 9.80665  # m/s^2
+G = scipy_g  # standard gravity, m/s^2 (scipy.constants: the simulator's too)
 
 
 class CellLike(Protocol):

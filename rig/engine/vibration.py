@@ -14,7 +14,7 @@ import numpy as np
 
 from rig.engine.events import Events
 from rig.errors import ConfigError
-from rig.vocabulary.values import Vibration
+from rig.vocabulary.values import G, Vibration
 
 if TYPE_CHECKING:
     from drivers.roles import DriveSettings, VibrationSource
@@ -116,9 +116,9 @@ class DriveResolver:
             self.calibration = self._calibrate(measure)
         vpps, rms = self.calibration
         if not rms[0] <= target <= rms[-1]:
-            raise ConfigError(f"a vibration of {target / 9.80665:.3g} g rms is outside what "
-                              f"the rig reaches ({rms[0] / 9.80665:.3g} .. "
-                              f"{rms[-1] / 9.80665:.3g} g at {vpps[0]:.3g} .. "
+            raise ConfigError(f"a vibration of {target / G:.3g} g rms is outside what "
+                              f"the rig reaches ({rms[0] / G:.3g} .. "
+                              f"{rms[-1] / G:.3g} g at {vpps[0]:.3g} .. "
                               f"{vpps[-1]:.3g} Vpp)")
         return float(np.interp(target, rms, vpps))
 

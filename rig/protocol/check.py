@@ -15,7 +15,7 @@ from rig.vocabulary.bounds import MAX_ACCEL_M_S2, MAX_DRIVE_VPP
 from rig.vocabulary.faults import Interlocks
 from rig.vocabulary.plan import Unit
 from rig.vocabulary.rig_limits import RigLimits
-from rig.vocabulary.values import Record, Vibration
+from rig.vocabulary.values import G, Record, Vibration
 
 MIN_VELOCITY_M_S = 1e-6  # the paper's range: 1e-6 .. 5e-3 m/s
 MAX_VELOCITY_M_S = 5e-3
@@ -94,7 +94,7 @@ def _outside_band(v: Vibration | None, interlocks: Interlocks | None) -> str | N
         return None
     lo, hi = interlocks.accel_rms_min_m_s2, interlocks.accel_rms_max_m_s2
     if (lo is not None and v.value < lo) or (hi is not None and v.value > hi):
-        g = 9.80665
+        g = G
         return (f"the target vibration {v.value / g:g} g rms is outside the interlock band "
                 f"interlocks.accel_rms [{(lo or 0) / g:g}, {(hi or float('inf')) / g:g}] g")
     return None

@@ -29,6 +29,7 @@ from rig.protocol.parse import Document, Sweep
 from rig.steps import registry
 from rig.vocabulary.plan import Step
 from rig.vocabulary.values import (
+    G,
     Intruder,
     Vibration,
     format_intruder,
@@ -132,7 +133,7 @@ def _point_slug(sweep: Sweep, values: Mapping[str, Any], r: int) -> str:
             parts.append(f"v{_num(value * 1e6)}ums")
         elif var == "vibration":
             unit = {"fraction": "pct", "volts": "vpp", "rms": "g"}[value.kind]
-            scale = {"fraction": 100.0, "volts": 1.0, "rms": 1 / 9.80665}[value.kind]
+            scale = {"fraction": 100.0, "volts": 1.0, "rms": 1 / G}[value.kind]
             parts.append(f"vib{_num(value.value * scale)}{unit}")
         else:
             bead = value.bead_diameter_m

@@ -31,10 +31,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 
+from rig.config import STANDARD_GRAVITY
 from rig.report.runs import Campaign, PullRecord
 from rig.report.tables import FitRow, Point, curves
 
-G = 9.80665
+G = STANDARD_GRAVITY
 DPI = 110
 
 

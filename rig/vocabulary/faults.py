@@ -32,8 +32,7 @@ from rig.errors import (
     RigError,
     StageError,
 )
-
-STANDARD_GRAVITY = 9.80665
+from rig.vocabulary.values import G as STANDARD_GRAVITY
 
 FaultAction = Literal["suspend", "skip_unit", "abort", "retry"]
 FAULT_ACTIONS: tuple[FaultAction, ...] = ("suspend", "skip_unit", "abort", "retry")

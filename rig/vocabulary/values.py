@@ -13,6 +13,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from scipy.constants import g as scipy_g
+
 from rig.errors import ConfigError
 from rig.units import to_si
 from rig.vocabulary import bounds
@@ -98,7 +100,7 @@ def resolve_auto(record: Record, velocity_m_s: float | None, hardware_rate_hz: f
 
 _SNAPSHOT = re.compile(r"^\s*(?P<length>.+?)\s+every\s+(?P<interval>.+?)\s*$")
 _BARE_NUMBER = re.compile(r"^\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*$")
-G = 9.80665
+G = scipy_g  # standard gravity, m/s^2 (scipy.constants: one value everywhere)
 
 
 def parse_vibration(value: Any, where: str) -> Vibration:

@@ -7,6 +7,8 @@ depend on the client package for its meaning.
 
 from __future__ import annotations
 
+from scipy.constants import g as scipy_g
+
 # Error codes (negative = error), as DAQmx reports them in `ni-error`.
 SAMPLES_NO_LONGER_AVAILABLE = -200279  # buffer overflow: the reader fell behind
 SAMPLES_NOT_YET_AVAILABLE = -200284  # read time-out
@@ -65,7 +67,7 @@ RELATIVE_TO_MOST_RECENT_SAMPLE = 10428
 OVERWRITE_UNREAD_SAMPLES = 10252
 DO_NOT_OVERWRITE_UNREAD_SAMPLES = 10159
 
-STANDARD_GRAVITY = 9.80665  # m/s^2 per g, the value DAQmx uses
+STANDARD_GRAVITY = scipy_g  # m/s^2 per g, the value DAQmx uses (scipy.constants)
 
 
 class NiFault(Exception):

@@ -11,9 +11,11 @@ import math
 import numbers
 from dataclasses import dataclass, fields, replace
 
+from scipy.constants import g as scipy_g
+
 __all__ = ["STANDARD_GRAVITY", "PackingModelError", "PackingParams"]
 
-STANDARD_GRAVITY = 9.80665  # m/s^2, the "g" of accelerometer readings
+STANDARD_GRAVITY = scipy_g  # m/s^2 (scipy.constants): the g of P(h) and of the accelerometer
 
 
 class PackingModelError(ValueError):
@@ -115,7 +117,7 @@ class PackingParams:
     grain_diameter: float = 1.2e-3
     grain_density: float = 2600.0
     grain_mass: float = 0.5
-    gravity: float = 9.81
+    gravity: float = STANDARD_GRAVITY
     lid_layers: float = 5.0
 
     phi_initial: float = 0.57
