@@ -138,7 +138,7 @@ def test_bead_force_linear_in_d_and_mu_like_one_over_d(tmp_path: Path) -> None:
     rows = _report(tmp_path, run)
     slope, slope_err = _fit(rows, "slope b", series="bead", vibration="100 %")
     (lin,) = [r for r in rows if r["parameter"] == "slope b"]
-    assert "linear (quadratic term not significant)" in lin["note"]
+    assert "linear (quadratic term not significant" in lin["note"]
     # the simulator's F_b(D) at this point: a line, whose slope the fit must recover
     params = SimRigConfig().packing
     model = DragModel(params)
@@ -199,7 +199,11 @@ def test_error_scale() -> None:
 
     from rig.report.tables import error_scale
 
-    assert error_scale(5.0, 2, 0) == (1.0, 2)  # no pool: the points' own errors stand
+    # no pool (one repeat per point): the residuals alone, Student t with the fit's dof
+    scale0, dof0 = error_scale(5.0, 2, 0)
+    assert dof0 == 2
+    assert scale0 == pytest.approx((5.0 / 2) ** 0.5 * stats.t.ppf(stats.norm.cdf(1.0), 2))
+    assert np.isnan(error_scale(5.0, 0, 0)[0])  # neither: the error is unknown, not small
     scale, dof = error_scale(2.0, 2, 6)  # residuals as expected: only the t quantile
     assert dof == 8
     assert scale == pytest.approx(stats.t.ppf(stats.norm.cdf(1.0), 8))

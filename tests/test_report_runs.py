@@ -232,7 +232,7 @@ def test_a_pushing_drag_is_flagged_and_no_vstar_is_made_up(tmp_path: Path) -> No
     out = tmp_path / "rep"
     assert cmd.main([str(path), "--out", str(out)]) == 0
     (row,) = [r for r in csv.DictReader((out / "fits.csv").open()) if r["parameter"] == "V*"]
-    assert row["value"] == "" and "no linear regime" in row["note"]
+    assert row["value"] == "" and row["stderr"] == "" and "not fitted" in row["note"]
 
 
 def test_a_frequency_response_run_has_its_data_in_a_csv(tmp_path):

@@ -42,11 +42,8 @@ from rig.analysis import (
     aggregate,
     bead_mu,
     beta_est,
-    fit_force_vs_diameter,
     fit_linear,
     fit_log,
-    fit_power_law,
-    pooled_stderr,
     threshold_vanishing,
 )
 from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
@@ -103,6 +100,7 @@ class FitRow:
     reduced_chi2: float
     p_value: float
     note: str
+    definition: str = ""  # what the quantity is (DEFINITIONS), the paper's where it differs
 
 
 def _members(pulls: Sequence[PullRecord], p: PointStats) -> list[PullRecord]:
@@ -207,26 +205,47 @@ def curves(pts: Sequence[Point], series: str) -> dict[str, list[Point]]:
     return dict(sorted(by.items(), key=lambda kv: (_nanmean(p.level for p in kv[1]), kv[0])))
 
 
-def _errors(pts: Sequence[Point]) -> np.ndarray:
-    """Fit errors of the points' mu_eff: pooled scatter, else each point's own stderr."""
-    stats = [PointStats(p.series, p.vibration, p.velocity_m_s, p.mu_eff, p.mu_rms,
-                        p.mu_stderr, p.count) for p in pts]
-    pooled = pooled_stderr(stats, model="relative")
-    own = np.array([p.mu_stderr for p in pts], dtype=float)
-    return np.where(np.isfinite(pooled), pooled, own)
-
-
+# ---- errors ---------------------------------------------------------------------------
 ONE_SIGMA = float(stats.norm.cdf(1.0))  # 0.8413: the upper end of a 68.3 % interval
 
 
+@dataclass(frozen=True)
+class Weights:
+    """Fit errors of some points: ``e`` are 1-sigma errors from the run-to-run scatter
+    pooled over the points (relative model), with ``pool_dof`` degrees of freedom; with
+    ``pool_dof`` 0 (one repeat per point: no scatter measured) they are only relative
+    weights (``|y|``: the run scatter is relative) and the fit's scale comes from its
+    residuals alone (`error_scale`)."""
+
+    e: np.ndarray
+    pool_dof: int
+
+
+def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms") -> Weights:
+    """`Weights` of ``value`` (a Point attribute) over ``pts``, from the scatter ``rms`` of
+    their repeats pooled over them. The pulls' own (blocking) errors are never used: they
+    leave out the run-to-run scatter, which is 10 times larger."""
+    y = np.array([getattr(p, value) for p in pts], dtype=float)
+    r = np.array([getattr(p, rms) for p in pts], dtype=float)
+    n = np.array([p.count for p in pts], dtype=float)
+    use = (n > 1) & np.isfinite(r) & np.isfinite(y) & (y != 0)
+    dof = int(np.sum(n[use] - 1))
+    if dof <= 0:
+        return Weights(np.abs(y), 0)
+    rel = math.sqrt(float(np.sum((n[use] - 1) * (r[use] / y[use]) ** 2)) / dof)
+    return Weights(rel * np.abs(y) / np.sqrt(n), dof)
+
+
+def _errors(pts: Sequence[Point]) -> np.ndarray:
+    return _weights(pts).e
+
+
 def _pool_dof(pts: Sequence[Point]) -> int:
-    """Degrees of freedom of the scatter `_errors` pools: sum of (repeats - 1)."""
-    return sum(p.count - 1 for p in pts if p.count > 1 and math.isfinite(p.mu_rms)
-               and math.isfinite(p.mu_eff) and p.mu_eff != 0)
+    return _weights(pts).pool_dof
 
 
 def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> tuple[float, int]:
-    """Factor on the errors of a fit weighted with `_errors`, and its degrees of freedom.
+    """Factor on the errors of a fit weighted with `Weights`, and its degrees of freedom.
 
     The pooled scatter of 3 repeats at 3 velocities has 6 degrees of freedom: a fit that
     takes it as exact states errors whose 1-sigma interval covers the truth 64 % of the
@@ -234,13 +253,20 @@ def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> tuple[float, int]:
     variance is pooled over both, the repeats about their means and the means about the
     fit, (pool_dof + chi2) / (pool_dof + dof_fit) in units of the pooled one, and the
     error is widened to the 68.3 % quantile of Student's t with that many degrees of
-    freedom (1.07 for 8, 1.02 for 32). Without a pool (single pulls, own errors) it is 1.
+    freedom (1.07 for 8, 1.02 for 32). With one repeat per point (no pool) the residuals
+    alone give the scale, sqrt(chi2 / dof_fit) times t with dof_fit; with neither (no
+    degree of freedom at all) the error is unknown: NaN.
     """
-    if pool_dof <= 0 or not math.isfinite(chi2):
-        return 1.0, max(dof_fit, 0)
-    dof = pool_dof + max(dof_fit, 0)
-    variance = (pool_dof + chi2) / dof
+    dof = max(pool_dof, 0) + max(dof_fit, 0)
+    if dof <= 0 or not math.isfinite(chi2):
+        return math.nan, 0
+    variance = (max(pool_dof, 0) + chi2) / dof
     return math.sqrt(variance) * float(stats.t.ppf(ONE_SIGMA, dof)), dof
+
+
+def _t_one_sigma(dof: int) -> float:
+    """The 68.3 % quantile of Student's t (1 for infinite dof, NaN for none)."""
+    return float(stats.t.ppf(ONE_SIGMA, dof)) if dof > 0 else math.nan
 
 
 def linear_points(pts: Sequence[Point]) -> int:
@@ -252,51 +278,117 @@ def linear_points(pts: Sequence[Point]) -> int:
 
     The errors are pooled from few repeats, so the chi^2 is judged against its F
     distribution and the quadratic term against Student's t with the pool's degrees of
-    freedom: as plain chi^2 and normal tests they cut a truly linear short campaign
-    (3 repeats at 3 velocities) 1.4 % of the time instead of 0.1 %."""
+    freedom. With one repeat per point there is no scatter to judge a chi^2 against:
+    only the quadratic term is tested, its error from the residuals (t with k - 2)."""
     v = np.array([p.velocity_m_s for p in pts])
     m = np.array([p.mu_eff for p in pts])
-    e = _errors(pts)
-    pool = _pool_dof(pts)
-    three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), pool)) if pool > 0 else 3.0
+    w8 = _weights(pts)
+    e, pool = w8.e, w8.pool_dof
     for k in range(len(pts), 1, -1):
         try:
             lf = fit_linear(v[:k], m[:k], e[:k])
         except AnalysisError:
             continue
         g = lf.goodness
-        p_fit = (float(stats.f.sf(g.chi2 / g.dof, g.dof, pool)) if pool > 0 and g.dof > 0
-                 else g.p_value)
-        if not p_fit >= LINEAR_P_MIN:
-            continue
+        if pool > 0:
+            p_fit = (float(stats.f.sf(g.chi2 / g.dof, g.dof, pool)) if g.dof > 0
+                     else g.p_value)
+            if not p_fit >= LINEAR_P_MIN:
+                continue
         if k == 2:
             return k
         w = 1.0 / e[:k]
         design = np.column_stack([v[:k], v[:k] ** 2]) * w[:, None]
         coef, *_ = np.linalg.lstsq(design, m[:k] * w, rcond=None)
         cov = np.linalg.inv(design.T @ design)
-        if abs(coef[1]) <= three_sigma * math.sqrt(cov[1, 1]):
+        if pool > 0:
+            se, dof = math.sqrt(cov[1, 1]), pool
+        else:  # the scale from the quadratic fit's own residuals
+            resid = (m[:k] - design.dot(coef) / w) / e[:k]
+            dof = k - 2
+            se = math.sqrt(cov[1, 1] * float(np.sum(resid**2)) / dof)
+        three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), dof))
+        if abs(coef[1]) <= three_sigma * se:
             return k
     return 0
 
 
+# ---- fit rows ---------------------------------------------------------------------------
 def mm_s(v: float) -> str:
     """A velocity in m/s written in mm/s, as every note and figure gives it."""
     return f"{float(v) * 1e3:.3g}"
+
+
+#: What each reported quantity is, written next to it in fits.csv (and docs/report.md),
+#: with the paper's where they differ.
+DEFINITIONS = {
+    "V*": "mu_eff = V / V*: the inverse slope of a weighted line through the origin over "
+          "the linear regime at the highest vibration (the paper's V*)",
+    "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the same points "
+                   "(unbiased by a mild curvature, at the price of a larger error)",
+    "beta": "d mu_eff / d ln V of a weighted line mu_eff = mu_eff(V0) + beta ln(V / V0) "
+            "over the velocities named (the paper's beta, there from two velocities)",
+    "mu_eff(V0)": "the same log law's value at V0, the geometric mean of the velocities "
+                  "fitted (the paper's mu0 is the law's constant at an unstated V0)",
+    "beta_est": "(mu_eff(V2) - mu_eff(V1)) / ln(V2 / V1) at the paper's 0.033 and 0.5 mm/s "
+                "or the nearest measured (the paper's figure 5d)",
+    "drive fraction": "the vibration level where the V -> 0 threshold of the wire vanishes: "
+                      "each level's threshold mu_th from mu_eff = mu_th + c sqrt(V) at its "
+                      "lowest velocities, then where a line through the thresholds "
+                      "reaches 0 (the spring-block F_th = 1 - gamma)",
+    "drive fraction at V": "the vibration level where mu_eff at one finite velocity falls "
+                           "to its floor (not the V -> 0 threshold: too few velocities "
+                           "per level to extrapolate)",
+    "slope b": "dF_b / dD of F_b = a + b D, F_b = F(wire + bead) - F(wire) (the paper's "
+               "'F_b grows linearly with D')",
+    "intercept a": "F_b at D = 0 of the same line",
+    "exponent p": "p of mu_eff = A D^p (-1: mu_eff ~ 1/D, the paper's geometrical "
+                  "hardening)",
+    "mu_eff": "mean over the repeats of a point with no steady pull",
+}
 
 
 def _row(fit: str, series: str, vib: str, vel: float, par: str, value: float, err: float,
          unit: str, n: int, rchi2: float = math.nan, p: float = math.nan,
          note: str = "") -> FitRow:
     return FitRow(fit, series, vib, vel, par, float(value), float(err), unit, int(n),
-                  float(rchi2), float(p), note)
+                  float(rchi2), float(p), note, DEFINITIONS.get(par, ""))
+
+
+def _refused(fit: str, series: str, vib: str, vel: float, par: str, unit: str,
+             why: str) -> FitRow:
+    """A fit the design cannot support: no value, no error, and why."""
+    return _row(fit, series, vib, vel, par, math.nan, math.nan, unit, 0,
+                note=f"not fitted: {why}")
+
+
+def _error_note(pool: int, dof: int) -> str:
+    if dof <= 0:
+        return "error unknown: no degree of freedom"
+    if pool > 0:
+        return (f"error: 68.3 % interval (Student t, {dof} dof: scatter of the repeats "
+                "and the residuals)")
+    return (f"error: 68.3 % interval from the residuals alone (Student t, {dof} dof; one "
+            "repeat per point, no run scatter measured)")
+
+
+def _goodness(chi2: float, dof: int, pool: int) -> tuple[float, float]:
+    """(reduced chi^2, p-value) of a fit weighted with `Weights`: against the pooled
+    scatter (F distribution); NaN without a pool (the weights are only relative)."""
+    if pool <= 0 or dof <= 0 or not math.isfinite(chi2):
+        return math.nan, math.nan
+    return chi2 / dof, float(stats.f.sf(chi2 / dof, dof, pool))
 
 
 def _nearest(pts: Sequence[Point], target: float) -> Point:
     return min(pts, key=lambda p: abs(math.log(p.velocity_m_s / target)))
 
 
-def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
+def _beta_est(series: str, vib: str, pts: Sequence[Point],
+              linear_top: float | None = None) -> FitRow | None:
+    """The paper's two-point slope; refused with one repeat (no scatter for its error)
+    and where the lower velocity is inside the linear regime (``linear_top``: its highest
+    velocity), where a slope in ln V is not a log hardening."""
     usable = [p for p in pts if math.isfinite(p.mu_eff)]
     if len(usable) < 2:
         return None
@@ -306,8 +398,16 @@ def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
         lo, hi = usable[0], usable[-1]
     if lo.velocity_m_s > hi.velocity_m_s:
         lo, hi = hi, lo
-    err = _errors(usable)
-    e = {id(p): float(x) for p, x in zip(usable, err, strict=True)}
+    if linear_top is not None and lo.velocity_m_s <= linear_top * (1 + VELOCITY_RTOL):
+        return _refused("beta_est", series, vib, math.nan, "beta_est", "",
+                        f"V = {mm_s(lo.velocity_m_s)} mm/s is in the linear regime "
+                        "mu_eff = V / V*: a slope in ln V there is not a log hardening")
+    w8 = _weights(usable)
+    if w8.pool_dof <= 0:
+        return _refused("beta_est", series, vib, math.nan, "beta_est", "",
+                        "one repeat per velocity: no scatter to give a two-point slope an "
+                        "error")
+    e = {id(p): float(x) for p, x in zip(usable, w8.e, strict=True)}
     est = beta_est(Estimate(lo.mu_eff, e[id(lo)], lo.count, ""),
                    Estimate(hi.mu_eff, e[id(hi)], hi.count, ""),
                    v_low_m_s=lo.velocity_m_s, v_high_m_s=hi.velocity_m_s)
@@ -315,9 +415,11 @@ def _beta_est(series: str, vib: str, pts: Sequence[Point]) -> FitRow | None:
              and math.isclose(hi.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[1], rel_tol=0.05))
     note = (f"two-point slope between V = {mm_s(lo.velocity_m_s)} and "
             f"{mm_s(hi.velocity_m_s)} mm/s"
-            + ("" if paper else " (the paper's 0.033 and 0.5 mm/s were not both measured)"))
-    return _row("beta_est", series, vib, math.nan, "beta_est", est.value, est.stderr, "",
-                min(lo.count, hi.count), note=note)
+            + ("" if paper else " (the paper's 0.033 and 0.5 mm/s were not both measured)")
+            + f"; error: 68.3 % interval (Student t, {w8.pool_dof} dof of the repeats)")
+    return _row("beta_est", series, vib, math.nan, "beta_est", est.value,
+                est.stderr * _t_one_sigma(w8.pool_dof), "", min(lo.count, hi.count),
+                note=note)
 
 
 LEFT_OUT = "left out: not steady"
@@ -356,86 +458,81 @@ def _on_curve(row: FitRow, p: Point) -> bool:
     return p.series == row.series and (not row.vibration or p.vibration == row.vibration)
 
 
+LINEAR_FIT = "linear mu = V / V*"
+LIMIT_FIT = "V -> 0 limit: mu = V / V* + b V^2"
+LOG_FIT = "log mu = mu_eff(V0) + beta ln(V/V0)"
+LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
+MIN_LINEAR_VELOCITIES = 3  # two points lie on a line whatever the curve: nothing tested
+
+
+def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]:
+    """V* (and V* (V -> 0)) of the highest level's points ``tp``, and the highest velocity
+    of the linear regime (None when there is none)."""
+    if not _nanmean(p.level for p in tp) > 0:
+        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
+                         "the highest level is no vibration: no linear regime")], None
+    if len(tp) < MIN_LINEAR_VELOCITIES:
+        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
+                         f"{len(tp)} velocities at the highest vibration: a linear regime "
+                         f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")], None
+    k = linear_points(tp)
+    if k < MIN_LINEAR_VELOCITIES:
+        why = ("even the 2 lowest velocities are not on a line through the origin" if k == 0
+               else f"only the {k} lowest velocities are on a line through the origin, "
+               "and the linearity of 2 points cannot be tested")
+        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
+                         f"no linear regime: {why}")], None
+    v = np.array([p.velocity_m_s for p in tp[:k]])
+    m = np.array([p.mu_eff for p in tp[:k]])
+    w8 = _weights(tp[:k])
+    try:
+        lf = fit_linear(v, m, w8.e)
+    except AnalysisError as exc:
+        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
+                         f"no linear regime: {exc}")], None
+    scale, dof = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
+    rchi2, p = _goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
+    rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
+           "at the highest vibration")
+    rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
+                 lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
+                 f"{rng}; {_error_note(w8.pool_dof, dof)}")]
+    rows.append(_limit_row(v, m, w8, top, rng))
+    return rows, float(v[-1])
+
+
 def _fits(pts: Sequence[Point]) -> list[FitRow]:
     rows: list[FitRow] = []
     wire = curves(pts, "wire")
     levels = list(wire)
+    linear_level, linear_top = None, None
     if levels:
         top = levels[-1]
         tp = [p for p in wire[top] if math.isfinite(p.mu_eff)]
-        k = linear_points(tp) if _nanmean(p.level for p in tp) > 0 else 0
-        lf = None
-        if k >= 2:
-            v = np.array([p.velocity_m_s for p in tp[:k]])
-            m = np.array([p.mu_eff for p in tp[:k]])
-            e = _errors(tp)[:k]
-            try:
-                lf = fit_linear(v, m, e)
-            except AnalysisError as exc:
-                lf = None
-                rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
-                                 math.nan, "m/s", 0, note=f"no linear regime: {exc}"))
-        if k >= 2 and lf is not None:
-            g = lf.goodness
-            pool = _pool_dof(tp)
-            scale, dof = error_scale(g.chi2, g.dof, pool)
-            rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
-                   "at the highest vibration")
-            err_note = (f"; error: 68.3 % interval (Student t, {dof} dof: scatter of the "
-                        "repeats and about the line)" if pool > 0 else "")
-            rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
-                             lf.v_star_stderr * scale, "m/s", lf.n, g.reduced_chi2,
-                             g.p_value, rng + err_note))
-            if k >= 3:
-                rows.append(_limit_row(v, m, e, top, rng, pool))
-        elif k < 2 and tp:
-            rows.append(_row(LINEAR_FIT, "wire", top, math.nan, "V*", math.nan,
-                             math.nan, "m/s", 0,
-                             note="the highest level is no vibration: no linear regime"
-                             if not _nanmean(p.level for p in tp) > 0
-                             else "fewer than 2 velocities at the highest vibration"
-                             if len(tp) < 2 else "no linear regime: even the 2 lowest "
-                             "velocities are not on a line through the origin"))
-        linear_level = top if k >= 2 and lf is not None else None
-    else:
-        linear_level = None
+        if tp:
+            lin, linear_top = _linear_rows(top, tp)
+            rows.extend(lin)
+            linear_level = top if linear_top is not None else None
     for series in sorted({p.series for p in pts}):
         for vib, cp in curves(pts, series).items():
             cp = [p for p in cp if math.isfinite(p.mu_eff) and p.mu_eff > 0]
             if len(cp) >= 3 and not (series == "wire" and vib == linear_level):
                 rows.extend(_log_rows(series, vib, cp))
-            be = _beta_est(series, vib, cp)
+            be = _beta_est(series, vib, cp, linear_top if vib == linear_level
+                           and series == "wire" else None)
             if be is not None:
                 rows.append(be)
     if len(levels) >= 4:  # a line and a floor need two levels each
-        lows = [wire[v][0] for v in levels]
-        if all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
-               for p in lows):
-            try:
-                tv = threshold_vanishing(np.array([p.level for p in lows]),
-                                         np.array([p.mu_eff for p in lows]),
-                                         _errors(lows))
-                rows.append(_row("threshold vanishing", "wire", "", lows[0].velocity_m_s,
-                                 "drive fraction", tv.level, tv.level_stderr, "", len(tv.used),
-                                 note=tv.method + (" (extrapolated)" if tv.extrapolated
-                                                   else "") if tv.found else tv.method))
-            except AnalysisError:
-                pass
+        rows.extend(_vanishing_rows(wire))
     rows.extend(_diameter_fits(pts))
     return rows
 
 
-LINEAR_FIT = "linear mu = V / V*"
-LIMIT_FIT = "V -> 0 limit: mu = V / V* + b V^2"
-LOG_FIT = "log mu = mu0 + beta ln(V/V0)"
-LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
-
-
-def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str,
-               pool_dof: int = 0) -> FitRow:
+def _limit_row(v: np.ndarray, m: np.ndarray, w8: Weights, vib: str, rng: str) -> FitRow:
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
     (weighted least squares; unbiased by a mild hardening, at the price of a larger error;
     the error widened by `error_scale`)."""
+    e = w8.e
     w = 1.0 / e
     design = np.column_stack([v, v**2]) * w[:, None]
     coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
@@ -443,18 +540,19 @@ def _limit_row(v: np.ndarray, m: np.ndarray, e: np.ndarray, vib: str, rng: str,
     a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
     resid = (m - (coef[0] * v + coef[1] * v**2)) / e
     chi2 = float(np.sum(resid**2))
-    dof = v.size - 2
-    p = float(stats.chi2.sf(chi2, dof)) if dof > 0 else math.nan
+    dof_fit = v.size - 2
+    scale, dof = error_scale(chi2, dof_fit, w8.pool_dof)
+    rchi2, p = _goodness(chi2, dof_fit, w8.pool_dof)
     vstar = 1.0 / a if a > 0 else math.nan
-    scale, _ = error_scale(chi2, dof, pool_dof)
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
-                scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size,
-                chi2 / dof if dof > 0 else math.nan, p, rng + "; b = "
-                f"{float(coef[1]):.3g} ± {math.sqrt(float(cov[1, 1])):.2g} s^2/m^2")
+                scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
+                f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
+                f"s^2/m^2; {_error_note(w8.pool_dof, dof)}")
 
 
 def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
-    """mu0 and beta over all velocities, and over the top LOG_DECADES decades."""
+    """mu_eff(V0) and beta over all velocities, and over the top LOG_DECADES decades; the
+    errors widened by `error_scale` (repeats and residuals)."""
     rows: list[FitRow] = []
     vmax = max(p.velocity_m_s for p in cp)
     for label, sel in (("all velocities", list(cp)),
@@ -462,25 +560,132 @@ def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
                                                          >= vmax / 10**LOG_DECADES * 0.999])):
         if len(sel) < 3 or (label != "all velocities" and len(sel) == len(cp)):
             continue
+        w8 = _weights(sel)
         try:
             lg = fit_log(np.array([p.velocity_m_s for p in sel]),
-                         np.array([p.mu_eff for p in sel]), _errors(sel))
+                         np.array([p.mu_eff for p in sel]), w8.e)
         except AnalysisError:
             continue
-        g = lg.goodness
+        dof_fit = lg.n - 2
+        scale, dof = error_scale(lg.goodness.chi2, dof_fit, w8.pool_dof)
+        rchi2, p = _goodness(lg.goodness.chi2, dof_fit, w8.pool_dof)
         note = (f"{label}: {mm_s(sel[0].velocity_m_s)} .. {mm_s(sel[-1].velocity_m_s)} mm/s; "
-                f"V0 = {mm_s(lg.v0_m_s)} mm/s fixed (geometric mean)")
+                f"V0 = {mm_s(lg.v0_m_s)} mm/s fixed (geometric mean); "
+                + _error_note(w8.pool_dof, dof))
         fit = f"{LOG_FIT}, {label}"
-        rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta, lg.beta_stderr, "",
-                         lg.n, g.reduced_chi2, g.p_value, note))
-        rows.append(_row(fit, series, vib, math.nan, "mu0", lg.mu0, lg.mu0_stderr, "", lg.n,
-                         g.reduced_chi2, g.p_value, note))
+        rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta,
+                         lg.beta_stderr * scale, "", lg.n, rchi2, p, note))
+        rows.append(_row(fit, series, vib, math.nan, "mu_eff(V0)", lg.mu0,
+                         lg.mu0_stderr * scale, "", lg.n, rchi2, p, note))
     return rows
 
 
+VANISHING_FIT = "threshold vanishing"
+SQRT_VELOCITIES = 3  # the lowest velocities of a level that give its V -> 0 threshold
+
+
+def _threshold(cp: Sequence[Point]) -> tuple[float, float, int] | None:
+    """(mu_th, its error, pool dof) of one level: mu_eff = mu_th + c sqrt(V) over its
+    SQRT_VELOCITIES lowest velocities (the spring-block model's approach to its threshold:
+    <F~> - (1 - gamma) grows like sqrt(V~)); None with fewer than 2 velocities."""
+    low = [p for p in cp if math.isfinite(p.mu_eff)][:SQRT_VELOCITIES]
+    if len({round(p.velocity_m_s, 12) for p in low}) < 2:
+        return None
+    w8 = _weights(low)
+    s = np.sqrt(np.array([p.velocity_m_s for p in low]))
+    m = np.array([p.mu_eff for p in low])
+    w = 1.0 / w8.e
+    design = np.column_stack([np.ones_like(s), s]) * w[:, None]
+    coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
+    cov = np.linalg.inv(design.T @ design)
+    chi2 = float(np.sum(((m - coef[0] - coef[1] * s) * w) ** 2))
+    scale, dof = error_scale(chi2, len(low) - 2, w8.pool_dof)
+    return float(coef[0]), scale * math.sqrt(float(cov[0, 0])), dof
+
+
+def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
+    """The level where the V -> 0 threshold vanishes (see DEFINITIONS): each level's
+    threshold extrapolated with sqrt(V), then `threshold_vanishing` (line through the
+    thresholds, floor 0 beyond); without 2 velocities per level, the finite-V level,
+    named so."""
+    levels = list(wire)
+    lv = np.array([_nanmean(p.level for p in wire[v]) for v in levels])
+    ths = [_threshold(wire[v]) for v in levels]
+    if all(t is not None for t in ths):
+        mu = np.array([t[0] for t in ths])  # type: ignore[index]
+        err = np.array([t[1] for t in ths])  # type: ignore[index]
+        dof = min(t[2] for t in ths)  # type: ignore[index]
+        if not np.all(np.isfinite(err) & (err > 0)):
+            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                             "the thresholds' errors are unknown (one repeat and no "
+                             "residual degree of freedom per level)")]
+        try:
+            tv = threshold_vanishing(lv, mu, err, floor=0.0)
+        except AnalysisError as exc:
+            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                             str(exc))]
+        if not tv.found:
+            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                             tv.method)]
+        t = _t_one_sigma(dof)
+        return [_row(VANISHING_FIT, "wire", "", math.nan, "drive fraction", tv.level,
+                     tv.level_stderr * t, "", len(tv.used),
+                     note=f"V -> 0 thresholds mu_eff = mu_th + c sqrt(V) over the "
+                     f"{SQRT_VELOCITIES} lowest velocities of each level, then a line through "
+                     f"them to 0 ({len(tv.used)} of {len(levels)} levels on it"
+                     + (", extrapolated" if tv.extrapolated else "")
+                     + f"); error: delta method, Student t with {dof} dof")]
+    lows = [wire[v][0] for v in levels]
+    if not all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
+               for p in lows):
+        return []
+    w8 = _weights(lows)
+    if w8.pool_dof <= 0:
+        return [_refused(VANISHING_FIT, "wire", "", lows[0].velocity_m_s,
+                         "drive fraction at V", "", "one velocity per level and one repeat: "
+                         "no V -> 0 extrapolation and no scatter for an error")]
+    try:
+        tv = threshold_vanishing(lv, np.array([p.mu_eff for p in lows]), w8.e)
+    except AnalysisError:
+        return []
+    if not tv.found:
+        return []
+    return [_row(VANISHING_FIT + " at a finite V", "wire", "", lows[0].velocity_m_s,
+                 "drive fraction at V", tv.level, tv.level_stderr * _t_one_sigma(w8.pool_dof),
+                 "", len(tv.used), note=f"at V = {mm_s(lows[0].velocity_m_s)} mm/s, NOT the "
+                 "V -> 0 threshold (one velocity per level): higher than it; " + tv.method)]
+
+
+def _bead_cov(group: Sequence[Point], wire: Point | None) -> tuple[np.ndarray, int]:
+    """Covariance of F_b over the diameters of one (vibration, V), and its pool dof: each
+    bead point's own run scatter (pooled over the group, relative to its total force),
+    plus the wire partner's error, common to every F_b = F(wire + bead) - F(wire)."""
+    w8 = _weights(group, "force_n", "force_rms")
+    cov = np.diag(w8.e**2)
+    if wire is not None and wire.count > 1 and math.isfinite(wire.force_stderr):
+        cov = cov + wire.force_stderr**2
+    return cov, w8.pool_dof
+
+
+def _gls(x: np.ndarray, y: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Generalised least squares of y = a + b x with covariance ``cov``: (a, b), their
+    covariance and chi^2."""
+    chol = np.linalg.cholesky(cov)
+    design = np.linalg.solve(chol, np.column_stack([np.ones_like(x), x]))
+    yw = np.linalg.solve(chol, y)
+    coef, *_ = np.linalg.lstsq(design, yw, rcond=None)
+    c = np.linalg.inv(design.T @ design)
+    return coef, c, float(np.sum((yw - design @ coef) ** 2))
+
+
 def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
+    """F_b = a + b D and mu_eff = A D^p per (vibration, V), by generalised least squares:
+    the wire partner's error is common to every F_b of the group (it moves a, hardly b),
+    the bead pulls' scatter is pooled over the group; the errors widened by
+    `error_scale` (repeats and residuals)."""
     rows: list[FitRow] = []
     beads = [p for p in pts if p.intruder == "bead" and math.isfinite(p.bead_force_n)]
+    wires = [p for p in pts if p.intruder == "wire"]
     keys = sorted({(p.vibration, p.velocity_m_s) for p in beads}, key=lambda k: (k[0], k[1]))
     seen: set[tuple[str, float]] = set()
     for vib, vel in keys:
@@ -490,36 +695,61 @@ def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
         seen.add(key)
         group = sorted((p for p in beads if p.vibration == vib and math.isclose(
             p.velocity_m_s, vel, rel_tol=VELOCITY_RTOL)), key=lambda p: p.bead_diameter_m)
-        if len({p.bead_diameter_m for p in group}) < 2:
+        nd = len({p.bead_diameter_m for p in group})
+        if nd < 2:
             continue
+        fit = "F_b = a + b D"
+        if nd < 3:
+            rows.append(_refused(fit, "bead", vib, vel, "slope b", "N/m",
+                                 "2 diameters: a line through 2 points has no residual and "
+                                 "its linearity cannot be tested"))
+            continue
+        wire = next((w for w in wires if w.vibration == vib and math.isclose(
+            w.velocity_m_s, vel, rel_tol=VELOCITY_RTOL)), None)
+        cov, pool = _bead_cov(group, wire)
         d = np.array([p.bead_diameter_m for p in group])
         fb = np.array([p.bead_force_n for p in group])
-        fe = np.array([p.bead_force_stderr for p in group])
-        fe = np.where(np.isfinite(fe) & (fe > 0), fe, np.nan)
-        sig = fe if np.all(np.isfinite(fe)) else None
-        try:
-            df = fit_force_vs_diameter(d, fb, sig)
-        except AnalysisError:
-            continue
-        g = df.goodness
-        lin = {True: "linear (quadratic term not significant)", False: "NOT linear "
-               "(quadratic term significant)", None: "linearity not tested (< 4 diameters)"}
-        note = f"R^2 = {df.r2:.4f}; {lin[df.linear]}"
-        rows.append(_row("F_b = a + b D", "bead", vib, vel, "slope b", df.slope,
-                         df.slope_stderr, "N/m", df.n, g.reduced_chi2, g.p_value, note))
-        rows.append(_row("F_b = a + b D", "bead", vib, vel, "intercept a", df.intercept,
-                         df.intercept_stderr, "N", df.n, g.reduced_chi2, g.p_value, note))
+        coef, c, chi2 = _gls(d, fb, cov)
+        dof_fit = d.size - 2
+        scale, dof = error_scale(chi2, dof_fit, pool)
+        rchi2, pv = _goodness(chi2, dof_fit, pool)
+        lin = _linearity(d, fb, cov, pool)
+        note = f"{nd} diameters; {lin}; {_error_note(pool, dof)}"
+        rows.append(_row(fit, "bead", vib, vel, "slope b", coef[1],
+                         scale * math.sqrt(c[1, 1]), "N/m", d.size, rchi2, pv, note))
+        rows.append(_row(fit, "bead", vib, vel, "intercept a", coef[0],
+                         scale * math.sqrt(c[0, 0]), "N", d.size, rchi2, pv, note))
         mu = np.array([p.mu_eff for p in group])
-        me = np.array([p.mu_stderr for p in group])
-        try:
-            pl = fit_power_law(d, mu, me if np.all(np.isfinite(me) & (me > 0)) else None)
-        except AnalysisError:
+        if not np.all(mu > 0) or not np.all(fb > 0):
             continue
-        g = pl.goodness
-        rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", pl.exponent,
-                         pl.exponent_stderr, "", pl.n, g.reduced_chi2, g.p_value,
-                         "p = -1 is mu_eff ~ 1/D (F_b linear in D through the origin)"))
+        lcov = cov / np.outer(fb, fb)  # mu_eff is F_b times a factor per point
+        lc, lcc, lchi2 = _gls(np.log(d), np.log(mu), lcov)
+        scale, dof = error_scale(lchi2, dof_fit, pool)
+        rchi2, pv = _goodness(lchi2, dof_fit, pool)
+        rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", lc[1],
+                         scale * math.sqrt(lcc[1, 1]), "", d.size, rchi2, pv,
+                         f"{nd} diameters; p = -1 is mu_eff ~ 1/D (F_b linear in D through "
+                         f"the origin); {_error_note(pool, dof)}"))
     return rows
+
+
+def _linearity(d: np.ndarray, fb: np.ndarray, cov: np.ndarray, pool: int) -> str:
+    """Whether F_b needs a quadratic term in D (t test, from 4 diameters)."""
+    if np.unique(d).size < 4:
+        return "linearity not tested (< 4 diameters)"
+    chol = np.linalg.cholesky(cov)
+    design = np.linalg.solve(chol, np.column_stack([np.ones_like(d), d, d * d]))
+    yw = np.linalg.solve(chol, fb)
+    coef, *_ = np.linalg.lstsq(design, yw, rcond=None)
+    c = np.linalg.inv(design.T @ design)
+    chi2 = float(np.sum((yw - design @ coef) ** 2))
+    scale, dof = error_scale(chi2, d.size - 3, pool)
+    if not dof > 0:
+        return "linearity not tested (no degree of freedom)"
+    t = float(coef[2]) / (math.sqrt(float(c[2, 2])) * scale / _t_one_sigma(dof))
+    p = float(2 * stats.t.sf(abs(t), dof))
+    return (f"linear (quadratic term not significant, p = {p:.2g})" if p > 0.05
+            else f"NOT linear (quadratic term significant, p = {p:.2g})")
 
 
 # ---- CSV --------------------------------------------------------------------------------
