@@ -230,10 +230,16 @@ def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms") -
     n = np.array([p.count for p in pts], dtype=float)
     use = (n > 1) & np.isfinite(r) & np.isfinite(y) & (y != 0)
     dof = int(np.sum(n[use] - 1))
+    size = np.abs(y)
+    # a point at (or extrapolated to) 0 has no relative error: the curve's typical size
+    typical = float(np.nanmean(size)) if np.any(size > 0) else 1.0
+    size = np.where(np.isfinite(size) & (size > 0), size, typical)
     if dof <= 0:
-        return Weights(np.abs(y), 0)
+        return Weights(size, 0)
     rel = math.sqrt(float(np.sum((n[use] - 1) * (r[use] / y[use]) ** 2)) / dof)
-    return Weights(rel * np.abs(y) / np.sqrt(n), dof)
+    if not rel > 0:  # identical repeats (a noiseless model): no scatter to weigh with
+        return Weights(size, 0)
+    return Weights(rel * size / np.sqrt(n), dof)
 
 
 def _errors(pts: Sequence[Point]) -> np.ndarray:
@@ -620,7 +626,9 @@ def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
                              "the thresholds' errors are unknown (one repeat and no "
                              "residual degree of freedom per level)")]
         try:
-            tv = threshold_vanishing(lv, mu, err, floor=0.0)
+            # the floor is fitted: beyond the vanishing level the sqrt(V) extrapolation of a
+            # linear curve gives a small value near 0, not exactly 0
+            tv = threshold_vanishing(lv, mu, err)
         except AnalysisError as exc:
             return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
                              str(exc))]
@@ -632,7 +640,8 @@ def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
                      tv.level_stderr * t, "", len(tv.used),
                      note=f"V -> 0 thresholds mu_eff = mu_th + c sqrt(V) over the "
                      f"{SQRT_VELOCITIES} lowest velocities of each level, then a line through "
-                     f"them to 0 ({len(tv.used)} of {len(levels)} levels on it"
+                     f"them to the floor of the levels beyond ({len(tv.used)} of {len(levels)} "
+                     "levels on the line"
                      + (", extrapolated" if tv.extrapolated else "")
                      + f"); error: delta method, Student t with {dof} dof")]
     lows = [wire[v][0] for v in levels]

@@ -1,0 +1,172 @@
+"""Every stated error of the report is a claim: over many synthetic campaigns (pulls
+drawn from a known curve with the simulator's 5 % run-to-run scatter, through the
+report's own `points` and `fits`), the 1-sigma interval of each fitted quantity covers
+the truth 68.3 % of the time, within 3 binomial sigmas, and a fit the design cannot
+support is refused with its reason rather than stated with a small error.
+
+(The same claim on the simulated rig with changed physics is measured by
+`rig sim ensemble`; see README "Coverage of the stated errors".)"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rig.report import tables
+from rig.report.runs import Campaign, PullRecord
+
+SCATTER = 0.05  # the simulator's run-to-run scatter of a pull's steady force
+P68 = 0.6827
+S_T_P = 6e-5 * 352.0  # S_t P(h): mu_eff = F / S_t P
+
+
+def pull(i: int, *, v: float, value: float, vib: str = "100 %", level: float = 1.0,
+         intruder: str = "wire", diameter: float = 0.0) -> PullRecord:
+    """One synthetic pull: ``value`` is the wire's mu_eff, or a bead pull's force (N)."""
+    force = value * S_T_P if intruder == "wire" else value
+    return PullRecord(
+        run_id="r", unit_id=f"u{i}", attempt=1, index=i, label="",
+        intruder=intruder, bead_diameter_m=diameter, vibration=vib,
+        vibration_kind="fraction", vibration_value=level, drive_fraction=level,
+        velocity_m_s=v, repeat=1, travel_m=8e-3, window_start_m=3e-3, window_end_m=8e-3,
+        steady=True, window_rule="", force_n=force, force_stderr=0.005 * force,
+        force_n_eff=50.0, lid_height_m=0.08, phi=math.nan, pressure_pa=352.0,
+        mu_eff=force / S_T_P if intruder == "wire" else math.nan,
+        mu_stderr=0.005 * force / S_T_P, accel_rms_m_s2=3.4 * level)
+
+
+def campaign(rng: np.random.Generator, design) -> Campaign:
+    """``design``: (kwargs of `pull` without value, true value, repeats) per point."""
+    c = Campaign()
+    for kw, true, repeats in design:
+        for _ in range(repeats):
+            c.pulls.append(pull(len(c.pulls), value=true * (1 + SCATTER
+                                                            * rng.standard_normal()), **kw))
+    return c
+
+
+def coverage(rng, design, select, truth: float, n: int) -> tuple[float, float, int]:
+    """(coverage, found fraction, found count) of the row ``select`` picks."""
+    t = []
+    for _ in range(n):
+        rows = [r for r in tables.fits(tables.points(campaign(rng, design))) if select(r)]
+        assert len(rows) == 1, rows
+        t.append((rows[0].value - truth) / rows[0].stderr)
+    t = np.array(t)
+    found = np.isfinite(t)
+    return float(np.mean(np.abs(t[found]) < 1.0)), float(found.mean()), int(found.sum())
+
+
+def assert_honest(cov: float, n: int) -> None:
+    assert abs(cov - P68) < 3 * math.sqrt(P68 * (1 - P68) / n), cov
+
+
+VSTAR = 8.5e-4
+
+
+def test_one_repeat_per_velocity_still_gives_an_honest_vstar():
+    """The weights were the pulls' blocking errors (0.5 %), which leave out the run
+    scatter: one repeat per point gave "no linear regime" on a truly linear curve."""
+    rng = np.random.default_rng(11)
+    design = [({"v": v}, v / VSTAR, 1) for v in (1e-6, 2e-6, 5e-6, 1e-5, 2e-5)]
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "V*", VSTAR, 800)
+    assert found > 0.99
+    assert_honest(cov, n)
+
+
+def test_vstar_from_two_velocities_is_refused_not_stated_small():
+    rng = np.random.default_rng(3)
+    design = [({"v": v}, v / VSTAR, 5) for v in (3.3e-4, 1e-3)]
+    rows = tables.fits(tables.points(campaign(rng, design)))
+    (row,) = [r for r in rows if r.parameter == "V*"]
+    assert math.isnan(row.value) and math.isnan(row.stderr)
+    assert "not fitted" in row.note and "3 or more" in row.note
+
+
+def test_beta_error_is_widened_by_the_residuals_and_t():
+    """mu = mu0 + beta ln V, 2 repeats at 5 velocities (pool of 5 dof): a pooled error
+    taken as exact covered about 62 %."""
+    rng = np.random.default_rng(5)
+    beta, mu0, v0 = 0.06, 3.0, 1e-4
+    vs = (1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)
+    design = [({"v": v, "vib": "0 %", "level": 0.0}, mu0 + beta * math.log(v / v0), 2)
+              for v in vs]
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "beta"
+                             and r.fit.endswith("all velocities"), beta, 1500)
+    assert found == 1.0
+    assert_honest(cov, n)
+
+
+def _bead_design(slope: float, wire_force: float, v: float = 3.3e-5):
+    design = [({"v": v}, wire_force / S_T_P, 5)]  # the wire's value is its mu_eff
+    for d in (2e-3, 3e-3, 4e-3, 6e-3):
+        design.append(({"v": v, "intruder": "bead", "diameter": d},
+                       wire_force + slope * d, 3))
+    return design
+
+
+def test_bead_slope_and_exponent_errors_are_honest():
+    """F_b = F(wire + bead) - F(wire) = b D: the 3-repeat errors of each point used as
+    exact weights gave errors 1.5-1.75 times too small (45-50 % coverage)."""
+    rng = np.random.default_rng(7)
+    design = _bead_design(slope=7.0, wire_force=0.02)
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "slope b", 7.0, 800)
+    assert found == 1.0
+    assert_honest(cov, n)
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "exponent p", -1.0, 800)
+    assert found == 1.0
+    assert_honest(cov, n)
+
+
+def test_two_bead_sizes_give_no_slope_with_a_small_error():
+    rng = np.random.default_rng(2)
+    design = _bead_design(slope=7.0, wire_force=0.02)[:3]
+    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+              if r.parameter == "slope b"]
+    assert math.isnan(row.stderr) and "not fitted" in row.note
+
+
+GAMMA_MAX = 1.95  # the threshold 1 - gamma vanishes at the drive fraction 1 / 1.95 = 0.513
+
+
+def _mu_spring_block(v: float, level: float) -> float:
+    """A wire curve with the spring-block model's low-V form: the threshold
+    mu0 (1 - gamma) approached like sqrt(V) below gamma = 1, linear above."""
+    gamma = GAMMA_MAX * level
+    if gamma < 1:
+        return 3.0 * (1 - gamma) + 20.0 * math.sqrt(v)
+    return v / VSTAR * gamma
+
+
+def test_the_vanishing_level_is_extrapolated_to_v0_with_an_honest_error():
+    """Read at the lowest velocity, the level came out 0.6027 +- 0.0001 for a true 0.513:
+    the finite-V threshold sits far above 1 - gamma (it goes like sqrt(V))."""
+    rng = np.random.default_rng(13)
+    levels = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)
+    design = [({"v": v, "vib": f"{lv:.0%}", "level": lv}, _mu_spring_block(v, lv), 3)
+              for lv in levels for v in (1e-6, 3.3e-6, 1e-5, 1e-4, 1e-3)]
+    truth = 1 / GAMMA_MAX
+    cov, found, n = coverage(rng, design, lambda r: r.fit.startswith("threshold vanishing"),
+                             truth, 300)
+    assert found > 0.95
+    assert_honest(cov, n)
+
+
+@pytest.mark.parametrize("repeats", [1, 3])
+def test_beta_est_is_refused_inside_the_linear_regime(repeats):
+    rng = np.random.default_rng(1)
+    design = [({"v": v}, v / VSTAR, repeats) for v in (1e-5, 3.3e-5, 1e-4, 5e-4)]
+    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+              if r.parameter == "beta_est"]
+    assert math.isnan(row.value) and "not fitted" in row.note
+
+
+def test_every_fitted_quantity_has_its_definition():
+    rng = np.random.default_rng(4)
+    design = [*_bead_design(7.0, 0.02),
+              *[({"v": v}, v / VSTAR, 3) for v in (1e-6, 2e-6, 5e-6, 1e-5, 3.3e-5)]]
+    rows = tables.fits(tables.points(campaign(rng, design)))
+    assert rows and all(r.definition for r in rows), [r.parameter for r in rows
+                                                      if not r.definition]
