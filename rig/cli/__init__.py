@@ -69,13 +69,17 @@ def main(argv: list[str] | None = None) -> int:
     run_cmd.add_parsers(sub)
     report_cmd.add_parser(sub)
     daemon_cmd.add_parsers(sub)
-    sim = verb(sub, "sim", "the simulated rig: 'rig sim serve --help'",
-               examples=["rig sim serve --ports-file ports.json"], exits=(EXIT_OK, EXIT_INVALID))
+    sim = verb(sub, "sim", "the simulated rig: 'rig sim serve --help', 'rig sim ensemble --help'",
+               examples=["rig sim serve --ports-file ports.json",
+                         "rig sim ensemble demo -n 8 --out ens"], exits=(EXIT_OK, EXIT_INVALID))
     sim_sub = sim.add_subparsers(dest="sim_command", required=True)
     sim_sub.add_parser("serve", add_help=False,
                        help="serve the simulated instruments on loopback (see --help)")
+    from rig.cli import sim as sim_cmd
+
+    sim_cmd.add_parsers(sim_sub)
     args, rest = parser.parse_known_args(argv)
-    if args.command != "sim" and rest:
+    if rest and not (args.command == "sim" and args.sim_command == "serve"):
         parser.error(f"unrecognized arguments: {' '.join(rest)}")
     try:
         return _dispatch(args, rest)
@@ -110,6 +114,10 @@ def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
         return daemon_cmd.run(args)
     if args.command == "report":
         return report_cmd.run(args)
+    if args.command == "sim" and args.sim_command == "ensemble":
+        from rig.cli import sim as sim_cmd
+
+        return sim_cmd.run_ensemble(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.
     from simulators.simrig.serve import main as serve
 

@@ -1,0 +1,144 @@
+"""One simulated campaign, as a dask task: ``rig run --sim`` then the report's fits.
+
+`run_campaign` does what `rig run PROTOCOL --sim --sim-seed A --seed B [--sim-config F]`
+does (`rig.cli.run`: the plan validated against the simulated rig, the simulated rig
+started in this process, `rig.engine.session.run_plan` with its stand-ins for the
+operator's hands), without the terminal's parts (signal handlers, which only the main
+thread may set, the progress display, RUN.log), then what `rig report` computes
+(`rig.report.runs.load_campaign`, `rig.report.tables.points` and `fits`), and adds the
+simulator's truth (`rig.ensemble.truth`). It returns a result dict (JSON-ready: NaN as
+None); an exception is returned as a ``failed`` result with its message, never raised,
+so one bad campaign does not stop the ensemble.
+
+Test hooks (``task["hooks"]``, set by tests through the ``SONORIG_ENSEMBLE_HOOKS``
+environment variable of the client): ``crash_once: {key, marker}`` ends the worker
+process (``os._exit``) the first time campaign ``key`` runs, noting it in ``marker``;
+``fail: [key, ...]`` raises in those campaigns.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import shutil
+import socket
+import time
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+#: The fields of `rig.report.tables.FitRow` a result holds per fitted quantity (SI).
+FIT_FIELDS = ("fit", "series", "vibration", "velocity_m_s", "parameter", "value", "stderr",
+              "unit", "n", "reduced_chi2", "p_value", "note")
+
+
+def clean(value: Any) -> Any:
+    """JSON-ready: NaN and infinities as None, tuples as lists, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [clean(v) for v in value]
+    return value
+
+
+def _hooks(task: dict[str, Any]) -> None:
+    hooks = task.get("hooks") or {}
+    crash = hooks.get("crash_once")
+    if crash and crash.get("key") == task["key"]:
+        marker = Path(crash["marker"])
+        if not marker.exists():
+            marker.write_text(f"{task['key']} pid {os.getpid()}\n", encoding="utf-8")
+            os._exit(17)  # the worker process is lost mid-campaign
+    if task["key"] in (hooks.get("fail") or []):
+        raise RuntimeError(f"test hook: campaign {task['key']} fails on purpose")
+
+
+def run_campaign(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one campaign (see the module doc); ``task`` from `rig.ensemble.cluster.task`."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    result: dict[str, Any] = {k: task[k] for k in ("key", "variant", "index", "sim_seed",
+                                                   "order_seed", "command", "protocol",
+                                                   "sim_config")}
+    result.update(worker=f"{socket.gethostname()}:{os.getpid()}", started=time.time())
+    work = Path(task["work"])
+    log = io.StringIO()
+    try:
+        _hooks(task)
+        shutil.rmtree(work, ignore_errors=True)  # what a lost attempt left
+        work.mkdir(parents=True)
+        with contextlib.redirect_stdout(log):
+            result.update(_run(task, work))
+    except Exception as exc:
+        result.update(status="failed", message=f"{type(exc).__name__}: {exc}",
+                      traceback="".join(traceback.format_exception(exc))[-4000:])
+    finally:
+        if not task.get("keep_runs"):
+            shutil.rmtree(work, ignore_errors=True)
+    result.update(wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0,
+                  log=log.getvalue()[-2000:])
+    return clean(result)
+
+
+def _run(task: dict[str, Any], work: Path) -> dict[str, Any]:
+    from rig.engine.session import new_run_paths, run_plan
+    from rig.ensemble.truth import ESTIMAND, MODEL, TruthModel, closed_form, estimands, row_key
+    from rig.protocol import load_protocol
+    from rig.protocol.rigload import SIM_RIG, sim_rig_config
+    from rig.report.runs import load_campaign
+    from rig.report.tables import LEFT_OUT, fits, points
+    from rig.simulated import SimHooks, load_sim_config, simulated_rig
+    from rig.storage.schema import Entry
+
+    sim_config = Path(task["sim_config"]) if task["sim_config"] else None
+    rig_validation = sim_rig_config()
+    plan = load_protocol(Path(task["protocol"]), seed=task["order_seed"], rig=rig_validation)
+    sim = load_sim_config(sim_config)
+    paths = new_run_paths(work, plan.name)
+    with simulated_rig(task["sim_seed"], sim_config, rig_config=SIM_RIG) as (rig_sim, rig_cfg):
+        hooks = SimHooks(rig_sim)
+        outcome = run_plan(plan, rig_cfg, paths, operator=hooks.operator, mount=hooks.mount,
+                           restore_world=hooks.restore_world,
+                           extra={Entry.SIM: True, Entry.SIM_SEED: task["sim_seed"],
+                                  Entry.SIM_CONFIG: str(sim_config.resolve())
+                                  if sim_config else ""})
+        rig_time = float(rig_sim.clock.now())
+    t_report = time.perf_counter()
+    campaign = load_campaign([paths.run_file])
+    pts = points(campaign)
+    rows = [r for r in fits(pts) if r.fit != LEFT_OUT]
+    gen = rig_validation.generator
+    model = TruthModel(sim, float(gen.max_drive_vpp), float(gen.frequency))
+    estimand = estimands(pts, model)
+    out_rows = []
+    for r in rows:
+        d = {k: getattr(r, k) for k in FIT_FIELDS}
+        closed = closed_form(r, model, pts)
+        est = estimand.get(row_key(r), math.nan)
+        if closed is not None:
+            d.update(truth=closed[0], truth_kind=MODEL, truth_definition=closed[1])
+        elif math.isfinite(est):
+            d.update(truth=est, truth_kind=ESTIMAND,
+                     truth_definition="the report's fit on the model's noise-free means")
+        else:
+            d.update(truth=math.nan, truth_kind="", truth_definition="")
+        d["estimand"] = est
+        out_rows.append(d)
+    return {
+        "status": "done" if outcome.status == "done" else outcome.status,
+        "message": outcome.reason,
+        "counts": dict(outcome.counts),
+        "rig_time_s": rig_time,
+        "report_wall_s": time.perf_counter() - t_report,
+        "n_pulls": len(campaign.pulls),
+        "points": [asdict(p) for p in pts],
+        "fits": out_rows,
+        "physics": {"linear_velocity": sim.packing.linear_velocity,
+                    "gamma_max": sim.packing.gamma_max,
+                    "wire_beta": sim.packing.wire_beta,
+                    "run_scatter": sim.packing.run_scatter},
+    }
