@@ -20,6 +20,8 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
+CONNECT_TIMEOUT_S = 10.0  # how long a scheduler given by address has to answer
+
 
 def default_workers() -> int:
     """One worker per core this process may use."""
@@ -51,7 +53,7 @@ def run_tasks(tasks: Sequence[dict[str, Any]], on_result: Callable[[dict[str, An
             client = Client(cluster)
         else:
             try:
-                client = Client(scheduler, timeout=10)
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
             except (OSError, TimeoutError) as exc:
                 raise OSError(f"--scheduler {scheduler}: no dask scheduler "
                                          f"answers there ({exc}); start one (dask "

@@ -93,12 +93,26 @@ def parse_vary(texts: list[str]) -> list[tuple[str, list[Any]]]:
                               "packing.params.linear_velocity=6e-4,8.5e-4")
         parsed = []
         for v in values.split(","):
-            try:
-                parsed.append(yaml.safe_load(v.strip()))
-            except yaml.YAMLError:
-                raise ConfigError(f"--vary {text!r}: {v!r} is not a value") from None
+            parsed.append(_value(text, v.strip()))
         out.append((key, parsed))
     return out
+
+
+def _value(text: str, v: str) -> Any:
+    """A number as a number (``6e-4`` too, which YAML 1.1 reads as text), else the YAML
+    scalar (true, null, a name)."""
+    try:
+        return int(v)
+    except ValueError:
+        pass
+    try:
+        return float(v)
+    except ValueError:
+        pass
+    try:
+        return yaml.safe_load(v)
+    except yaml.YAMLError:
+        raise ConfigError(f"--vary {text!r}: {v!r} is not a value") from None
 
 
 def _short(value: Any) -> str:

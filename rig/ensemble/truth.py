@@ -11,8 +11,9 @@ Two kinds, named in every result row (``truth_kind``):
     s = lim <F~> / V~ (solved by the spring-block model, as `DragModel.linear_slope` does
     at gamma_max), mu(0) = wire_mu0 and V_c = `DragModel.wire_velocity_scale`. At full
     drive at the reference frequency this is ``packing.params.linear_velocity``; below,
-    gamma(level) is smaller, the slope too, and V\\* larger; at gamma <= 1 there is no
-    linear regime (no truth).
+    gamma(level) is smaller, so is the always-sliding amplitude A = w gamma / |w^2 - 1|:
+    the slope is steeper and V\\* smaller (about as gamma, less so near gamma = 1); at
+    gamma <= 1 there is no linear regime (no truth).
   - gamma(level): the protocol's drive fraction f gives the generator f x max_drive_vpp
     (the rig config), the piezos that times ``drive.amplifier_gain``, the model voltage
     u x drive_voltage_max with u = piezo Vpp / ``drive.piezo_vpp_at_max_drive``; the
