@@ -211,3 +211,14 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path, capsys, monkeypatch
     assert main(["sim", "ensemble", str(proto), "-n", "1", "--out", str(out),
                  "--scheduler", "tcp://127.0.0.1:9"]) == 3
     assert "no dask scheduler answers" in capsys.readouterr().err
+
+
+def test_help_says_purpose_defaults_example_and_exit_codes(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["sim", "ensemble", "--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    for needle in ("Run N seeded simulated campaigns", "(default: ensemble)",
+                   "examples:", "rig sim ensemble demo -n 8", "exit codes:",
+                   "Exit 1: some campaign failed"):
+        assert needle in text

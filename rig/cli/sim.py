@@ -31,7 +31,8 @@ def add_parsers(sim_sub: Any) -> None:
                      "again (run the same command to resume). The summary (bias, scatter,\n"
                      "coverage of the stated errors, pulls) is OUT/ensemble.csv and\n"
                      "OUT/ensemble.png; OUT/ensemble.json says what ran, on how many\n"
-                     "workers, in how long. See docs/ensemble.md.",
+                     "workers, in how long. Exit 1: some campaign failed (its result\n"
+                     "says why; the others ran). See docs/ensemble.md.",
              examples=["rig sim ensemble demo -n 8 --out ens",
                        "rig sim ensemble demo -n 20 --vary "
                        "packing.params.linear_velocity=6e-4,8.5e-4 --out ens-vstar",
