@@ -85,7 +85,7 @@ def test_every_campaign_has_a_result_and_a_failure_does_not_stop_the_others(ense
         assert r["sim_seed"] == 10 + i and r["order_seed"] == 1_000_010 + i
         assert r["rig_time_s"] > 60 and r["wall_s"] > 0
         params = {f["parameter"] for f in r["fits"]}
-        assert {"V*", "beta", "mu0"} <= params
+        assert {"V*", "beta", "mu_eff(V0)"} <= params
     # seeds matter: the campaigns differ
     vstar = [next(f["value"] for f in results[i]["fits"] if f["parameter"] == "V*")
              for i in (0, 1, 3)]
@@ -132,7 +132,7 @@ def test_summary_matches_a_hand_count_over_the_result_files(ensemble):
         assert float(row["pull_mean"]) == pytest.approx(np.mean((v - t) / e), rel=1e-4)
     vrow = next(r for r in rows if r["parameter"] == "V*")
     assert vrow["truth_kind"] == "model" and float(vrow["truth"]) == pytest.approx(8.5e-4)
-    mu0 = next(r for r in rows if r["parameter"] == "mu0")
+    mu0 = next(r for r in rows if r["parameter"] == "mu_eff(V0)")
     assert mu0["truth_kind"] == "noise-free fit"  # the report's mu0: no closed form
 
 

@@ -65,7 +65,7 @@ def test_closed_forms_without_vibration_against_the_model():
     m = _model(wire_beta=0.1)
     pts = [_pt("wire", "0 %", 0.0, v) for v in (1e-4, 1e-3)]
     assert closed_form(_row("beta"), m, pts)[0] == 0.1
-    assert closed_form(_row("mu0"), m, pts) is None  # the report's mu0: no closed form
+    assert closed_form(_row("mu_eff(V0)"), m, pts) is None  # the report's mu0: no closed form
     vib = [_pt("wire", "100 %", 1.0, 1e-4)]
     assert closed_form(_row("beta", vib="100 %"), m, vib) is None
     # the bead's F_b slope against D: the model's F_b at two diameters
