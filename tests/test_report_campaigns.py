@@ -110,6 +110,28 @@ def test_the_fit_follows_the_simulator(wire_campaigns: dict) -> None:
     assert abs(ratio - conf_a / conf_b) < 3 * ratio_err
 
 
+REPORT_DOC = Path(__file__).resolve().parent.parent / "docs" / "report.md"
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def _shown_e4(value: float, err: float) -> str:
+    """A V* as docs/report.md's table writes it: (8.49 ± 0.22)e-4 m/s."""
+    return f"({value * 1e4:.2f} ± {err * 1e4:.2f})e-4 m/s"
+
+
+def test_docs_report_table_is_what_the_campaigns_fit(wire_campaigns: dict) -> None:
+    """docs/report.md's table of these two campaigns is what they fit now (to the digits
+    shown), so the figures cannot drift from the command written next to them."""
+    text = REPORT_DOC.read_text(encoding="utf-8")
+    for which, label in (("default", "| built-in, `--sim-seed 1` |"),
+                         ("other", "`--sim-seed 2` |")):
+        rows, _ = wire_campaigns[which]
+        (line,) = [x for x in text.splitlines() if x.startswith("  |") and label in x]
+        for parameter in ("V*", "V* (V -> 0)"):
+            shown = _shown_e4(*_fit(rows, parameter, series="wire"))
+            assert shown in line, f"{REPORT_DOC.name}: {label} {parameter} is now {shown}"
+
+
 BEAD = """protocol: bead-sizes
 rig: {rig}
 seed: 1
@@ -150,6 +172,12 @@ def test_bead_force_linear_in_d_and_mu_like_one_over_d(tmp_path: Path) -> None:
     p, p_err = _fit(rows, "exponent p", series="bead")
     assert abs(p + 1) < max(3 * p_err, 0.05), (p, p_err)
     assert p_err < 0.2
+    # the figures docs/report.md and the README quote for this campaign are these
+    for doc in (REPORT_DOC, README):
+        text = " ".join(doc.read_text(encoding="utf-8").split())
+        for shown in (f"{slope:.2f} ± {slope_err:.2f} N/m", f"{expected_slope:.2f}",
+                      f"p = {p:.3f} ± {p_err:.3f}"):
+            assert shown in text, f"{doc.name}: the bead campaign now gives {shown}"
 
 
 # ---- the V* error's coverage, over many seeded short campaigns ---------------------------
