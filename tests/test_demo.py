@@ -119,16 +119,16 @@ def test_the_readme_s_demo_figures_are_this_run_s(demo):
     _, report = demo
     root = Path(__file__).resolve().parents[1]
     readme = " ".join((root / "README.md").read_text(encoding="utf-8").split())
-    mu = {(p["vibration"], round(float(p["velocity_m_s"]), 6)): float(p["mu_eff"])
+    mu = {(p["vibration"], round(float(p["velocity_mm_s"]), 2)): float(p["mu_eff"])
           for p in _rows(report / "points.csv")}
-    for v, name in ((1e-4, "0.1 mm/s"), (1e-3, "1 mm/s")):
+    for v, name in ((0.1, "0.1 mm/s"), (1.0, "1 mm/s")):
         shown = f"{mu['100 %', v]:.2f} against {mu['0 %', v]:.2f} at {name}"
         assert shown in readme, f"README: the demo now gives {shown}"
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    shown = f"V\\* = {float(vstar['value']) * 1e3:.3f} ± {float(vstar['stderr']) * 1e3:.3f} mm/s"
+    shown = f"V\\* = {float(vstar['value']):.3f} ± {float(vstar['stderr']):.3f} mm/s"
     assert shown in readme, f"README: the demo now fits {shown}"
     units = [r for r in _rows(report / "units.csv") if r["intruder"] == "wire"]
-    starts = [float(r["window_start_m"]) * 1e3 for r in units]
+    starts = [float(r["window_start_mm"]) for r in units]
     shown = f"the window starts {min(starts):.1f} to {max(starts):.1f} mm in"
     assert shown in readme, f"README: the demo's windows now start {shown}"
     doc = " ".join((root / "docs" / "report.md").read_text(encoding="utf-8").split())
