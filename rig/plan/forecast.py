@@ -1,0 +1,151 @@
+"""The forecast: the expected 1-sigma error of every quantity the report fits.
+
+Monte Carlo through the report's own code: each draw makes one synthetic campaign of
+the design (every unit a pull drawn from the `MeasurementModel`), turns it into points
+with `rig.report.tables.points` and fits them with `rig.report.tables.fits`, whatever
+those become. Over the draws (seeded), each fitted quantity's standard deviation is its
+forecast error; the mean of the errors the report states is given beside it, and a fit
+the design cannot support is given with the report's own reason (the note of its row)
+and how often it failed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rig.analysis.derived import bead_mu, wire_mu
+from rig.plan.design import PullSpec
+from rig.plan.model import MeasurementModel, PullModel
+from rig.report.runs import Campaign, PullRecord
+from rig.report.tables import LEFT_OUT, FitRow, fits, points
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One fitted quantity's forecast over the draws."""
+
+    key: str  # "V* [wire 100 %]", "beta [wire 0 %, all velocities]"
+    parameter: str  # the report's parameter name ("V*", "beta", "slope b" ...)
+    unit: str
+    mean: float  # mean fitted value over the draws that gave one
+    sd: float  # forecast 1-sigma error: sd of the fitted value over the draws
+    stated: float  # mean of the error the report states
+    fitted: int  # draws that gave a finite value
+    draws: int
+    note: str  # the report's note (range, method), or why it is not fitted
+
+    @property
+    def relative(self) -> float:
+        return self.sd / abs(self.mean) if self.mean and math.isfinite(self.mean) else math.nan
+
+
+@dataclass(frozen=True)
+class Forecast:
+    quantities: tuple[Quantity, ...]
+    draws: int
+    seed: int
+
+    def get(self, key: str) -> Quantity | None:
+        return next((q for q in self.quantities if q.key == key), None)
+
+
+def quantity_key(row: FitRow) -> str:
+    """A stable name of a fitted quantity across draws and designs."""
+    where = " ".join(x for x in (row.series, row.vibration) if x)
+    if row.fit.startswith("log mu"):
+        where += ", " + row.fit.split(", ", 1)[-1]
+    if row.series.startswith("bead") and math.isfinite(row.velocity_m_s):
+        where += f", V = {row.velocity_m_s:.3g} m/s"
+    return f"{row.parameter} [{where}]" if where else row.parameter
+
+
+def _record(spec: PullSpec, pm: PullModel, model: MeasurementModel, force: float,
+            stderr: float, i: int) -> PullRecord:
+    """One synthetic pull as the report reads it from a run file."""
+    mu = wire_mu(_est(force, stderr), model.cell, phi=pm.phi) if spec.intruder != "bead" \
+        else None
+    return PullRecord(
+        run_id="plan", unit_id=f"{spec.series}-{spec.vibration}-{spec.velocity_m_s:.6g}-{i}",
+        attempt=1, index=i, label="", intruder=spec.intruder,
+        bead_diameter_m=spec.bead_diameter_m, vibration=spec.vibration,
+        vibration_kind=spec.drive.kind, vibration_value=spec.drive.value,
+        drive_fraction=spec.drive.value if spec.drive.kind == "fraction" else math.nan,
+        velocity_m_s=spec.velocity_m_s, repeat=i + 1, travel_m=spec.distance_m,
+        window_start_m=pm.window_start_m, window_end_m=pm.window_start_m + pm.window_m,
+        steady=pm.steady, window_rule="plan", force_n=force, force_stderr=stderr,
+        force_n_eff=pm.window_m / pm.corr_length_m if pm.corr_length_m > 0 else math.nan,
+        lid_height_m=math.nan, phi=pm.phi, pressure_pa=pm.pressure_pa,
+        mu_eff=mu.value if mu is not None else math.nan,
+        mu_stderr=mu.stderr if mu is not None else math.nan, accel_rms_m_s2=math.nan,
+        note="" if pm.steady else f"not steady: {pm.note}")
+
+
+def _est(value: float, stderr: float):  # noqa: ANN202 - rig.analysis.Estimate
+    from rig.analysis import Estimate
+
+    return Estimate(value, stderr, math.nan, "plan")
+
+
+def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel,
+                       rng: np.random.Generator) -> Campaign:
+    """One campaign of the design drawn from the model."""
+    c = Campaign(cell=model.cell)
+    for spec in specs:
+        pm = model.pull(spec)
+        for i in range(spec.repeats):
+            z1, z2 = rng.standard_normal(2)
+            within = pm.within if math.isfinite(pm.within) else 0.0
+            f = pm.force_n * (max(0.1, 1.0 + pm.run_scatter * z1) * (1.0 + pm.bias)
+                              + within * z2)
+            c.pulls.append(_record(spec, pm, model, f, pm.force_n * within, len(c.pulls)))
+    return c
+
+
+def draw_fits(specs: Sequence[PullSpec], model: MeasurementModel,
+              rng: np.random.Generator) -> list[FitRow]:
+    """The report's fits of one synthetic campaign."""
+    return fits(points(synthetic_campaign(specs, model, rng)))
+
+
+def forecast(specs: Sequence[PullSpec], model: MeasurementModel, *, draws: int = 200,
+             seed: int = 0) -> Forecast:
+    """Per-quantity forecast errors of the design ``specs`` (see the module doc)."""
+    rng = np.random.default_rng(seed)
+    values: dict[str, list[float]] = {}
+    stated: dict[str, list[float]] = {}
+    meta: dict[str, FitRow] = {}
+    reasons: dict[str, dict[str, int]] = {}
+    for _ in range(draws):
+        for row in draw_fits(specs, model, rng):
+            if row.fit == LEFT_OUT:
+                continue
+            key = quantity_key(row)
+            meta.setdefault(key, row)
+            if math.isfinite(row.value):
+                values.setdefault(key, []).append(row.value)
+                stated.setdefault(key, []).append(row.stderr)
+                meta[key] = row
+            else:
+                r = reasons.setdefault(key, {})
+                r[row.note] = r.get(row.note, 0) + 1
+    out = []
+    for key, row in meta.items():
+        v = np.array(values.get(key, []), dtype=float)
+        s = np.array(stated.get(key, []), dtype=float)
+        why = reasons.get(key, {})
+        note = row.note
+        if why:
+            top = max(why, key=why.__getitem__)
+            note = (f"not fitted in {sum(why.values())} of {draws} draws: {top}"
+                    + (f"; {note}" if v.size else ""))
+        out.append(Quantity(
+            key=key, parameter=row.parameter, unit=row.unit,
+            mean=float(v.mean()) if v.size else math.nan,
+            sd=float(v.std(ddof=1)) if v.size > 1 else math.nan,
+            stated=float(np.nanmean(s)) if s.size and np.any(np.isfinite(s)) else math.nan,
+            fitted=int(v.size), draws=draws, note=note))
+    return Forecast(tuple(out), draws, seed)
