@@ -61,11 +61,13 @@ def main(argv: list[str] | None = None) -> int:
                 examples=["rig demo --out out"], exits=(EXIT_OK,))
     demo.add_argument("--out", type=Path, default=Path("out"), help="output directory")
     from rig.cli import daemon as daemon_cmd
+    from rig.cli import plan as plan_cmd
     from rig.cli import report as report_cmd
     from rig.cli import run as run_cmd
     from rig.cli import validate as validate_cmd
 
     validate_cmd.add_parser(sub)
+    plan_cmd.add_parser(sub)
     run_cmd.add_parsers(sub)
     report_cmd.add_parser(sub)
     daemon_cmd.add_parsers(sub)
@@ -110,6 +112,10 @@ def _dispatch(args: argparse.Namespace, rest: list[str]) -> int:
         return daemon_cmd.run(args)
     if args.command == "report":
         return report_cmd.run(args)
+    if args.command == "plan":
+        from rig.cli import plan as plan_cmd
+
+        return plan_cmd.run(args)
     # argparse admits only the subcommands above: what is left is `rig sim serve`.
     from simulators.simrig.serve import main as serve
 

@@ -12,6 +12,7 @@ and how often it failed.
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -90,14 +91,23 @@ def _est(value: float, stderr: float):  # noqa: ANN202 - rig.analysis.Estimate
     return Estimate(value, stderr, math.nan, "plan")
 
 
-def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel,
-                       rng: np.random.Generator) -> Campaign:
-    """One campaign of the design drawn from the model."""
+def _stream(seed: int, draw: int, spec: PullSpec) -> np.random.Generator:
+    """The random numbers of one pull kind in one draw: the same for a variant that keeps
+    the kind (common random numbers), so variants differ by the design, not by the
+    Monte Carlo's luck."""
+    key = zlib.crc32(f"{spec.series}|{spec.vibration}|{spec.velocity_m_s:.9g}".encode())
+    return np.random.default_rng([seed, draw, key])
+
+
+def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
+                       draw: int) -> Campaign:
+    """One campaign of the design drawn from the model (draw ``draw`` of ``seed``)."""
     c = Campaign(cell=model.cell)
     for spec in specs:
         pm = model.pull(spec)
+        z = _stream(seed, draw, spec).standard_normal((spec.repeats, 2))
         for i in range(spec.repeats):
-            z1, z2 = rng.standard_normal(2)
+            z1, z2 = z[i]
             within = pm.within if math.isfinite(pm.within) else 0.0
             f = pm.force_n * (max(0.1, 1.0 + pm.run_scatter * z1) * (1.0 + pm.bias)
                               + within * z2)
@@ -105,22 +115,21 @@ def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel,
     return c
 
 
-def draw_fits(specs: Sequence[PullSpec], model: MeasurementModel,
-              rng: np.random.Generator) -> list[FitRow]:
+def draw_fits(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
+              draw: int) -> list[FitRow]:
     """The report's fits of one synthetic campaign."""
-    return fits(points(synthetic_campaign(specs, model, rng)))
+    return fits(points(synthetic_campaign(specs, model, seed, draw)))
 
 
 def forecast(specs: Sequence[PullSpec], model: MeasurementModel, *, draws: int = 200,
              seed: int = 0) -> Forecast:
     """Per-quantity forecast errors of the design ``specs`` (see the module doc)."""
-    rng = np.random.default_rng(seed)
     values: dict[str, list[float]] = {}
     stated: dict[str, list[float]] = {}
     meta: dict[str, FitRow] = {}
     reasons: dict[str, dict[str, int]] = {}
-    for _ in range(draws):
-        for row in draw_fits(specs, model, rng):
+    for d in range(draws):
+        for row in draw_fits(specs, model, seed, d):
             if row.fit == LEFT_OUT:
                 continue
             key = quantity_key(row)
