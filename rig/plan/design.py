@@ -12,7 +12,6 @@ the order, the fault policies and the interlocks are never touched.
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,6 @@ from typing import Any
 import yaml
 
 from rig.config import RigConfig
-from rig.errors import ConfigError
 from rig.protocol.load import loads_protocol
 from rig.steps.pull import Pull
 from rig.units import to_si
@@ -197,11 +195,3 @@ def relocated(data: dict[str, Any], protocol: Path, out: Path) -> dict[str, Any]
         except ValueError:  # another drive
             data = {**data, "rig": str(target)}
     return data
-
-
-def check_distance(value: str) -> float:
-    """A distance written with its unit, in m (ConfigError otherwise)."""
-    d = to_si(value, "m", where="distance")
-    if not (math.isfinite(d) and d > 0):
-        raise ConfigError(f"distance {value!r} must be > 0")
-    return d

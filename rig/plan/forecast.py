@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig.analysis.derived import bead_mu, wire_mu
+from rig.analysis import Estimate
+from rig.analysis.derived import wire_mu
 from rig.plan.design import PullSpec
 from rig.plan.model import MeasurementModel, PullModel
 from rig.report.runs import Campaign, PullRecord
@@ -85,9 +86,7 @@ def _record(spec: PullSpec, pm: PullModel, model: MeasurementModel, force: float
         note="" if pm.steady else f"not steady: {pm.note}")
 
 
-def _est(value: float, stderr: float):  # noqa: ANN202 - rig.analysis.Estimate
-    from rig.analysis import Estimate
-
+def _est(value: float, stderr: float) -> Estimate:
     return Estimate(value, stderr, math.nan, "plan")
 
 

@@ -147,7 +147,7 @@ def sim_model(sim_config: str | Path | None = None, *, max_drive_vpp: float = 5.
         stored = auto_rate(spec.velocity_m_s, force_rate_hz)
         m = max(1, round(force_rate_hz / stored))
         sensor = params.force_noise / math.sqrt(m)
-        n = max(int(round(spec.distance_m / spec.velocity_m_s * stored)), 8)
+        n = max(round(spec.distance_m / spec.velocity_m_s * stored), 8)
         rng = np.random.default_rng([seed, n, int(spec.velocity_m_s * 1e9)])
         rel, starts, lengths, corr, steady = [], [], [], [], []
         note = ""

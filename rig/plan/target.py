@@ -202,6 +202,13 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                                                         and n <= fn))
                    for fr, ff, fn in failed)
 
+    top = max(cands, key=lambda c: (c[1], c[2], c[3] or 0))
+    largest = evaluate(plan, top[4], model, rig, draws=draws, seed=seed, family="target",
+                       setting=top[4].describe())
+    assert largest.forecast is not None
+    if not all(c.met for c in check(targets, largest.forecast)):
+        # every knob at its largest misses: no smaller candidate meets it either
+        return Search(None, check(targets, largest.forecast), largest, 1, len(cands) - 1)
     for seconds, r, f, n, v in cands:
         if dominated(r, f, n):
             skipped += 1
@@ -217,10 +224,6 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
             best, best_checks = row, checks
             break
         failed.append((r, f, n))
-    top = max(cands, key=lambda c: (c[1], c[2], c[3] or 0))
-    largest = evaluate(plan, top[4], model, rig, draws=draws, seed=seed, family="target",
-                       setting=top[4].describe())
-    if best is None:
-        assert largest.forecast is not None
-        best_checks = check(targets, largest.forecast)
-    return Search(best, best_checks, largest, tried, skipped)
+    if best is None:  # the Monte Carlo's scatter: the largest met, no cheaper one did
+        best, best_checks = largest, check(targets, largest.forecast)
+    return Search(best, best_checks, largest, tried + 1, skipped)
