@@ -162,7 +162,8 @@ def _run(args: argparse.Namespace) -> int:
     print("target search (never changed: the preparation, the tare, the levels, the order, "
           "and what the model does not know, such as packing history)")
     s = search(plan, model, targets, rig, allowed=allowed, draws=args.draws,
-               seed=args.seed, max_repeats=args.max_repeats)
+               seed=args.seed, max_repeats=args.max_repeats,
+               progress=lambda msg: print(f"rig plan: {msg}", file=sys.stderr))
     print("\n".join(target_lines(s)))
     if s.best is None:
         return EXIT_FAULTED

@@ -188,10 +188,12 @@ def relocated(data: dict[str, Any], protocol: Path, out: Path) -> dict[str, Any]
     rig = data.get("rig")
     if isinstance(rig, str) and not Path(rig).is_absolute():
         target = (protocol.parent / rig).resolve()
-        try:
-            import os
+        import os
 
-            data = {**data, "rig": os.path.relpath(target, out.parent.resolve())}
+        try:
+            rel = os.path.relpath(target, out.parent.resolve())
         except ValueError:  # another drive
-            data = {**data, "rig": str(target)}
+            rel = str(target)
+        # beside the protocol or below it: relative; anywhere else: the absolute path
+        data = {**data, "rig": str(target) if rel.startswith(("../..", "..\\..")) else rel}
     return data

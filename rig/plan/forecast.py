@@ -15,15 +15,17 @@ import math
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from rig.analysis import Estimate
 from rig.analysis.derived import wire_mu
-from rig.plan.design import PullSpec
+from rig.plan.design import PullSpec, design
 from rig.plan.model import MeasurementModel, PullModel
 from rig.report.runs import Campaign, PullRecord
 from rig.report.tables import LEFT_OUT, FitRow, fits, points
+from rig.vocabulary.plan import Plan
 
 
 @dataclass(frozen=True)
@@ -120,9 +122,15 @@ def draw_fits(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
     return fits(points(synthetic_campaign(specs, model, seed, draw)))
 
 
-def forecast(specs: Sequence[PullSpec], model: MeasurementModel, *, draws: int = 200,
-             seed: int = 0) -> Forecast:
-    """Per-quantity forecast errors of the design ``specs`` (see the module doc)."""
+def forecast(protocol: Sequence[PullSpec] | Plan | str | Path, model: MeasurementModel, *,
+             draws: int = 200, seed: int = 0) -> Forecast:
+    """Per-quantity forecast errors of a protocol (see the module doc): its file (checked
+    as ``rig validate`` does, against its own ``rig:``), its `Plan`, or its design."""
+    if isinstance(protocol, str | Path):
+        from rig.protocol.load import load_protocol
+
+        protocol = load_protocol(protocol)
+    specs = design(protocol) if isinstance(protocol, Plan) else list(protocol)
     values: dict[str, list[float]] = {}
     stated: dict[str, list[float]] = {}
     meta: dict[str, FitRow] = {}

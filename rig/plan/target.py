@@ -10,10 +10,13 @@ target holds for every forecast quantity it names.
 The search changes only repeats, pull distance and the number of velocities (log-spaced
 over the protocol's own range), each as the operator allows: never the preparation, the
 tare, the levels, the order, or anything the model does not know (packing history). It
-walks the candidates from the least rig time up, forecasting each; a candidate no larger
-in any knob than one that failed is skipped (more repeats, longer pulls and more
-velocities over the same range never raise the forecast error, up to the Monte Carlo's
-own scatter).
+walks the candidates from the least rig time up: each is first screened with a fifth
+of the draws (at least 20) and forecast in full only when no error is more than 25 %
+above its target; the first that meets every target in full is the proposal. A
+candidate no larger in any knob than one that failed is skipped (more repeats, longer
+pulls and more velocities over the same range do not raise the forecast error, up to
+the Monte Carlo's own scatter). When even the largest candidate (every allowed knob at
+its largest) misses a target, nothing smaller is tried: the target is unreachable.
 """
 
 from __future__ import annotations
@@ -169,6 +172,10 @@ class Search:
 ALLOWED = ("repeats", "distance", "velocities")
 
 
+def _loosened(t: Target, factor: float) -> Target:
+    return Target(t.text, t.parameter, t.qualifier, t.value * factor, t.relative, t.unit)
+
+
 def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
            rig: RigConfig | None, *, allowed: Sequence[str] = ALLOWED, draws: int = 200,
            seed: int = 0, max_repeats: int = 6,
@@ -193,7 +200,7 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         raise PlanError(f"{plan.path}: no allowed variant of the protocol is valid")
     cands.sort(key=lambda c: c[0])
     failed: list[tuple[int, float, int | None]] = []
-    tried = skipped = 0
+    tried = skipped = screened = 0
     best: Row | None = None
     best_checks: list[Check] = []
 
@@ -209,21 +216,34 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     if not all(c.met for c in check(targets, largest.forecast)):
         # every knob at its largest misses: no smaller candidate meets it either
         return Search(None, check(targets, largest.forecast), largest, 1, len(cands) - 1)
+    screen = max(draws // 5, 20)
     for seconds, r, f, n, v in cands:
         if dominated(r, f, n):
             skipped += 1
             continue
+        # screening with fewer draws: a candidate clearly short of a target (its error
+        # 25 % above it, beyond the screen's own scatter) is not forecast in full
+        if screen < draws:
+            quick = evaluate(plan, v, model, rig, draws=screen, seed=seed)
+            assert quick.forecast is not None
+            if not all(c.met for c in check([_loosened(t, 1.25) for t in targets],
+                                             quick.forecast)):
+                failed.append((r, f, n))
+                screened += 1
+                continue
         row = evaluate(plan, v, model, rig, draws=draws, seed=seed, family="target",
                        setting=v.describe())
         tried += 1
-        if progress is not None:
-            progress(f"tried {v.describe()}: {seconds / 3600:.1f} h")
         assert row.forecast is not None
         checks = check(targets, row.forecast)
-        if all(c.met for c in checks):
+        ok = all(c.met for c in checks)
+        if progress is not None:
+            progress(f"candidate {tried}: {v.describe()}, {seconds / 3600:.1f} h: "
+                     + ("meets every target" if ok else "misses"))
+        if ok:
             best, best_checks = row, checks
             break
         failed.append((r, f, n))
     if best is None:  # the Monte Carlo's scatter: the largest met, no cheaper one did
         best, best_checks = largest, check(targets, largest.forecast)
-    return Search(best, best_checks, largest, tried + 1, skipped)
+    return Search(best, best_checks, largest, tried + 1, skipped + screened)
