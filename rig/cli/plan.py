@@ -87,6 +87,7 @@ def _run(args: argparse.Namespace) -> int:
         forecast_lines,
         model_lines,
         proposal_text,
+        pull_lines,
         target_lines,
         variation_lines,
         write_csv,
@@ -138,6 +139,7 @@ def _run(args: argparse.Namespace) -> int:
           f"(intruder x level x velocity), rig time {plan.estimated_s / 3600:.1f} h "
           "(rig validate's estimate)")
     print("\n".join(model_lines(model)))
+    print("\n".join(pull_lines(specs, model)))
     base = evaluate(plan, Variant(), model, rig, draws=args.draws, seed=args.seed,
                     family="protocol", setting="as written")
     assert base.forecast is not None

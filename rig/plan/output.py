@@ -8,12 +8,13 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from rig.plan.design import dump, relocated, variant_data
+from rig.plan.design import PullSpec, dump, relocated, variant_data
 from rig.plan.forecast import Forecast, Quantity
 from rig.plan.model import MeasurementModel
 from rig.plan.target import Check, Search
 from rig.plan.variations import Row
 from rig.vocabulary.plan import Plan
+from rig.vocabulary.values import format_velocity
 
 
 def value_text(q: Quantity, x: float) -> str:
@@ -28,6 +29,23 @@ def model_lines(model: MeasurementModel) -> list[str]:
     lines = ["measurement model"]
     for name, value, src in model.parameters():
         lines.append(f"  {name:<20} {value}" + (f"   [{src}]" if src else ""))
+    return lines
+
+
+def pull_lines(specs: Sequence[PullSpec], model: MeasurementModel) -> list[str]:
+    """One line per pull kind of the design: what the model says one pull yields."""
+    lines = [f"  {'pull kind':<34} {'force':>10} {'scatter':>8} {'within':>8} {'overshoot':>9}"
+             f" {'leftover':>9} {'window':>16} {'corr.':>8}  steady"]
+    for s in sorted(specs, key=lambda s: (s.series, s.vibration, s.velocity_m_s)):
+        pm = model.pull(s)
+        kind = f"{s.series} {s.vibration} {format_velocity(s.velocity_m_s)} x{s.repeats}"
+        window = (f"{pm.window_start_m * 1e3:.2g}+{pm.window_m * 1e3:.3g} mm"
+                  if math.isfinite(pm.window_start_m) else "-")
+        corr = f"{pm.corr_length_m * 1e6:.3g} um" if math.isfinite(pm.corr_length_m) else "-"
+        lines.append(f"  {kind:<34} {pm.force_n * 1e3:>7.4g} mN {pm.run_scatter * 100:>7.2f}%"
+                     f" {pm.within * 100:>7.3f}% {pm.overshoot * 100:>8.1f}%"
+                     f" {pm.bias * 100:>8.3f}% {window:>16} {corr:>8}  "
+                     + ("yes" if pm.steady else f"NO ({pm.note})"))
     return lines
 
 
