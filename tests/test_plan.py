@@ -81,7 +81,7 @@ def test_paper_wire_like_protocol_forecasts_every_fit_of_its_report(paperish, ca
     assert main(["plan", str(paperish), "--sim", "--draws", "20", "--no-variations",
                  "--out", str(paperish.parent)]) == 0
     out = capsys.readouterr().out
-    for key in ("V* [wire 100 %]", "V* (V -> 0) [wire 100 %]", "mu0 [wire 0 %, all velocities]",
+    for key in ("V* [wire 100 %]", "V* (V -> 0) [wire 100 %]", "mu_eff(V0) [wire 0 %, all velocities]",
                 "beta_est [wire 0 %]"):
         assert key in out
 
@@ -110,8 +110,11 @@ def test_longer_pulls_buy_almost_nothing_when_run_scatter_dominates(paperish, mo
     assert longer > 0.95 * base  # 3x the pull: within 5 % of the same error
     # ... while without run scatter the pull's own noise matters: the model says so
     quiet = sim_model_without_scatter()
-    e1 = _err(forecast(design(plan), quiet, draws=60, seed=4), "V* [wire 100 %]")
-    e3 = _err(forecast(design(long), quiet, draws=60, seed=4), "V* [wire 100 %]")
+    # (beta: with 0.6 % errors the 100 % curve's linearity test keeps too few velocities
+    # for a V*, which the report then refuses)
+    key = "beta [wire 0 %, all velocities]"
+    e1 = _err(forecast(design(plan), quiet, draws=60, seed=4), key)
+    e3 = _err(forecast(design(long), quiet, draws=60, seed=4), key)
     assert e3 < 0.8 * e1
 
 
