@@ -81,8 +81,8 @@ def test_paper_wire_like_protocol_forecasts_every_fit_of_its_report(paperish, ca
     assert main(["plan", str(paperish), "--sim", "--draws", "20", "--no-variations",
                  "--out", str(paperish.parent)]) == 0
     out = capsys.readouterr().out
-    for key in ("V* [wire 100 %]", "V* (V -> 0) [wire 100 %]", "mu_eff(V0) [wire 0 %, all velocities]",
-                "beta_est [wire 0 %]"):
+    for key in ("V* [wire 100 %]", "V* (V -> 0) [wire 100 %]",
+                "mu_eff(V0) [wire 0 %, all velocities]", "beta_est [wire 0 %]"):
         assert key in out
 
 

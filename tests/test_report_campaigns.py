@@ -143,7 +143,7 @@ steps:
 
 def _bead_protocol(diameters: tuple[int, ...], velocity: str) -> str:
     text = BEAD.format(rig=SIM_RIG)
-    sweeps = [("wire", "wire", "8 mm")] + [(f"bead {d} mm", f"{{bead: {d} mm}}", "4 mm")
+    sweeps = [("wire", "wire", "8 mm")] + [(f"bead {d} mm", f"{{bead: {d} mm}}", "10 mm")
                                           for d in diameters]
     for i, (name, intruder, distance) in enumerate(sweeps):
         if i:

@@ -140,6 +140,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         #: progress, displays, the daemon; they must be quick.
         self.blocks = BlockListeners()
         self.t_s = 0.0  # the run's clock: seconds of DAQ time
+        self.tare_stderr_n = 0.0  # the standard error of the tare in use (0: none taken)
         self._unit: UnitWriter | None = None  # the run file's record of the unit running
         self.attrs: dict[str, float | str] = {}  # written with the unit's end
         self._tables: dict[str, TableWriter] = {}
@@ -241,7 +242,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
             drive_frequency_hz=float(rb.frequency) if rb is not None else None,
             calibration=None if cal is None else (tuple(map(float, cal[0])),
                                                   tuple(map(float, cal[1]))),
-            stage_m=self.last_position_m)
+            stage_m=self.last_position_m, tare_stderr_n=self.tare_stderr_n)
 
     def restore(self, state: RigState) -> None:
         """Carry ``state`` over from an earlier session of the run: tare, intruder and
@@ -249,6 +250,8 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
         settled (a unit that set none runs at the level it would have had)."""
         if state.tare_n is not None:
             self.inst.daq.tare_n = float(state.tare_n)
+        if state.tare_stderr_n is not None:
+            self.tare_stderr_n = float(state.tare_stderr_n)
         self.mounted = state.intruder
         if state.calibration is not None:
             self.drive.calibration = (np.asarray(state.calibration[0]),

@@ -42,6 +42,7 @@ class MotionCommands:
     events: Events
     t_s: float
     last_position_m: float | None
+    tare_stderr_n: float
     return_velocity: float
     _prefixes: dict[str, int]
     _pull_means: list[tuple[float, float, int]]
@@ -116,7 +117,8 @@ class MotionCommands:
             S.INTRUDER: getattr(intruder, "name", "wire"),
             S.BEAD_DIAMETER: getattr(intruder, "bead_diameter_m", None) or 0.0,
             S.DRIVE_VPP: self.drive.vpp, S.DRIVE_FRACTION: self.drive.vpp / self.drive.max_vpp,
-            S.DRIVE_FREQUENCY: self.drive.frequency_hz if self.drive.vpp > 0 else 0.0})
+            S.DRIVE_FREQUENCY: self.drive.frequency_hz if self.drive.vpp > 0 else 0.0,
+            S.TARE_STDERR: self.tare_stderr_n})
         t0 = self.t_s
         try:
             self._loop(cmd.name, planned, cmd.record, velocity=v, phase=phase)

@@ -41,6 +41,7 @@ class RigState:
     drive_frequency_hz: float | None = None
     calibration: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # (Vpp, m/s^2)
     stage_m: float | None = None  # m, where the stage last reported it was
+    tare_stderr_n: float | None = None  # N, the standard error of the tare in use
 
     def to_json(self) -> dict[str, Any]:
         out = asdict(self)
@@ -71,7 +72,7 @@ class RigState:
             drive_frequency_hz=number("drive_frequency_hz"),
             calibration=None if cal is None else (tuple(float(x) for x in cal[0]),
                                                    tuple(float(x) for x in cal[1])),
-            stage_m=number("stage_m"))
+            stage_m=number("stage_m"), tare_stderr_n=number("tare_stderr_n"))
 
     def describe(self) -> str:
         parts = []

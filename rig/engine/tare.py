@@ -37,6 +37,7 @@ class TareCommand:
     attrs: dict[str, float | str]
     events: Events
     t_s: float
+    tare_stderr_n: float
 
     def _do_tare(self, cmd: c.Tare) -> float:
         phase = self._phase("tare", MOVE_RECORD)
@@ -56,8 +57,9 @@ class TareCommand:
         tare = float(daq.tare_n) + held
         daq.tare_n = tare
         n = block.force.size
+        self.tare_stderr_n = _stderr(block.force, 1.0 / phase.rates["force"])
         self.attrs.update({S.TARE_N: tare, S.TARE_DURATION: n / phase.rates["force"],
-                           S.TARE_SETTLE: settled_after})
+                           S.TARE_SETTLE: settled_after, S.TARE_STDERR: self.tare_stderr_n})
         self.events("tare", f"tare {tare:.5g} N over {cmd.duration_s:g} s, after the force "
                     f"settled for {settled_after:.0f} s", t_s=self.t_s, tare_n=tare,
                     settle_s=settled_after)
@@ -90,3 +92,16 @@ class TareCommand:
         self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "
                     "s at rest: tared anyway", t_s=self.t_s)
         return self.t_s - t0
+
+
+def _stderr(force: np.ndarray, dt: float) -> float:
+    """The error of the tare's mean: blocking over its correlated samples (a tare is a
+    mean like a pull's), the samples' own scatter over sqrt(n) when too few to block."""
+    from rig.analysis import AnalysisError
+    from rig.analysis.steady import steady_mean
+
+    try:
+        return float(steady_mean(force, dt=dt).stderr)
+    except AnalysisError:
+        n = force.size
+        return float(np.std(force, ddof=1) / math.sqrt(n)) if n > 1 else 0.0

@@ -469,14 +469,19 @@ def _pull(run_id: str, uid: str, label: str, att: h5py.Group, cell: Cell,
                            params.get("intruder", "wire"))) or "wire"
     diameter = _float(_attr(att, Summary.attr(Summary.BEAD_DIAMETER),
                             params.get("bead_diameter_m", 0.0)), 0.0)
-    if intruder == "bead":
-        scale = options.bead_scale_m or (cell.d / 3.0)
-    else:
-        scale = options.wire_scale_m or (WIRE_STEADY_AFTER_M / 3.0)
+    wire_scale = options.wire_scale_m or (WIRE_STEADY_AFTER_M / 3.0)
+    # a bead pull drags the wire too: its force relaxes from both overshoots, the
+    # bead's (about a grain) and the wire's (a few mm), and the window waits for both
+    scale = max(options.bead_scale_m or (cell.d / 3.0), wire_scale) if intruder == "bead" \
+        else wire_scale
     try:
         res = analyse_pull(x, force, overshoot_scale_m=scale, dt=None)
     except AnalysisError as exc:
         return f"no steady window: {exc}"
+    tare_se = _float(_attr(att, Summary.attr(Summary.TARE_STDERR), 0.0), 0.0)
+    if tare_se > 0:  # the tare in use is part of the force: its error too
+        res = replace(res, force=replace(res.force, stderr=math.hypot(res.force.stderr,
+                                                                     tare_se)))
     w = res.window
     notes = [] if w.steady else ["not steady: " + w.rule.split("; ")[-1]]
     if res.force.value < 0:

@@ -355,6 +355,8 @@ class Summary(Node):
     TARE_N = Attr("tare_n", "the tare offset after this tare", "N")
     TARE_DURATION = Attr("tare_duration", "samples the tare averaged, in time", "s")
     TARE_SETTLE = Attr("tare_settle", "how long the force took to settle before it", "s")
+    TARE_STDERR = Attr("tare_stderr", "standard error of the tare in use (its mean's error, "
+                       "blocking): part of every later pull's force error", "N")
 
     @classmethod
     def attr(cls, key: str) -> str:
