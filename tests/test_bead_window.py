@@ -14,7 +14,6 @@ from rig.cli import main
 from rig.protocol.rigload import SIM_RIG
 from rig.report.runs import Options, load_campaign
 from simulators.packing.drag import DragModel
-from simulators.simrig.config import SimRigConfig
 
 PROTOCOL = """\
 protocol: bead-window
