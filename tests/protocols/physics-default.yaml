@@ -1,0 +1,2 @@
+# The built-in simulated rig, as a variant of the coverage ensembles.
+{}
