@@ -1,0 +1,107 @@
+"""The coverage of the report's stated errors on the simulated rig, with changed physics.
+
+``python -m rig.bench coverage [--out DIR] [--workers K] [--quick]``
+
+Runs `rig sim ensemble` on the three short campaigns of tests/protocols/ (coverage-wire:
+V*, V* (V -> 0), the log law, beta_est; coverage-bead: F_b against D and mu_eff ~ D^p;
+coverage-vanishing: the level where the threshold vanishes), each under the built-in
+physics and the two changed ones (tests/protocols/physics-a.yaml, physics-b.yaml), seeds
+from 100, then prints the table README "Coverage of the stated errors" quotes: per
+quantity and physics, the campaigns, the bias against the simulator's truth, the scatter
+against the stated error, and the fraction of campaigns whose 1-sigma interval covers
+the truth (68.3 % for an honest error) with its binomial error. Campaigns already in DIR
+are not run again: the same command resumes, or only prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+PROTOCOLS = ROOT / "tests" / "protocols"
+#: protocol -> campaigns per physics variant
+CAMPAIGNS = {"wire": 40, "bead": 30, "vanishing": 16}
+PHYSICS = ("physics-default", "physics-a", "physics-b")
+SEED0 = 100
+P68 = 0.6827
+
+
+def command(name: str, n: int, out: Path, workers: int) -> list[str]:
+    args = ["sim", "ensemble", str(PROTOCOLS / f"coverage-{name}.yaml"), "-n", str(n),
+            "--workers", str(workers), "--seed0", str(SEED0), "--out", str(out / name)]
+    for p in PHYSICS:
+        args += ["--sim-config", str(PROTOCOLS / f"{p}.yaml")]
+    return args
+
+
+def rows(out: Path) -> list[dict[str, str]]:
+    table = []
+    for name in CAMPAIGNS:
+        path = out / name / "ensemble.csv"
+        if path.exists():
+            with path.open(newline="") as fh:
+                table += list(csv.DictReader(fh))
+    return table
+
+
+def _f(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def _label(r: dict[str, str]) -> str:
+    where = " ".join(x for x in (r["series"], r["vibration"]) if x)
+    if r["fit"].startswith("log mu"):
+        where += ", " + r["fit"].split(", ", 1)[-1]
+    return f"{r['parameter']} [{where}]"
+
+
+def markdown(table: list[dict[str, str]]) -> str:
+    """The README's table: one line per quantity and physics with a truth."""
+    lines = ["| quantity | physics | n | truth | bias / sd | sd / stated error | "
+             "coverage (truth) | coverage (estimand) |", "|---|---|---|---|---|---|---|---|"]
+    for r in sorted(table, key=lambda r: (_label(r), r["variant"])):
+        n = int(r["n"] or 0)
+        if n < 3 or not math.isfinite(_f(r["truth"])):
+            continue
+        sd, bias = _f(r["sd"]), _f(r["bias"])
+        cov, ce = _f(r["coverage"]), _f(r["coverage_err"])
+        cove = _f(r["coverage_estimand"])
+        unit = r["unit"]
+        scale, shown = (1e3, "mm/s") if unit == "m/s" else (1.0, unit)
+        truth = f"{_f(r['truth']) * scale:.4g} {shown}".strip() + f" ({r['truth_kind']})"
+        lines.append(
+            f"| {_label(r)} | {r['variant'].removeprefix('physics-')} | {n} | {truth} | "
+            f"{bias / sd:+.2f} | {_f(r['sd_over_stderr']):.2f} | "
+            f"{cov:.0%} ± {ce:.0%} | {cove:.0%} |".replace("nan%", "-"))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m rig.bench coverage",
+                                     description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("coverage-ensembles"))
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--quick", action="store_true",
+                        help="3 campaigns per protocol and physics (a smoke test)")
+    parser.add_argument("--table-only", action="store_true",
+                        help="print the table of what DIR holds, run nothing")
+    args = parser.parse_args(argv)
+    from rig.cli import main as rig
+
+    if not args.table_only:
+        for name, n in CAMPAIGNS.items():
+            code = rig(command(name, 3 if args.quick else n, args.out, args.workers))
+            if code not in (0, 1):  # 1: some campaign failed, recorded in its result
+                return code
+    print(markdown(rows(args.out)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,29 @@
+"""The coverage benchmark's table (`python -m rig.bench coverage`), from an ensemble
+summary: one line per quantity and physics with a truth, velocities in mm/s."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from rig.bench import coverage
+
+
+def test_the_table_reads_the_ensembles_summaries(tmp_path: Path, capsys):
+    (tmp_path / "wire").mkdir()
+    fields = ["variant", "fit", "series", "vibration", "parameter", "unit", "n", "truth",
+              "truth_kind", "bias", "sd", "sd_over_stderr", "coverage", "coverage_err",
+              "coverage_estimand"]
+    rows = [["physics-a", "linear mu = V / V*", "wire", "100 %", "V*", "m/s", "40", "5e-4",
+             "model", "-1e-6", "1e-5", "1.05", "0.675", "0.074", "0.7"],
+            ["physics-a", "log mu = mu_eff(V0) + beta ln(V/V0), all velocities", "wire",
+             "0 %", "mu_eff(V0)", "", "40", "", "", "", "0.01", "", "", "", ""]]
+    with (tmp_path / "wire" / "ensemble.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(fields)
+        w.writerows(rows)
+    assert coverage.main(["--out", str(tmp_path), "--table-only"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 3  # header, rule, V* (mu_eff(V0) has no truth)
+    assert out[2] == ("| V* [wire 100 %] | a | 40 | 0.5 mm/s (model) | -0.10 | 1.05 | "
+                      "68% ± 7% | 70% |")
