@@ -13,11 +13,11 @@ def test_the_table_reads_the_ensembles_summaries(tmp_path: Path, capsys):
     (tmp_path / "wire").mkdir()
     fields = ["variant", "fit", "series", "vibration", "parameter", "unit", "n", "truth",
               "truth_kind", "bias", "sd", "sd_over_stderr", "coverage", "coverage_err",
-              "coverage_estimand"]
+              "coverage_estimand", "estimand"]
     rows = [["physics-a", "linear mu = V / V*", "wire", "100 %", "V*", "m/s", "40", "5e-4",
-             "model", "-1e-6", "1e-5", "1.05", "0.675", "0.074", "0.7"],
+             "model", "-1e-6", "1e-5", "1.05", "0.675", "0.074", "0.7", "4.9e-4"],
             ["physics-a", "log mu = mu_eff(V0) + beta ln(V/V0), all velocities", "wire",
-             "0 %", "mu_eff(V0)", "", "40", "", "", "", "0.01", "", "", "", ""]]
+             "0 %", "mu_eff(V0)", "", "40", "", "", "", "0.01", "", "", "", "", ""]]
     with (tmp_path / "wire" / "ensemble.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(fields)
@@ -25,5 +25,5 @@ def test_the_table_reads_the_ensembles_summaries(tmp_path: Path, capsys):
     assert coverage.main(["--out", str(tmp_path), "--table-only"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert len(out) == 3  # header, rule, V* (mu_eff(V0) has no truth)
-    assert out[2] == ("| V* [wire 100 %] | a | 40 | 0.5 mm/s (model) | -0.10 | 1.05 | "
-                      "68% ± 7% | 70% |")
+    assert out[2] == ("| V* [wire 100 %] | a | 40 | 0.5 mm/s (model) | -2.0% | -0.10 | "
+                      "1.05 | 68% ± 7% | 70% |")

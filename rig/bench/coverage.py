@@ -7,9 +7,12 @@ V*, V* (V -> 0), the log law, beta_est; coverage-bead: F_b against D and mu_eff 
 coverage-vanishing: the level where the threshold vanishes), each under the built-in
 physics and the two changed ones (tests/protocols/physics-a.yaml, physics-b.yaml), seeds
 from 100, then prints the table README "Coverage of the stated errors" quotes: per
-quantity and physics, the campaigns, the bias against the simulator's truth, the scatter
-against the stated error, and the fraction of campaigns whose 1-sigma interval covers
-the truth (68.3 % for an honest error) with its binomial error. Campaigns already in DIR
+quantity and physics, the campaigns, how far the fit's estimand (the same fit on the
+model's noise-free means, `rig.ensemble.truth`) lies from the model's parameter (what
+the quantity's definition costs on this design), the bias against the truth in units of
+the scatter, the scatter against the stated error, and the fraction of campaigns whose
+1-sigma interval covers the truth and the estimand (68.3 % for an honest error), with
+its binomial error. Campaigns already in DIR
 are not run again: the same command resumes, or only prints the table.
 """
 
@@ -63,8 +66,9 @@ def _label(r: dict[str, str]) -> str:
 
 def markdown(table: list[dict[str, str]]) -> str:
     """The README's table: one line per quantity and physics with a truth."""
-    lines = ["| quantity | physics | n | truth | bias / sd | sd / stated error | "
-             "coverage (truth) | coverage (estimand) |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| quantity | physics | n | truth | estimand - truth | bias / sd | "
+             "sd / stated error | coverage (truth) | coverage (estimand) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in sorted(table, key=lambda r: (_label(r), r["variant"])):
         n = int(r["n"] or 0)
         if n < 3 or not math.isfinite(_f(r["truth"])):
@@ -74,10 +78,14 @@ def markdown(table: list[dict[str, str]]) -> str:
         cove = _f(r["coverage_estimand"])
         unit = r["unit"]
         scale, shown = (1e3, "mm/s") if unit == "m/s" else (1.0, unit)
-        truth = f"{_f(r['truth']) * scale:.4g} {shown}".strip() + f" ({r['truth_kind']})"
+        t = _f(r["truth"])
+        truth = f"{t * scale:.4g} {shown}".strip() + f" ({r['truth_kind']})"
+        est = _f(r.get("estimand", ""))
+        definition = (f"{(est - t) / abs(t):+.1%}" if r["truth_kind"] == "model" and t
+                      and math.isfinite(est) else "-")
         lines.append(
             f"| {_label(r)} | {r['variant'].removeprefix('physics-')} | {n} | {truth} | "
-            f"{bias / sd:+.2f} | {_f(r['sd_over_stderr']):.2f} | "
+            f"{definition} | {bias / sd:+.2f} | {_f(r['sd_over_stderr']):.2f} | "
             f"{cov:.0%} ± {ce:.0%} | {cove:.0%} |".replace("nan%", "-"))
     return "\n".join(lines)
 

@@ -329,7 +329,9 @@ def mm_s(v: float) -> str:
 #: with the paper's where they differ.
 DEFINITIONS = {
     "V*": "mu_eff = V / V*: the inverse slope of a weighted line through the origin over "
-          "the linear regime at the highest vibration (the paper's V*)",
+          "the linear regime at the highest vibration (the paper's V*); a secant over the "
+          "velocities fitted, so it includes the friction's own growth with V there (on "
+          "the simulated rig 2-5 % below the V -> 0 slope for velocities up to 0.4 V*)",
     "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the same points "
                    "(unbiased by a mild curvature, at the price of a larger error)",
     "beta": "d mu_eff / d ln V of a weighted line mu_eff = mu_eff(V0) + beta ln(V / V0) "
