@@ -118,6 +118,10 @@ def test_bead_slope_and_exponent_errors_are_honest():
     cov, found, n = coverage(rng, design, lambda r: r.parameter == "exponent p", -1.0, 800)
     assert found == 1.0
     assert_honest(cov, n)
+    # the intercept carries the wire partner's error, common to every F_b of the group
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "intercept a", 0.0, 800)
+    assert found == 1.0
+    assert_honest(cov, n)
 
 
 def test_two_bead_sizes_give_no_slope_with_a_small_error():

@@ -669,12 +669,15 @@ def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
 
 def _bead_cov(group: Sequence[Point], wire: Point | None) -> tuple[np.ndarray, int]:
     """Covariance of F_b over the diameters of one (vibration, V), and its pool dof: each
-    bead point's own run scatter (pooled over the group, relative to its total force),
-    plus the wire partner's error, common to every F_b = F(wire + bead) - F(wire)."""
-    w8 = _weights(group, "force_n", "force_rms")
-    cov = np.diag(w8.e**2)
-    if wire is not None and wire.count > 1 and math.isfinite(wire.force_stderr):
-        cov = cov + wire.force_stderr**2
+    bead point's run scatter on the diagonal, plus the wire partner's error in every
+    element (common to every F_b = F(wire + bead) - F(wire)). The scatter is one relative
+    run scatter pooled over the bead points and the wire's (the run scatter of a total
+    force): the wire's own 3 repeats would give its error to 50 % only."""
+    members = [*group, *([wire] if wire is not None and wire.count > 1 else [])]
+    w8 = _weights(members, "force_n", "force_rms")
+    cov = np.diag(w8.e[:len(group)] ** 2)
+    if len(members) > len(group):
+        cov = cov + w8.e[-1] ** 2
     return cov, w8.pool_dof
 
 
