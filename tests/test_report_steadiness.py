@@ -75,8 +75,9 @@ def test_a_point_with_no_steady_pull_is_marked_and_left_out_of_the_fits():
     # the same campaign, all steady: the fit takes the 3 velocities
     (full,) = [r for r in tables.fits(tables.points(_campaign(set()))) if r.parameter == "V*"]
     assert full.n == 3 and "not-steady" not in full.note
-    assert vstar.n == 2, vstar
-    assert "1 not-steady point(s) left out (V = 0.001 m/s)" in vstar.note
+    # 2 velocities are left: a line through them tests nothing, so no V* (and why)
+    assert vstar.value != vstar.value and "not fitted" in vstar.note, vstar
+    assert "1 not-steady point(s) left out (V = 1 mm/s)" in vstar.note
     (left,) = [r for r in rows if r.fit == tables.LEFT_OUT]
     assert (left.vibration, left.velocity_m_s, left.value) == ("100 %", 1e-3, p.mu_eff)
     # the unvibrated curve's fits are untouched
