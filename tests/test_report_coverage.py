@@ -132,7 +132,7 @@ def test_two_bead_sizes_give_no_slope_with_a_small_error():
     assert math.isnan(row.stderr) and "not fitted" in row.note
 
 
-GAMMA_MAX = 1.95  # the threshold 1 - gamma vanishes at the drive fraction 1 / 1.95 = 0.513
+GAMMA_MAX = 3.0  # the simulated rig's: the threshold 1 - gamma vanishes at 1 / 3
 
 
 def _mu_spring_block(v: float, level: float) -> float:
@@ -146,16 +146,25 @@ def _mu_spring_block(v: float, level: float) -> float:
 
 def test_the_vanishing_level_is_extrapolated_to_v0_with_an_honest_error():
     """Read at the lowest velocity, the level came out 0.6027 +- 0.0001 for a true 0.513:
-    the finite-V threshold sits far above 1 - gamma (it goes like sqrt(V))."""
+    the finite-V threshold sits far above 1 - gamma (it goes like sqrt(V)). And the
+    levels beyond it, whose sqrt(V) 'threshold' is ~0 with a tiny absolute error, must
+    not pin the line: with them in it the scatter was 1.7 times the stated error."""
     rng = np.random.default_rng(13)
-    levels = (0.0, 0.1, 0.2, 0.3, 0.4, 0.6, 0.8, 1.0)
-    design = [({"v": v, "vib": f"{lv:.0%}", "level": lv}, _mu_spring_block(v, lv), 3)
-              for lv in levels for v in (1e-6, 3.3e-6, 1e-5, 1e-4, 1e-3)]
+    levels = (0.0, 0.08, 0.16, 0.24, 0.5, 1.0)  # as tests/protocols/coverage-vanishing
+    design = [({"v": v, "vib": f"{lv:.0%}", "level": lv}, _mu_spring_block(v, lv), 2)
+              for lv in levels for v in (2e-6, 5e-6, 1e-5)]
     truth = 1 / GAMMA_MAX
-    cov, found, n = coverage(rng, design, lambda r: r.fit.startswith("threshold vanishing"),
-                             truth, 300)
-    assert found > 0.95
-    assert_honest(cov, n)
+    values, errors = [], []
+    for _ in range(400):
+        (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+                  if r.fit.startswith("threshold vanishing")]
+        values.append(row.value)
+        errors.append(row.stderr)
+    v, e = np.array(values), np.array(errors)
+    assert np.all(np.isfinite(v))
+    assert 0.8 < float(np.std(v, ddof=1) / np.mean(e)) < 1.25
+    assert abs(float(np.mean(v)) - truth) < 3 * float(np.std(v)) / math.sqrt(v.size) + 2e-3
+    assert_honest(float(np.mean(np.abs(v - truth) <= e)), v.size)
 
 
 @pytest.mark.parametrize("repeats", [1, 3])

@@ -611,41 +611,61 @@ def _threshold(cp: Sequence[Point]) -> tuple[float, float, int] | None:
     return float(coef[0]), scale * math.sqrt(float(cov[0, 0])), dof
 
 
+def _vanishing_from_thresholds(lv: np.ndarray, ths: Sequence[tuple[float, float, int]],
+                               n_levels: int) -> FitRow:
+    """The falling branch: from the lowest level up, the levels whose threshold is present
+    (above 2 of its sigmas) and falls; a weighted line through them, extrapolated to 0
+    (the spring-block F_th = 1 - gamma, gamma proportional to the drive). The levels
+    beyond only show that it has vanished: the sqrt(V) extrapolation of a linear curve is
+    near 0 with a tiny absolute error, which would pin any line through it."""
+    mu = np.array([t[0] for t in ths])
+    err = np.array([t[1] for t in ths])
+    if not np.all(np.isfinite(err) & (err > 0)):
+        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                        "the thresholds' errors are unknown (one repeat and no residual "
+                        "degree of freedom per level)")
+    branch: list[int] = []
+    for i in np.argsort(lv, kind="stable"):
+        present = mu[i] > 2 * err[i]
+        falls = not branch or mu[i] < mu[branch[-1]] + 2 * math.hypot(err[i],
+                                                                      err[branch[-1]])
+        if not (present and falls):
+            break
+        branch.append(int(i))
+    if len(branch) < 2:
+        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                        f"{len(branch)} level(s) with a threshold: a line needs 2")
+    coef, cov, chi2 = _gls(lv[branch], mu[branch], np.diag(err[branch] ** 2))
+    a, b = float(coef[0]), float(coef[1])
+    if not b < 0:
+        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                        "the threshold does not fall with the vibration")
+    x0 = -a / b
+    grad = np.array([-1.0 / b, a / b**2])
+    dof_fit = len(branch) - 2
+    scale = math.sqrt(chi2 / dof_fit) if dof_fit > 0 and chi2 > dof_fit else 1.0
+    beyond = n_levels - len(branch)
+    return _row(VANISHING_FIT, "wire", "", math.nan, "drive fraction", x0,
+                scale * math.sqrt(max(float(grad @ cov @ grad), 0.0)), "", len(branch),
+                chi2 / dof_fit if dof_fit > 0 else math.nan,
+                note=f"V -> 0 thresholds mu_eff = mu_th + c sqrt(V) over the "
+                f"{SQRT_VELOCITIES} lowest velocities of each level; a line through the "
+                f"{len(branch)} lowest levels, where it is present and falls, extrapolated "
+                f"to 0 ({beyond} level(s) beyond show none"
+                + ("; beyond the levels measured" if beyond == 0 else "")
+                + "); error: delta method on the thresholds' errors (Student t of their "
+                "repeats), widened by the line's residuals")
+
+
 def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
     """The level where the V -> 0 threshold vanishes (see DEFINITIONS): each level's
-    threshold extrapolated with sqrt(V), then `threshold_vanishing` (line through the
-    thresholds, floor 0 beyond); without 2 velocities per level, the finite-V level,
-    named so."""
+    threshold extrapolated with sqrt(V), then `_vanishing_from_thresholds`; without 2
+    velocities per level, the finite-V level, named so."""
     levels = list(wire)
     lv = np.array([_nanmean(p.level for p in wire[v]) for v in levels])
     ths = [_threshold(wire[v]) for v in levels]
     if all(t is not None for t in ths):
-        mu = np.array([t[0] for t in ths])  # type: ignore[index]
-        err = np.array([t[1] for t in ths])  # type: ignore[index]
-        dof = min(t[2] for t in ths)  # type: ignore[index]
-        if not np.all(np.isfinite(err) & (err > 0)):
-            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                             "the thresholds' errors are unknown (one repeat and no "
-                             "residual degree of freedom per level)")]
-        try:
-            # the floor is fitted: beyond the vanishing level the sqrt(V) extrapolation of a
-            # linear curve gives a small value near 0, not exactly 0
-            tv = threshold_vanishing(lv, mu, err)
-        except AnalysisError as exc:
-            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                             str(exc))]
-        if not tv.found:
-            return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                             tv.method)]
-        t = _t_one_sigma(dof)
-        return [_row(VANISHING_FIT, "wire", "", math.nan, "drive fraction", tv.level,
-                     tv.level_stderr * t, "", len(tv.used),
-                     note=f"V -> 0 thresholds mu_eff = mu_th + c sqrt(V) over the "
-                     f"{SQRT_VELOCITIES} lowest velocities of each level, then a line through "
-                     f"them to the floor of the levels beyond ({len(tv.used)} of {len(levels)} "
-                     "levels on the line"
-                     + (", extrapolated" if tv.extrapolated else "")
-                     + f"); error: delta method, Student t with {dof} dof")]
+        return [_vanishing_from_thresholds(lv, ths, len(levels))]  # type: ignore[arg-type]
     lows = [wire[v][0] for v in levels]
     if not all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
                for p in lows):
