@@ -183,3 +183,22 @@ def test_every_fitted_quantity_has_its_definition():
     rows = tables.fits(tables.points(campaign(rng, design)))
     assert rows and all(r.definition for r in rows), [r.parameter for r in rows
                                                       if not r.definition]
+
+
+def test_a_vanishing_level_the_design_cannot_give_is_named_or_refused():
+    """A level left with one velocity has no V -> 0 threshold: with the same lowest
+    velocity everywhere the report gives the finite-V level, named so; otherwise it
+    refuses with the reason (the row was silently missing)."""
+    rng = np.random.default_rng(2)
+
+    def design(kept: float):
+        return [({"v": v, "vib": f"{lv:.0%}", "level": lv}, _mu_spring_block(v, lv), 2)
+                for lv in (0.0, 0.08, 0.16, 0.24, 0.5) for v in (2e-6, 5e-6, 1e-5)
+                if not (lv == 0.16 and v != kept)]
+
+    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design(2e-6))))
+              if r.fit.startswith("threshold vanishing")]
+    assert row.fit.endswith("at a finite V") and row.parameter == "drive fraction at V"
+    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design(5e-6))))
+              if r.fit.startswith("threshold vanishing")]
+    assert math.isnan(row.value) and "16%" in row.note and "not fitted" in row.note

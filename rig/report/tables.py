@@ -669,7 +669,11 @@ def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
     lows = [wire[v][0] for v in levels]
     if not all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
                for p in lows):
-        return []
+        short = [v for v, t in zip(levels, ths, strict=True) if t is None]
+        return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
+                         f"vibration {', '.join(short)}: fewer than 2 steady velocities, "
+                         "so no V -> 0 threshold there, and the levels' lowest velocities "
+                         "differ, so no finite-V level either")]
     w8 = _weights(lows)
     if w8.pool_dof <= 0:
         return [_refused(VANISHING_FIT, "wire", "", lows[0].velocity_m_s,
