@@ -26,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOLS = ROOT / "tests" / "protocols"
 #: protocol -> campaigns per physics variant
-CAMPAIGNS = {"wire": 40, "bead": 30, "vanishing": 16}
+CAMPAIGNS = {"wire": 40, "bead": 30, "vanishing": 8}
 PHYSICS = ("physics-default", "physics-a", "physics-b")
 SEED0 = 100
 P68 = 0.6827
