@@ -22,7 +22,8 @@ from pathlib import Path
 from rig.cli.helptext import verb
 from rig.errors import EXIT_FAULTED, EXIT_INVALID, EXIT_OK, ConfigError
 
-ALLOWED = ("repeats", "distance", "velocities")
+#: what --target may change (rig.plan.search.ALLOWED; not imported: numpy at startup)
+ALLOWED = ("repeats", "distance", "velocities", "per-level")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -31,7 +32,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
              details="The measurement model comes from the simulated rig's physics (--sim) "
                      "or from earlier run files of the same rig (--from). The forecast runs "
                      "synthetic campaigns through the report's own fits. --target changes "
-                     "only repeats, pull distance and the number of velocities (--allow); "
+                     "only repeats, pull distance and the velocities, per vibration "
+                     "level (--allow); "
                      "never the preparation, the levels or what the model does not know "
                      "(packing history).\nExit 1: no allowed protocol reaches a target (the "
                      "best reachable error is printed).",
@@ -56,8 +58,12 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                         "'V*: 0.01 mm/s'; may be repeated (default: none)")
     p.add_argument("--allow", default=",".join(ALLOWED),
                    help="what --target may change, comma separated, of "
-                        f"{', '.join(ALLOWED)} (default: all three)")
-    p.add_argument("--max-repeats", type=int, default=6, help="most repeats --target tries")
+                        f"{', '.join(ALLOWED)} (default: all)")
+    p.add_argument("--max-repeats", type=int, default=12,
+                   help="most repeats --target tries (default: 12)")
+    p.add_argument("--keep-fits", action="store_true",
+                   help="--target keeps every fit the protocol as written makes (default: "
+                        "only the targets count; the fits given up are listed)")
     p.add_argument("--draws", type=int, default=200,
                    help="synthetic campaigns per forecast")
     p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo")
@@ -93,7 +99,8 @@ def _run(args: argparse.Namespace) -> int:
         write_csv,
         write_figure,
     )
-    from rig.plan.target import parse_target, search
+    from rig.plan.search import search
+    from rig.plan.target import parse_target
     from rig.plan.variations import evaluate, variations
     from rig.protocol.errors import ProtocolError
     from rig.protocol.library import resolve
@@ -161,10 +168,11 @@ def _run(args: argparse.Namespace) -> int:
                             + (f" matching [{c.target.qualifier}]" if c.target.qualifier
                                else "") + f" for {protocol}; its quantities are: "
                             + "; ".join(q.key for q in base.forecast.quantities))
-    print("target search (never changed: the preparation, the tare, the levels, the order, "
-          "and what the model does not know, such as packing history)")
+    print("target search (never changed: the preparation, the tare, the levels, the sweeps' "
+          "order keyword and seed, and what the model does not know, such as packing "
+          "history)")
     s = search(plan, model, targets, rig, allowed=allowed, draws=args.draws,
-               seed=args.seed, max_repeats=args.max_repeats,
+               seed=args.seed, max_repeats=args.max_repeats, keep_fits=args.keep_fits,
                progress=lambda msg: print(f"rig plan: {msg}", file=sys.stderr))
     print("\n".join(target_lines(s)))
     if s.best is None:

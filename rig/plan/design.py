@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from rig.config import RigConfig
+from rig.plan.levels import LevelChoice, split_steps
 from rig.protocol.load import loads_protocol
 from rig.steps.pull import Pull
 from rig.units import to_si
@@ -79,9 +80,13 @@ class Variant:
     distance_factor: float = 1.0
     velocities: tuple[float, ...] | None = None  # m/s, in every sweep over velocity
     levels: tuple[str, ...] | None = None  # vibration levels as written ("50 %")
+    #: repeats and velocities per vibration level (`rig.plan.levels`), over the above
+    per_level: tuple[LevelChoice, ...] | None = None
 
     def describe(self) -> str:
         parts = []
+        if self.per_level is not None:
+            parts.append("; ".join(c.describe() for c in self.per_level))
         if self.repeats is not None:
             parts.append(f"repeats {self.repeats}")
         if self.distance_factor != 1.0:
@@ -156,6 +161,8 @@ def variant_data(text: str, where: str, v: Variant) -> dict[str, Any]:
                 over["velocity"] = [velocity_text(x) for x in v.velocities]
             if v.levels is not None and isinstance(over.get("vibration"), list):
                 over["vibration"] = list(v.levels)
+    if v.per_level is not None and isinstance(steps, list):
+        data["steps"] = steps = split_steps(steps, v.per_level, velocity_text)
     if v.distance_factor != 1.0:
         for pull in _pulls(steps):
             if "distance" in pull:

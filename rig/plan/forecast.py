@@ -41,6 +41,7 @@ class Quantity:
     fitted: int  # draws that gave a finite value
     draws: int
     note: str  # the report's note (range, method), or why it is not fitted
+    vibration: str = ""  # the level its fit reads ("" for a fit across levels)
 
     @property
     def relative(self) -> float:
@@ -163,5 +164,5 @@ def forecast(protocol: Sequence[PullSpec] | Plan | str | Path, model: Measuremen
             mean=float(v.mean()) if v.size else math.nan,
             sd=float(v.std(ddof=1)) if v.size > 1 else math.nan,
             stated=float(np.nanmean(s)) if s.size and np.any(np.isfinite(s)) else math.nan,
-            fitted=int(v.size), draws=draws, note=note))
+            fitted=int(v.size), draws=draws, note=note, vibration=row.vibration))
     return Forecast(tuple(out), draws, seed)

@@ -8,10 +8,12 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from rig.plan.design import PullSpec, dump, relocated, variant_data
+from rig.plan.design import PullSpec, Variant, dump, relocated, variant_data
 from rig.plan.forecast import Forecast, Quantity
+from rig.plan.levels import splits
 from rig.plan.model import MeasurementModel
-from rig.plan.target import Check, Search
+from rig.plan.search import Search
+from rig.plan.target import Check
 from rig.plan.variations import Row
 from rig.vocabulary.plan import Plan
 from rig.vocabulary.values import format_velocity
@@ -193,6 +195,10 @@ def target_lines(s: Search) -> list[str]:
     for c in s.checks:
         lines.append(f"  {c.target.text!r}: {c.target.shown(c.error)} "
                      f"({'met' if c.met else 'NOT met'}{'; ' + c.key if c.key else ''})")
+    if s.best is not None and s.given_up:
+        lines.append("  fits of the protocol as written that the proposal no longer makes "
+                     "(no target named them; --keep-fits keeps them): "
+                     + "; ".join(s.given_up))
     return lines
 
 
@@ -203,6 +209,18 @@ def proposal_text(plan: Plan, s: Search, checks: Sequence[Check], model: Measure
     v = s.best.variant
     data = relocated(variant_data(plan.text, str(plan.path), v), plan.path, out)
     buys = "; ".join(f"{c.target.text} -> {c.target.shown(c.error)}" for c in checks)
+    steps = variant_data(plan.text, str(plan.path), Variant()).get("steps")
+    apart = v.per_level is not None and isinstance(steps, list) and splits(steps,
+                                                                           v.per_level)
+    notes = []
+    if apart:
+        notes += ["  Each vibration level now has a sweep of its own (its repeats and",
+                  "  velocities differ): the levels run one after the other, each in the",
+                  "  sweep's order among itself, so a slow drift of the rig would follow the",
+                  "  level."]
+    if s.given_up:
+        notes += ["  Fits the protocol as written makes that this one does not (no target",
+                  "  named them): " + "; ".join(s.given_up) + "."]
     header = "\n".join([
         f"Proposed by `rig plan {plan.path} --target ...` from {plan.name}:",
         f"  {v.describe()}: {s.best.rig_time_s / 3600:.1f} h of rig time "
@@ -210,10 +228,12 @@ def proposal_text(plan: Plan, s: Search, checks: Sequence[Check], model: Measure
         f"  Forecast errors (1 sigma, {s.best.forecast.draws if s.best.forecast else 0} "
         f"synthetic campaigns): {buys}.",
         f"  Measurement model: {model.origin}.",
-        f"  Changed only what the operator allowed: {', '.join(allowed)}. Held fixed: the",
-        "  preparation and the tare of every unit, the vibration levels, the order, the",
-        "  fault policies and interlocks, and everything the model does not know (packing",
-        "  history, drift of the rig): those are never optimised away.",
+        f"  Changed only what the operator allowed: {', '.join(allowed)}.",
+        "  Held fixed: the preparation and the tare of every unit, the vibration levels,",
+        "  the sweeps' order and seed, the fault policies and interlocks, and everything",
+        "  the model does not know (packing history, drift of the rig): those are",
+        "  never optimised away.",
+        *notes,
         "  Check it: rig validate THIS_FILE",
     ])
     return dump(data, header)
