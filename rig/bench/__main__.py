@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench {acquisition,campaign,daemon,soak,pull,notify} [options]``."""
+"""Dispatch ``python -m rig.bench NAME [options]`` (NAME: one of `BENCHMARKS`)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ BENCHMARKS = {
     "soak": "rig.bench.soak",
     "pull": "rig.bench.pull",
     "notify": "rig.bench.notify",
+    "plan": "rig.bench.plan",
 }
 
 

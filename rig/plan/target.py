@@ -54,8 +54,10 @@ class Target:
     unit: str
 
     def matches(self, q: Quantity) -> bool:
+        # the qualifier as a whole word ("0 %" is not the end of "100 %")
         return q.parameter == self.parameter and (
-            self.qualifier is None or self.qualifier.lower() in q.key.lower())
+            self.qualifier is None or re.search(r"(?<![0-9A-Za-z.])" + re.escape(
+                self.qualifier), q.key, re.IGNORECASE) is not None)
 
     def error_of(self, q: Quantity) -> float:
         return q.relative if self.relative else q.sd
