@@ -28,7 +28,7 @@ steps:
       repeats: 2
       order: shuffled
       each:
-        - pull: {{intruder: wire, distance: 5 mm, return: true, settle: 1 s}}
+        - pull: {{intruder: wire, distance: 10 mm, return: true, settle: 1 s}}
 on_fault: {{link_lost: suspend, default: abort}}
 """
 

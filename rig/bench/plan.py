@@ -175,6 +175,11 @@ def run_bench(args: argparse.Namespace, say: Any = print) -> dict[str, Any]:
     t0 = time.perf_counter()
     base_fc = forecast(plan, model, draws=args.draws, seed=args.plan_seed)
     base = forecast_errors(base_fc, top)
+    missing = [k for k, v in base.items() if not v["fitted"] >= 0.95 * v["draws"]]
+    if missing and not args.target:
+        raise SystemExit(f"rig.bench plan: {args.protocol}: the report does not fit "
+                         f"{' and '.join(base[k]['key'] for k in missing)} in 95 % of "
+                         "rig plan's draws: no error to compare")
     texts = args.target or targets_for(base, top)
     targets = [parse_target(t) for t in texts]
     say(f"rig plan --target {' --target '.join(repr(t) for t in texts)}")

@@ -10,10 +10,11 @@ keyword and seed, the fault policies, the interlocks, and what the model does no
 
 1. Reachable? Every allowed knob at its largest; when that misses a target, nothing
    smaller is tried (exit 1 with the best reachable error).
-2. Distance, on that largest protocol: the shortest pull whose forecast errors stay
-   within 5 % of those at the protocol's own distance (common random numbers make the
-   comparison exact up to the design): the distance only moves the within-pull noise and
-   the overshoot's leftover, which the run scatter dwarfs.
+2. Distance, on the protocol as written: the shortest pull (never longer than written)
+   whose screened forecast errors stay within 5 % of those at the protocol's own
+   distance (common random numbers make the comparison exact up to the design): the
+   distance only moves the within-pull noise and the overshoot's leftover, which the run
+   scatter dwarfs.
 3. Per group of levels (each level when ``per-level`` is allowed, else all together):
    every candidate velocity set is screened once, with a tenth of the draws at a
    reference number of repeats; its worst error / target ratio r over the targets this
@@ -116,6 +117,8 @@ def _ratio(targets: Sequence[Target], fc: Forecast, group: _Group | None,
     inf when one is not fitted in ``min_fitted`` of the draws."""
     worst = 0.0
     for t in targets:
+        if not any(t.matches(q) for q in fc.quantities):
+            return math.inf  # not fitted at all (pulls too short to be steady, say)
         for q in fc.quantities:
             if not t.matches(q) or (group is not None and not _affects(q, group)):
                 continue
@@ -184,13 +187,13 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     # 2. distance: the shortest that costs at most DISTANCE_SLACK on any targeted error
     factor = 1.0
     if len(factors) > 1:
-        ref = run(_variant(choices, 1.0), draws)
+        ref = run(Variant(), screen)
         r0 = _ratio(targets, ref.forecast, None) if ref.forecast else math.inf
-        for f in sorted(factors, key=lambda f: seconds(_variant(choices, f))):
-            if f == 1.0:
+        for f in sorted(factors):
+            if f >= 1.0:
                 break
-            row = run(_variant(choices, f), draws)
-            if row.forecast is not None and meets(row) and \
+            row = run(Variant(distance_factor=f), screen)
+            if row.forecast is not None and \
                     _ratio(targets, row.forecast, None) <= DISTANCE_SLACK * r0:
                 factor = f
                 break
@@ -222,8 +225,11 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         for cost, need, vs in ranked[:8]:
             if best is not None and cost >= best[0]:
                 break
+            bound = best[0] if best is not None else math.inf
             found = _verify(lambda r, vs=vs, key=g.levels: run(
-                _variant({**choices, key: (r, vs)}, factor), draws), meets, need, reps)
+                _variant({**choices, key: (r, vs)}, factor), draws), meets, need, reps,
+                lambda r, vs=vs, key=g.levels, bound=bound: seconds(
+                    _variant({**choices, key: (r, vs)}, factor)) < bound)
             if found is not None:
                 r, _row = found
                 c = seconds(_variant({**choices, g.levels: (r, vs)}, factor))
@@ -249,8 +255,8 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         choices[g.levels] = (r + 1, vs)
         v = _variant(choices, factor)
         row = run(v, draws)
-    if not meets(row):  # the Monte Carlo's scatter: the largest met
-        row = largest
+    if not meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
+        row = base if meets(base) and base.rig_time_s <= largest.rig_time_s else largest
     row = replace(row, setting=row.variant.describe())
     assert row.forecast is not None
     lost = tuple(k for k in required if (q := row.forecast.get(k)) is None
@@ -261,8 +267,11 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
 
 
 def _verify(forecast_at: Callable[[int | None], Row], meets: Callable[[Row], bool],
-            need: int | None, reps: Sequence[int]) -> tuple[int | None, Row] | None:
-    """The fewest repeats near ``need`` whose full forecast meets the targets."""
+            need: int | None, reps: Sequence[int], affordable: Callable[[int], bool]
+            ) -> tuple[int | None, Row] | None:
+    """The fewest repeats near ``need`` whose full forecast meets the targets: down from
+    ``need`` while it meets, else up at most 2 (the 1/sqrt(repeats) law is not off by
+    more) while ``affordable`` (cheaper than the best set so far)."""
     if need is None:
         row = forecast_at(None)
         return (None, row) if meets(row) else None
@@ -275,11 +284,10 @@ def _verify(forecast_at: Callable[[int | None], Row], meets: Callable[[Row], boo
                 break
             r, row = r - 1, lower
         return r, row
-    r = need
-    while r + 1 <= max(reps):
-        r += 1
+    for r in range(need + 1, min(need + 2, max(reps)) + 1):
+        if not affordable(r):
+            return None
         row = forecast_at(r)
         if meets(row):
             return r, row
     return None
-
