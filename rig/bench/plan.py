@@ -123,11 +123,21 @@ def targets_for(fc: dict[str, dict[str, float]], top: str) -> list[str]:
 def _ensemble(protocol: Path, out: Path, n: int, seed0: int, workers: int,
               say: Any, scheduler: str | None = None
               ) -> tuple[list[Any], Any, list[dict[str, Any]]]:
+    import hashlib
+    import shutil
+
     from rig.ensemble.results import existing
     from rig.ensemble.runner import run_ensemble
     from rig.ensemble.spec import Ensemble, Variant
     from rig.ensemble.summary import summarize
 
+    # results already there are reused (run_ensemble's resume) only for the same text
+    stamp = hashlib.sha256(protocol.read_bytes()).hexdigest()
+    mark = out / "protocol.sha256"
+    if out.exists() and (not mark.exists() or mark.read_text().strip() != stamp):
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    mark.write_text(stamp + "\n")
     ens = Ensemble(protocol=protocol, variants=[Variant("default")], n=n, seed0=seed0)
     run = run_ensemble(ens, out, workers=workers, scheduler=scheduler, say=say)
     mine = {c.key for c in ens.campaigns}
@@ -288,14 +298,15 @@ def _err_text(q: Quantity, d: dict[str, float]) -> str:
 def table(result: dict[str, Any]) -> list[str]:
     lines = [f"{'protocol':<11} {'rig time':>9} {'quantity':<5} {'forecast':>9} "
              f"{'measured sd':>12} {'+-':>5} {'bias':>10} {'rms error':>10} "
-             f"{'stated':>9} {'cover.':>7} {'within 25 %':>11}"]
+             f"{'bias (est.)':>11} {'stated':>9} {'cover.':>7} {'within 25 %':>11}"]
     for name, p in result["protocols"].items():
         for q in QUANTITIES:
             f, m = p["forecast"][q.name], p.get("measured", {}).get(q.name, {})
-            bias, rmse, stated = (m.get(k, math.nan) for k in ("bias", "rms_error",
-                                                              "mean_stated"))
+            bias, rmse, best, stated = (m.get(k, math.nan) for k in (
+                "bias", "rms_error", "bias_estimand", "mean_stated"))
             if q.relative and m.get("mean"):
-                bias, rmse, stated = (x / abs(m["mean"]) for x in (bias, rmse, stated))
+                bias, rmse, best, stated = (x / abs(m["mean"])
+                                            for x in (bias, rmse, best, stated))
             fmt = (lambda x: f"{x * 100:.2f} %") if q.relative else (lambda x: f"{x:.4f}")
             cov = m.get("coverage", math.nan)
             lines.append(
@@ -305,6 +316,7 @@ def table(result: dict[str, Any]) -> list[str]:
                    and math.isfinite(m["sd_uncertainty"]) else f"{'-':>5}")
                 + f" {fmt(bias) if math.isfinite(bias) else '-':>10} "
                 f"{fmt(rmse) if math.isfinite(rmse) else '-':>10} "
+                f"{fmt(best) if math.isfinite(best) else '-':>11} "
                 f"{fmt(stated) if math.isfinite(stated) else '-':>9} "
                 f"{f'{cov * 100:.0f} %' if math.isfinite(cov) else '-':>7} "
                 f"{'yes' if p.get('forecast_within_25pct', {}).get(q.name) else 'no':>11}")
