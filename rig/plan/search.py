@@ -27,6 +27,11 @@ keyword and seed, the fault policies, the interlocks, and what the model does no
 4. The combination is forecast in full; should a target miss by the Monte Carlo's
    scatter, the repeats of its group go up by one until it meets.
 
+A candidate meets the targets when each targeted quantity is fitted in 95 % of the draws
+with an error at or below its target, and its mean lies within the target error of the
+protocol's own mean (a set that reads the curved regime as linear buys a small error on
+another quantity: that is not the same V*).
+
 The number of forecasts grows with the number of candidate sets per group plus a few
 verifications: for paper-wire (2 levels, 8 velocities, 92 sets each) about 190 screens
 and 10-20 full forecasts, where the product of the per-level knobs would be millions.
@@ -165,9 +170,23 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     assert base.forecast is not None
     required = [q.key for q in base.forecast.quantities if q.fitted >= 0.95 * q.draws]
 
+    def shifted(fc: Forecast) -> bool:
+        """Whether a targeted quantity's mean moved from the protocol's by more than its
+        target error: another estimand (a curved regime read as linear, say), not the
+        same quantity with the same error."""
+        for t in targets:
+            for q in fc.quantities:
+                b = base.forecast.get(q.key) if base.forecast else None
+                if not t.matches(q) or b is None or not math.isfinite(b.mean):
+                    continue
+                allowed_shift = t.value * abs(b.mean) if t.relative else t.value
+                if abs(q.mean - b.mean) > allowed_shift:
+                    return True
+        return False
+
     def meets(row: Row) -> bool:
         fc = row.forecast
-        if fc is None or not all(c.met for c in check(targets, fc)):
+        if fc is None or not all(c.met for c in check(targets, fc)) or shifted(fc):
             return False
         return not keep_fits or all(
             (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in required)
