@@ -186,8 +186,8 @@ def target_lines(s: Search) -> list[str]:
     lines = []
     if s.best is not None:
         lines.append(f"proposal: {s.best.variant.describe()}: {s.best.rig_time_s / 3600:.1f} h "
-                     f"of rig time ({s.tried} candidates forecast in full, {s.skipped} "
-                     "screened out or dominated by a failed one)")
+                     f"of rig time ({s.tried} forecasts in full, {s.skipped} screens with a "
+                     "tenth of the draws)")
     else:
         lines.append(f"no allowed protocol reaches every target ({s.tried} candidates "
                      f"forecast); the best reachable, {s.largest.variant.describe()} "
