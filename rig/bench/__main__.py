@@ -1,4 +1,4 @@
-"""Dispatch ``python -m rig.bench NAME [options]`` (NAME: one of BENCHMARKS below)."""
+"""Dispatch ``python -m rig.bench NAME [options]`` (NAME: one of `BENCHMARKS`)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ BENCHMARKS = {
     "pull": "rig.bench.pull",
     "notify": "rig.bench.notify",
     "coverage": "rig.bench.coverage",
+    "plan": "rig.bench.plan",
 }
 
 
