@@ -180,3 +180,10 @@ def test_keep_fits_keeps_every_fit_and_the_proposal_validates(tmp_path, capsys):
     fc = forecast(design(plan), sim_model(), draws=20, seed=0)
     for key in ("beta [wire 0 %, all velocities]", "V* [wire 100 %]"):
         assert fc.get(key) is not None and fc.get(key).fitted == 20, key
+
+
+def test_the_log_law_s_value_is_targeted_by_its_report_name_or_the_old_one():
+    from rig.plan.target import parse_target
+
+    assert parse_target("mu_eff(V0): 0.02").parameter == "mu_eff(V0)"
+    assert parse_target("mu0: 0.02").parameter == "mu_eff(V0)"  # the report renamed it

@@ -27,7 +27,8 @@ NAMES: dict[str, tuple[str, str]] = {
     "v*": ("V*", "m/s"),
     "v* (v -> 0)": ("V* (V -> 0)", "m/s"),
     "beta": ("beta", ""),
-    "mu0": ("mu0", ""),
+    "mu_eff(v0)": ("mu_eff(V0)", ""),
+    "mu0": ("mu_eff(V0)", ""),  # its name before the report called it what it is
     "beta_est": ("beta_est", ""),
     "slope b": ("slope b", "N/m"),
     "slope": ("slope b", "N/m"),
