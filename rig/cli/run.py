@@ -287,21 +287,20 @@ def cmd_resume(args: argparse.Namespace) -> int:
 
 def _resumed_plan(src: Any, started: dict[str, Any], rig: Any) -> Any:
     """The plan of the protocol a run started with. A run begun before units were
-    required (its journal does not say ``units_required``) may hold bare numbers, which
-    meant SI then: they are read in SI again (and the operator told), so the resumed
-    units measure what the first ones did."""
+    required (its journal does not say ``units_required``) is read as the software then
+    read it, bare numbers in SI (and the operator told), so the resumed units measure
+    what the first ones did."""
     from rig.protocol import loads_protocol
     from rig.units import bare_numbers_in_si
 
-    try:
-        return loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
-                              rig=rig)
-    except ConfigError as exc:
-        if started.get("units_required") or "has no unit" not in str(exc):
-            raise
+    def load() -> Any:
+        return loads_protocol(src.protocol_text, src.protocol_path,
+                              seed=started.get("seed"), rig=rig)
+
+    if started.get("units_required"):
+        return load()
     with bare_numbers_in_si():
-        plan = loads_protocol(src.protocol_text, src.protocol_path, seed=started.get("seed"),
-                              rig=rig)
+        plan = load()
     src.notes.append(f"{src.protocol_path}: this run started before units were required; "
                      "its protocol's bare numbers are read in SI, as they were then (a new "
                      "run of it needs units: `rig validate` names each line)")

@@ -242,14 +242,6 @@ def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms") -
     return Weights(rel * size / np.sqrt(n), dof)
 
 
-def _errors(pts: Sequence[Point]) -> np.ndarray:
-    return _weights(pts).e
-
-
-def _pool_dof(pts: Sequence[Point]) -> int:
-    return _weights(pts).pool_dof
-
-
 def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> tuple[float, int]:
     """Factor on the errors of a fit weighted with `Weights`, and its degrees of freedom.
 
@@ -303,16 +295,12 @@ def linear_points(pts: Sequence[Point]) -> int:
                 continue
         if k == 2:
             return k
-        w = 1.0 / e[:k]
-        design = np.column_stack([v[:k], v[:k] ** 2]) * w[:, None]
-        coef, *_ = np.linalg.lstsq(design, m[:k] * w, rcond=None)
-        cov = np.linalg.inv(design.T @ design)
+        coef, cov, chi2 = _wls(np.column_stack([v[:k], v[:k] ** 2]), m[:k], e[:k])
         if pool > 0:
             se, dof = math.sqrt(cov[1, 1]), pool
         else:  # the scale from the quadratic fit's own residuals
-            resid = (m[:k] - design.dot(coef) / w) / e[:k]
             dof = k - 2
-            se = math.sqrt(cov[1, 1] * float(np.sum(resid**2)) / dof)
+            se = math.sqrt(cov[1, 1] * chi2 / dof)
         three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), dof))
         if abs(coef[1]) <= three_sigma * se:
             return k
@@ -540,14 +528,8 @@ def _limit_row(v: np.ndarray, m: np.ndarray, w8: Weights, vib: str, rng: str) ->
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
     (weighted least squares; unbiased by a mild hardening, at the price of a larger error;
     the error widened by `error_scale`)."""
-    e = w8.e
-    w = 1.0 / e
-    design = np.column_stack([v, v**2]) * w[:, None]
-    coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
-    cov = np.linalg.inv(design.T @ design)
+    coef, cov, chi2 = _wls(np.column_stack([v, v**2]), m, w8.e)
     a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
-    resid = (m - (coef[0] * v + coef[1] * v**2)) / e
-    chi2 = float(np.sum(resid**2))
     dof_fit = v.size - 2
     scale, dof = error_scale(chi2, dof_fit, w8.pool_dof)
     rchi2, p = _goodness(chi2, dof_fit, w8.pool_dof)
@@ -602,11 +584,7 @@ def _threshold(cp: Sequence[Point]) -> tuple[float, float, int] | None:
     w8 = _weights(low)
     s = np.sqrt(np.array([p.velocity_m_s for p in low]))
     m = np.array([p.mu_eff for p in low])
-    w = 1.0 / w8.e
-    design = np.column_stack([np.ones_like(s), s]) * w[:, None]
-    coef, *_ = np.linalg.lstsq(design, m * w, rcond=None)
-    cov = np.linalg.inv(design.T @ design)
-    chi2 = float(np.sum(((m - coef[0] - coef[1] * s) * w) ** 2))
+    coef, cov, chi2 = _wls(_line(s), m, w8.e)
     scale, dof = error_scale(chi2, len(low) - 2, w8.pool_dof)
     return float(coef[0]), scale * math.sqrt(float(cov[0, 0])), dof
 
@@ -635,7 +613,7 @@ def _vanishing_from_thresholds(lv: np.ndarray, ths: Sequence[tuple[float, float,
     if len(branch) < 2:
         return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
                         f"{len(branch)} level(s) with a threshold: a line needs 2")
-    coef, cov, chi2 = _gls(lv[branch], mu[branch], np.diag(err[branch] ** 2))
+    coef, cov, chi2 = _wls(_line(lv[branch]), mu[branch], err[branch])
     a, b = float(coef[0]), float(coef[1])
     if not b < 0:
         return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
@@ -705,15 +683,25 @@ def _bead_cov(group: Sequence[Point], wire: Point | None) -> tuple[np.ndarray, i
     return cov, w8.pool_dof
 
 
-def _gls(x: np.ndarray, y: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Generalised least squares of y = a + b x with covariance ``cov``: (a, b), their
-    covariance and chi^2."""
+def _gls(design: np.ndarray, y: np.ndarray, cov: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Generalised least squares of y = design @ coef with covariance ``cov`` of y: the
+    coefficients, their covariance and chi^2 (every fit of this module goes through it)."""
     chol = np.linalg.cholesky(cov)
-    design = np.linalg.solve(chol, np.column_stack([np.ones_like(x), x]))
+    dw = np.linalg.solve(chol, design)
     yw = np.linalg.solve(chol, y)
-    coef, *_ = np.linalg.lstsq(design, yw, rcond=None)
-    c = np.linalg.inv(design.T @ design)
-    return coef, c, float(np.sum((yw - design @ coef) ** 2))
+    coef, *_ = np.linalg.lstsq(dw, yw, rcond=None)
+    return coef, np.linalg.inv(dw.T @ dw), float(np.sum((yw - dw @ coef) ** 2))
+
+
+def _wls(design: np.ndarray, y: np.ndarray, e: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray, float]:
+    """`_gls` with independent errors ``e``."""
+    return _gls(design, y, np.diag(e**2))
+
+
+def _line(x: np.ndarray) -> np.ndarray:
+    return np.column_stack([np.ones_like(x), x])
 
 
 def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
@@ -747,7 +735,7 @@ def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
         cov, pool = _bead_cov(group, wire)
         d = np.array([p.bead_diameter_m for p in group])
         fb = np.array([p.bead_force_n for p in group])
-        coef, c, chi2 = _gls(d, fb, cov)
+        coef, c, chi2 = _gls(_line(d), fb, cov)
         dof_fit = d.size - 2
         scale, dof = error_scale(chi2, dof_fit, pool)
         rchi2, pv = _goodness(chi2, dof_fit, pool)
@@ -761,7 +749,7 @@ def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
         if not np.all(mu > 0) or not np.all(fb > 0):
             continue
         lcov = cov / np.outer(fb, fb)  # mu_eff is F_b times a factor per point
-        lc, lcc, lchi2 = _gls(np.log(d), np.log(mu), lcov)
+        lc, lcc, lchi2 = _gls(_line(np.log(d)), np.log(mu), lcov)
         scale, dof = error_scale(lchi2, dof_fit, pool)
         rchi2, pv = _goodness(lchi2, dof_fit, pool)
         rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", lc[1],
@@ -775,12 +763,7 @@ def _linearity(d: np.ndarray, fb: np.ndarray, cov: np.ndarray, pool: int) -> str
     """Whether F_b needs a quadratic term in D (t test, from 4 diameters)."""
     if np.unique(d).size < 4:
         return "linearity not tested (< 4 diameters)"
-    chol = np.linalg.cholesky(cov)
-    design = np.linalg.solve(chol, np.column_stack([np.ones_like(d), d, d * d]))
-    yw = np.linalg.solve(chol, fb)
-    coef, *_ = np.linalg.lstsq(design, yw, rcond=None)
-    c = np.linalg.inv(design.T @ design)
-    chi2 = float(np.sum((yw - design @ coef) ** 2))
+    coef, c, chi2 = _gls(np.column_stack([np.ones_like(d), d, d * d]), fb, cov)
     scale, dof = error_scale(chi2, d.size - 3, pool)
     if not dof > 0:
         return "linearity not tested (no degree of freedom)"
