@@ -157,6 +157,49 @@ def test_running_it_again_runs_nothing_new_and_retry_failed_runs_the_failed(ense
     assert [k for k in after2 if after2[k] != before[k]] == ["default-2.json"]
 
 
+def test_refit_fits_the_stored_points_again_without_running(ensemble, tmp_path, capsys,
+                                                            monkeypatch):
+    """--refit (after a change of the fit rules) runs no campaign: each result's fits are
+    made again from its stored points, by the report's current fits."""
+    import shutil
+
+    from rig.report import tables
+
+    out = tmp_path / "out"
+    shutil.copytree(ensemble["out"], out)
+    path = out / "results" / "default-0.json"
+    result = json.loads(path.read_text())
+    stored = {(r["fit"], r["parameter"]): dict(r) for r in result["fits"]}
+    for r in result["fits"]:  # a stale fit: what the points do not say
+        r["value"], r["stderr"] = 123.0, 0.0
+    path.write_text(json.dumps(result))
+    real = tables.error_scale
+    monkeypatch.setattr(tables, "error_scale",  # a changed rule: every error twice
+                        lambda *a: real(*a)._replace(factor=2 * real(*a).factor))
+    capsys.readouterr()
+    code = main(["sim", "ensemble", str(ensemble["proto"]), "-n", "4", "--seed0", "10",
+                 "--out", str(out), "--refit"])
+    assert code == 0
+    said = capsys.readouterr().out
+    done = sum(json.loads(f.read_text())["status"] == "done"
+               for f in (out / "results").glob("*.json"))  # a failed one has no points
+    assert f"refitted {done} of 4 campaigns from their stored points" in said
+    assert json.loads((out / "ensemble.json").read_text())["ran"] == 0
+    again = json.loads(path.read_text())
+    assert again["refitted"] is True and again["points"] == result["points"]
+    redone = {(r["fit"], r["parameter"]): r for r in again["fits"]}
+    assert redone.keys() == stored.keys()
+    vstar = ("linear mu = V / V*", "V*")
+    assert redone[vstar]["value"] == pytest.approx(stored[vstar]["value"], rel=1e-12)
+    assert redone[vstar]["stderr"] == pytest.approx(2 * stored[vstar]["stderr"], rel=1e-12)
+    assert redone[vstar]["truth"] == stored[vstar]["truth"]
+    rows = {(r["variant"], r["parameter"]): r for r in _csv(out / "ensemble.csv")}
+    old = {(r["variant"], r["parameter"]): r for r in _csv(ensemble["out"] / "ensemble.csv")}
+    ratio = float(rows[("default", "V*")]["sd_over_stderr"]) / float(
+        old[("default", "V*")]["sd_over_stderr"])
+    assert ratio == pytest.approx(0.5, rel=1e-4)  # the summary is of the refitted errors
+
+
 def test_a_scheduler_given_by_address_and_a_varied_physics(tmp_path, capsys):
     """--scheduler: a LocalCluster the test started; --vary sets V*; the campaign's
     command re-runs it by hand to the same fitted V*."""

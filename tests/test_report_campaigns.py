@@ -227,12 +227,20 @@ def test_error_scale() -> None:
 
     from rig.report.tables import error_scale
 
+    t68 = stats.t.ppf(stats.norm.cdf(1.0), [2, 6, 8])
     # no pool (one repeat per point): the residuals alone, Student t with the fit's dof
-    scale0, dof0 = error_scale(5.0, 2, 0)
-    assert dof0 == 2
-    assert scale0 == pytest.approx((5.0 / 2) ** 0.5 * stats.t.ppf(stats.norm.cdf(1.0), 2))
-    assert np.isnan(error_scale(5.0, 0, 0)[0])  # neither: the error is unknown, not small
-    scale, dof = error_scale(2.0, 2, 6)  # residuals as expected: only the t quantile
+    scale0, dof0, note0 = error_scale(5.0, 2, 0)
+    assert dof0 == 2 and "residuals alone" in note0
+    assert scale0 == pytest.approx((5.0 / 2) ** 0.5 * t68[0])
+    assert np.isnan(error_scale(5.0, 0, 0).factor)  # neither: the error is unknown, not small
+    scale, dof, _ = error_scale(2.0, 2, 6)  # residuals as expected: only the t quantile
     assert dof == 8
-    assert scale == pytest.approx(stats.t.ppf(stats.norm.cdf(1.0), 8))
-    assert error_scale(10.0, 2, 6)[0] > scale  # residuals beyond the pool widen it
+    assert scale == pytest.approx(t68[2])
+    # residuals somewhat beyond the pool (lack of fit p = 0.13): they widen it
+    wide = error_scale(6.0, 2, 6)
+    assert wide.factor == pytest.approx((12.0 / 8) ** 0.5 * t68[2]) and wide.dof == 8
+    # far beyond (p = 0.0022): widened as much, and the note says the model misfits
+    misfit = error_scale(40.0, 2, 6)
+    assert misfit.factor == pytest.approx((46.0 / 8) ** 0.5 * t68[2]) and misfit.dof == 8
+    assert "misfits" in misfit.note and "lack of fit p = 0.0022" in misfit.note
+    assert "misfits" not in wide.note

@@ -13,7 +13,8 @@ the quantity's definition costs on this design), the bias against the truth in u
 the scatter, the scatter against the stated error, and the fraction of campaigns whose
 1-sigma interval covers the truth and the estimand (68.3 % for an honest error), with
 its binomial error. Campaigns already in DIR
-are not run again: the same command resumes, or only prints the table.
+are not run again: the same command resumes, or only prints the table; ``--refit`` runs
+none and fits their stored points again (after a change of the report's fit rules).
 """
 
 from __future__ import annotations
@@ -32,8 +33,9 @@ SEED0 = 100
 P68 = 0.6827
 
 
-def command(name: str, n: int, out: Path, workers: int) -> list[str]:
-    args = ["sim", "ensemble", str(PROTOCOLS / f"coverage-{name}.yaml"), "-n", str(n),
+def command(name: str, n: int, out: Path, workers: int, refit: bool = False) -> list[str]:
+    args = ["sim", "ensemble", *(["--refit"] if refit else []),
+            str(PROTOCOLS / f"coverage-{name}.yaml"), "-n", str(n),
             "--workers", str(workers), "--seed0", str(SEED0), "--out", str(out / name)]
     for p in PHYSICS:
         args += ["--sim-config", str(PROTOCOLS / f"{p}.yaml")]
@@ -97,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true",
                         help="3 campaigns per protocol and physics (a smoke test)")
+    parser.add_argument("--refit", action="store_true",
+                        help="run no campaign: fit the stored points again with the "
+                             "report's current fits, then print the table")
     parser.add_argument("--table-only", action="store_true",
                         help="print the table of what DIR holds, run nothing")
     args = parser.parse_args(argv)
@@ -104,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.table_only:
         for name, n in CAMPAIGNS.items():
-            code = rig(command(name, 3 if args.quick else n, args.out, args.workers))
+            code = rig(command(name, 3 if args.quick else n, args.out, args.workers,
+                               args.refit))
             if code not in (0, 1):  # 1: some campaign failed, recorded in its result
                 return code
     print(markdown(rows(args.out)))

@@ -62,6 +62,10 @@ def add_parsers(sim_sub: Any) -> None:
                    help="times a campaign whose worker was lost is given to a worker again")
     p.add_argument("--retry-failed", action="store_true",
                    help="run again the campaigns whose result says failed")
+    p.add_argument("--refit", action="store_true",
+                   help="run no campaign: fit the points stored in OUT again with the "
+                        "report's current fits (after a change of the fit rules; the "
+                        "points' windows and means stay as stored)")
     p.add_argument("--keep-runs", action="store_true",
                    help="keep each campaign's run file under OUT/work/ (default: removed)")
 
@@ -96,7 +100,8 @@ def run_ensemble(args: argparse.Namespace) -> int:
           + ", ".join(v.name for v in vs), flush=True)
     result = run(ens, out, scheduler=args.scheduler, workers=args.workers,
                  retries=args.retries, retry_failed=args.retry_failed,
-                 keep_runs=args.keep_runs, say=lambda s: print(s, flush=True))
+                 keep_runs=args.keep_runs, refit=args.refit,
+                 say=lambda s: print(s, flush=True))
     for path in result.files:
         print(path)
     rate = result.per_core_hour

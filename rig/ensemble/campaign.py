@@ -86,11 +86,10 @@ def run_campaign(task: dict[str, Any]) -> dict[str, Any]:
 
 def _run(task: dict[str, Any], work: Path) -> dict[str, Any]:
     from rig.engine.session import new_run_paths, run_plan
-    from rig.ensemble.truth import ESTIMAND, MODEL, TruthModel, closed_form, estimands, row_key
     from rig.protocol import load_protocol
     from rig.protocol.rigload import SIM_RIG, sim_rig_config
     from rig.report.runs import load_campaign
-    from rig.report.tables import LEFT_OUT, fits, points
+    from rig.report.tables import points
     from rig.simulated import SimHooks, load_sim_config, simulated_rig
     from rig.storage.schema import Entry
 
@@ -110,6 +109,29 @@ def _run(task: dict[str, Any], work: Path) -> dict[str, Any]:
     t_report = time.perf_counter()
     campaign = load_campaign([paths.run_file])
     pts = points(campaign)
+    out_rows = fit_rows(pts, sim, rig_validation)
+    return {
+        "status": "done" if outcome.status == "done" else outcome.status,
+        "message": outcome.reason,
+        "counts": dict(outcome.counts),
+        "rig_time_s": rig_time,
+        "report_wall_s": time.perf_counter() - t_report,
+        "n_pulls": len(campaign.pulls),
+        "points": [asdict(p) for p in pts],
+        "fits": out_rows,
+        "physics": {"linear_velocity": sim.packing.linear_velocity,
+                    "gamma_max": sim.packing.gamma_max,
+                    "wire_beta": sim.packing.wire_beta,
+                    "run_scatter": sim.packing.run_scatter},
+    }
+
+
+def fit_rows(pts: list[Any], sim: Any, rig_validation: Any) -> list[dict[str, Any]]:
+    """The report's fits of a campaign's points, each row with the simulator's truth (its
+    closed form, else the same fit on the model's noise-free means) and the estimand."""
+    from rig.ensemble.truth import ESTIMAND, MODEL, TruthModel, closed_form, estimands, row_key
+    from rig.report.tables import LEFT_OUT, fits
+
     rows = [r for r in fits(pts) if r.fit != LEFT_OUT]
     gen = rig_validation.generator
     model = TruthModel(sim, float(gen.max_drive_vpp), float(gen.frequency))
@@ -128,17 +150,21 @@ def _run(task: dict[str, Any], work: Path) -> dict[str, Any]:
             d.update(truth=math.nan, truth_kind="", truth_definition="")
         d["estimand"] = est
         out_rows.append(d)
-    return {
-        "status": "done" if outcome.status == "done" else outcome.status,
-        "message": outcome.reason,
-        "counts": dict(outcome.counts),
-        "rig_time_s": rig_time,
-        "report_wall_s": time.perf_counter() - t_report,
-        "n_pulls": len(campaign.pulls),
-        "points": [asdict(p) for p in pts],
-        "fits": out_rows,
-        "physics": {"linear_velocity": sim.packing.linear_velocity,
-                    "gamma_max": sim.packing.gamma_max,
-                    "wire_beta": sim.packing.wire_beta,
-                    "run_scatter": sim.packing.run_scatter},
-    }
+    return out_rows
+
+
+def refit(result: dict[str, Any]) -> dict[str, Any]:
+    """``result`` with its fits made again from its stored points by the report's current
+    fits (and the truth again): what a change of the fit rules gives on the same
+    campaigns, without running them again. The points (windows, steadiness, means) stay
+    as the campaign's report made them. A result that did not finish is returned as is."""
+    from rig.protocol.rigload import sim_rig_config
+    from rig.report.tables import Point
+    from rig.simulated import load_sim_config
+
+    if result.get("status") != "done" or not result.get("points"):
+        return result
+    pts = [Point(**{k: (math.nan if v is None else v) for k, v in p.items()})
+           for p in result["points"]]
+    sim = load_sim_config(Path(result["sim_config"]) if result.get("sim_config") else None)
+    return clean({**result, "fits": fit_rows(pts, sim, sim_rig_config()), "refitted": True})

@@ -68,8 +68,11 @@ def task(spec: CampaignSpec, ens: Ensemble, out: Path, *, keep_runs: bool,
 
 def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
                  workers: int | None = None, retries: int = 2, retry_failed: bool = False,
-                 keep_runs: bool = False,
+                 keep_runs: bool = False, refit: bool = False,
                  say: Callable[[str], None] = print) -> EnsembleRun:
+    """Run the campaigns of ``ens`` not yet in ``out``, then summarize them all. With
+    ``refit``, run none: fit every stored campaign's points again with the report's current
+    fits (`rig.ensemble.campaign.refit`) and summarize those."""
     from rig.ensemble.cluster import run_tasks
     from rig.ensemble.figure import write_figure
     from rig.ensemble.summary import summarize, write_csv
@@ -77,14 +80,23 @@ def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     have = existing(out)
-    todo = [c for c in ens.campaigns if c.key not in have
-            or (retry_failed and have[c.key].get("status") != "done")]
+    todo = [] if refit else [c for c in ens.campaigns if c.key not in have
+                             or (retry_failed and have[c.key].get("status") != "done")]
     run = EnsembleRun(total=len(ens.campaigns), skipped=len(ens.campaigns) - len(todo))
     (out / "commands.txt").write_text(
         "".join(f"{c.key}: {c.command(ens.protocol)}\n" for c in ens.campaigns),
         encoding="utf-8")
     hooks = json.loads(os.environ.get(HOOKS_ENV) or "{}")
-    if run.skipped:
+    if refit:
+        from rig.ensemble.campaign import refit as refit_result
+
+        again = [refit_result(have[c.key]) for c in ens.campaigns if c.key in have]
+        for r in again:
+            write_result(out, r)
+        say(f"refitted {sum(1 for r in again if r.get('refitted'))} of {run.total} "
+            f"campaigns from their stored points ({run.total - len(again)} not in "
+            f"{out / 'results'})")
+    elif run.skipped:
         say(f"{run.skipped} of {run.total} campaigns already in {out / 'results'}: not run "
             "again")
     if todo:

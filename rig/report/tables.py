@@ -30,6 +30,7 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from scipy import stats
@@ -242,24 +243,58 @@ def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms") -
     return Weights(rel * size / np.sqrt(n), dof)
 
 
-def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> tuple[float, int]:
-    """Factor on the errors of a fit weighted with `Weights`, and its degrees of freedom.
+LACK_OF_FIT_P = 0.05  # residuals this unlikely under the repeats' scatter: said in the note
+
+
+class ErrorScale(NamedTuple):
+    """Factor on a fit's errors (weighted with `Weights`), its degrees of freedom, and the
+    note that says where the error comes from."""
+
+    factor: float
+    dof: int
+    note: str
+
+
+def lack_of_fit(chi2: float, dof_fit: int, pool_dof: int) -> float:
+    """p-value of the residuals about a fit against the repeats' pooled scatter (the F
+    test of lack of fit); NaN when either has no degree of freedom."""
+    if pool_dof <= 0 or dof_fit <= 0 or not math.isfinite(chi2):
+        return math.nan
+    return float(stats.f.sf(chi2 / dof_fit, dof_fit, pool_dof))
+
+
+def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> ErrorScale:
+    """The `ErrorScale` of a fit weighted with `Weights`: one rule for every fit.
 
     The pooled scatter of 3 repeats at 3 velocities has 6 degrees of freedom: a fit that
-    takes it as exact states errors whose 1-sigma interval covers the truth 64 % of the
-    time, not 68 % (Student t), and ignores what the residuals about the fit say. So the
-    variance is pooled over both, the repeats about their means and the means about the
-    fit, (pool_dof + chi2) / (pool_dof + dof_fit) in units of the pooled one, and the
-    error is widened to the 68.3 % quantile of Student's t with that many degrees of
-    freedom (1.07 for 8, 1.02 for 32). With one repeat per point (no pool) the residuals
-    alone give the scale, sqrt(chi2 / dof_fit) times t with dof_fit; with neither (no
-    degree of freedom at all) the error is unknown: NaN.
+    takes it as exact states errors whose 1-sigma interval covers 64 % of the time, not
+    68 % (Student t), and ignores what the residuals about the fit say. So the variance is
+    pooled over both, the repeats about their means and the means about the fit,
+    (pool_dof + chi2) / (pool_dof + dof_fit) in units of the pooled one, and the error is
+    widened to the 68.3 % quantile of Student's t with that many degrees of freedom (1.07
+    for 8, 1.02 for 32). When the residuals are beyond the repeats' scatter (lack of fit p
+    < LACK_OF_FIT_P) the note says the model misfits the points: the value is then the
+    best fit of that model over them, and the widened error is kept (the points may also
+    scatter more than their repeats say; using the repeats alone was tried and did not
+    change the measured coverage, README "Coverage of the stated errors"). With one repeat
+    per point (no pool) the residuals alone give the scale, sqrt(chi2 / dof_fit) times t
+    with dof_fit; with neither (no degree of freedom at all) the error is unknown: NaN.
     """
-    dof = max(pool_dof, 0) + max(dof_fit, 0)
+    pool, fit = max(pool_dof, 0), max(dof_fit, 0)
+    dof = pool + fit
     if dof <= 0 or not math.isfinite(chi2):
-        return math.nan, 0
-    variance = (max(pool_dof, 0) + chi2) / dof
-    return math.sqrt(variance) * float(stats.t.ppf(ONE_SIGMA, dof)), dof
+        return ErrorScale(math.nan, 0, "error unknown: no degree of freedom")
+    if pool > 0:
+        note = (f"error: 68.3 % interval (Student t, {dof} dof: scatter of the repeats "
+                "and the residuals)")
+        p = lack_of_fit(chi2, fit, pool)
+        if p < LACK_OF_FIT_P:
+            note = (f"the model misfits these points (lack of fit p = {p:.2g}, reduced "
+                    f"chi^2 {chi2 / fit:.3g}): the value is its best fit over them; " + note)
+    else:
+        note = (f"error: 68.3 % interval from the residuals alone (Student t, {dof} dof; "
+                "one repeat per point, no run scatter measured)")
+    return ErrorScale(math.sqrt((pool + chi2) / dof) * _t_one_sigma(dof), dof, note)
 
 
 def _t_one_sigma(dof: int) -> float:
@@ -356,16 +391,6 @@ def _refused(fit: str, series: str, vib: str, vel: float, par: str, unit: str,
     """A fit the design cannot support: no value, no error, and why."""
     return _row(fit, series, vib, vel, par, math.nan, math.nan, unit, 0,
                 note=f"not fitted: {why}")
-
-
-def _error_note(pool: int, dof: int) -> str:
-    if dof <= 0:
-        return "error unknown: no degree of freedom"
-    if pool > 0:
-        return (f"error: 68.3 % interval (Student t, {dof} dof: scatter of the repeats "
-                "and the residuals)")
-    return (f"error: 68.3 % interval from the residuals alone (Student t, {dof} dof; one "
-            "repeat per point, no run scatter measured)")
 
 
 def _goodness(chi2: float, dof: int, pool: int) -> tuple[float, float]:
@@ -486,13 +511,13 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     except AnalysisError as exc:
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
                          f"no linear regime: {exc}")], None
-    scale, dof = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
+    scale, _, why = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
     rchi2, p = _goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
     rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
            "at the highest vibration")
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
-                 f"{rng}; {_error_note(w8.pool_dof, dof)}")]
+                 f"{rng}; {why}")]
     rows.append(_limit_row(v, m, w8, top, rng))
     return rows, float(v[-1])
 
@@ -531,13 +556,13 @@ def _limit_row(v: np.ndarray, m: np.ndarray, w8: Weights, vib: str, rng: str) ->
     coef, cov, chi2 = _wls(np.column_stack([v, v**2]), m, w8.e)
     a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
     dof_fit = v.size - 2
-    scale, dof = error_scale(chi2, dof_fit, w8.pool_dof)
+    scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
     rchi2, p = _goodness(chi2, dof_fit, w8.pool_dof)
     vstar = 1.0 / a if a > 0 else math.nan
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
                 scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
                 f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
-                f"s^2/m^2; {_error_note(w8.pool_dof, dof)}")
+                f"s^2/m^2; {why}")
 
 
 def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
@@ -557,11 +582,11 @@ def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
         except AnalysisError:
             continue
         dof_fit = lg.n - 2
-        scale, dof = error_scale(lg.goodness.chi2, dof_fit, w8.pool_dof)
+        scale, _, why = error_scale(lg.goodness.chi2, dof_fit, w8.pool_dof)
         rchi2, p = _goodness(lg.goodness.chi2, dof_fit, w8.pool_dof)
         note = (f"{label}: {mm_s(sel[0].velocity_m_s)} .. {mm_s(sel[-1].velocity_m_s)} mm/s; "
                 f"V0 = {mm_s(lg.v0_m_s)} mm/s fixed (geometric mean); "
-                + _error_note(w8.pool_dof, dof))
+                + why)
         fit = f"{LOG_FIT}, {label}"
         rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta,
                          lg.beta_stderr * scale, "", lg.n, rchi2, p, note))
@@ -585,7 +610,7 @@ def _threshold(cp: Sequence[Point]) -> tuple[float, float, int] | None:
     s = np.sqrt(np.array([p.velocity_m_s for p in low]))
     m = np.array([p.mu_eff for p in low])
     coef, cov, chi2 = _wls(_line(s), m, w8.e)
-    scale, dof = error_scale(chi2, len(low) - 2, w8.pool_dof)
+    scale, dof, _ = error_scale(chi2, len(low) - 2, w8.pool_dof)
     return float(coef[0]), scale * math.sqrt(float(cov[0, 0])), dof
 
 
@@ -737,10 +762,10 @@ def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
         fb = np.array([p.bead_force_n for p in group])
         coef, c, chi2 = _gls(_line(d), fb, cov)
         dof_fit = d.size - 2
-        scale, dof = error_scale(chi2, dof_fit, pool)
+        scale, _, why = error_scale(chi2, dof_fit, pool)
         rchi2, pv = _goodness(chi2, dof_fit, pool)
         lin = _linearity(d, fb, cov, pool)
-        note = f"{nd} diameters; {lin}; {_error_note(pool, dof)}"
+        note = f"{nd} diameters; {lin}; {why}"
         rows.append(_row(fit, "bead", vib, vel, "slope b", coef[1],
                          scale * math.sqrt(c[1, 1]), "N/m", d.size, rchi2, pv, note))
         rows.append(_row(fit, "bead", vib, vel, "intercept a", coef[0],
@@ -750,12 +775,12 @@ def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
             continue
         lcov = cov / np.outer(fb, fb)  # mu_eff is F_b times a factor per point
         lc, lcc, lchi2 = _gls(_line(np.log(d)), np.log(mu), lcov)
-        scale, dof = error_scale(lchi2, dof_fit, pool)
+        scale, _, why = error_scale(lchi2, dof_fit, pool)
         rchi2, pv = _goodness(lchi2, dof_fit, pool)
         rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", lc[1],
                          scale * math.sqrt(lcc[1, 1]), "", d.size, rchi2, pv,
                          f"{nd} diameters; p = -1 is mu_eff ~ 1/D (F_b linear in D through "
-                         f"the origin); {_error_note(pool, dof)}"))
+                         f"the origin); {why}"))
     return rows
 
 
@@ -764,7 +789,7 @@ def _linearity(d: np.ndarray, fb: np.ndarray, cov: np.ndarray, pool: int) -> str
     if np.unique(d).size < 4:
         return "linearity not tested (< 4 diameters)"
     coef, c, chi2 = _gls(np.column_stack([np.ones_like(d), d, d * d]), fb, cov)
-    scale, dof = error_scale(chi2, d.size - 3, pool)
+    scale, dof, _ = error_scale(chi2, d.size - 3, pool)
     if not dof > 0:
         return "linearity not tested (no degree of freedom)"
     t = float(coef[2]) / (math.sqrt(float(c[2, 2])) * scale / _t_one_sigma(dof))
