@@ -200,6 +200,25 @@ def test_refit_fits_the_stored_points_again_without_running(ensemble, tmp_path, 
     assert ratio == pytest.approx(0.5, rel=1e-4)  # the summary is of the refitted errors
 
 
+def test_other_campaigns_under_the_same_keys_are_refused_not_reused(ensemble, tmp_path,
+                                                                     capsys):
+    """A result's key names the variant and the index only: another --seed0 into the same
+    OUT would have reported the stored campaigns as the new seeds' ones."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(ensemble["out"], out)
+    before = {p.name: p.read_bytes() for p in (out / "results").glob("*.json")}
+    capsys.readouterr()
+    code = main(["sim", "ensemble", str(ensemble["proto"]), "-n", "4", "--seed0", "11",
+                 "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "default-0.json: campaign default-0 there ran with sim seed 10, this ensemble " \
+           "asks 11" in err and "another --out" in err
+    assert {p.name: p.read_bytes() for p in (out / "results").glob("*.json")} == before
+
+
 def test_a_scheduler_given_by_address_and_a_varied_physics(tmp_path, capsys):
     """--scheduler: a LocalCluster the test started; --vary sets V*; the campaign's
     command re-runs it by hand to the same fitted V*."""

@@ -16,7 +16,14 @@ from pathlib import Path
 from typing import Any
 
 from rig.cli.helptext import verb
-from rig.errors import EXIT_ENVIRONMENT, EXIT_FAULTED, EXIT_INVALID, EXIT_OK, RigError
+from rig.errors import (
+    EXIT_ENVIRONMENT,
+    EXIT_FAULTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    ConfigError,
+    RigError,
+)
 
 
 def add_parsers(sim_sub: Any) -> None:
@@ -98,10 +105,14 @@ def run_ensemble(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     print(f"ensemble: {args.n} campaign(s) x {len(vs)} variant(s) of {protocol}: "
           + ", ".join(v.name for v in vs), flush=True)
-    result = run(ens, out, scheduler=args.scheduler, workers=args.workers,
-                 retries=args.retries, retry_failed=args.retry_failed,
-                 keep_runs=args.keep_runs, refit=args.refit,
-                 say=lambda s: print(s, flush=True))
+    try:
+        result = run(ens, out, scheduler=args.scheduler, workers=args.workers,
+                     retries=args.retries, retry_failed=args.retry_failed,
+                     keep_runs=args.keep_runs, refit=args.refit,
+                     say=lambda s: print(s, flush=True))
+    except ConfigError as exc:  # OUT holds other campaigns under the same keys
+        print(f"rig sim ensemble: {exc}", file=sys.stderr)
+        return EXIT_INVALID
     for path in result.files:
         print(path)
     rate = result.per_core_hour

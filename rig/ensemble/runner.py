@@ -66,6 +66,33 @@ def task(spec: CampaignSpec, ens: Ensemble, out: Path, *, keep_runs: bool,
             "hooks": hooks, "token": token}
 
 
+def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any]]) -> None:
+    """Refuse (`ConfigError`) when a result already in ``out`` has a campaign's key but was
+    another campaign (other seeds, another protocol or sim config file): reusing it would
+    report those campaigns as these ones (a key names the variant and the index only).
+    Files are compared by name, so that a checkout moved elsewhere still resumes."""
+    from rig.errors import ConfigError
+
+    def name(path: object) -> str | None:
+        return Path(str(path)).name if path else None
+
+    for c in ens.campaigns:
+        r = have.get(c.key)
+        if r is None:
+            continue
+        wanted = {"sim seed": c.sim_seed, "order seed": c.order_seed,
+                  "protocol": ens.protocol.name, "sim config": name(c.variant.path)}
+        stored = {"sim seed": r.get("sim_seed"), "order seed": r.get("order_seed"),
+                  "protocol": name(r.get("protocol")), "sim config": name(r.get("sim_config"))}
+        for what, value in wanted.items():
+            if stored[what] != value:
+                raise ConfigError(
+                    f"{out / 'results' / (c.key + '.json')}: campaign {c.key} there ran "
+                    f"with {what} {stored[what]}, this ensemble asks {value}: it is "
+                    "another campaign. Give another --out (or the same --seed0, protocol "
+                    "and sim configs to resume that ensemble)")
+
+
 def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
                  workers: int | None = None, retries: int = 2, retry_failed: bool = False,
                  keep_runs: bool = False, refit: bool = False,
@@ -80,6 +107,7 @@ def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     have = existing(out)
+    check_same_campaigns(ens, out, have)
     todo = [] if refit else [c for c in ens.campaigns if c.key not in have
                              or (retry_failed and have[c.key].get("status") != "done")]
     run = EnsembleRun(total=len(ens.campaigns), skipped=len(ens.campaigns) - len(todo))

@@ -222,16 +222,19 @@ class Weights:
     pool_dof: int
 
 
-def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms") -> Weights:
+def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms",
+             model: np.ndarray | None = None) -> Weights:
     """`Weights` of ``value`` (a Point attribute) over ``pts``, from the scatter ``rms`` of
     their repeats pooled over them. The pulls' own (blocking) errors are never used: they
-    leave out the run-to-run scatter, which is 10 times larger."""
+    leave out the run-to-run scatter, which is 10 times larger. The relative scatter is
+    put on ``model``, a fit's values at the points, when given (`_reweighted`), else on the
+    measured means."""
     y = np.array([getattr(p, value) for p in pts], dtype=float)
     r = np.array([getattr(p, rms) for p in pts], dtype=float)
     n = np.array([p.count for p in pts], dtype=float)
     use = (n > 1) & np.isfinite(r) & np.isfinite(y) & (y != 0)
     dof = int(np.sum(n[use] - 1))
-    size = np.abs(y)
+    size = np.abs(y if model is None else np.asarray(model, dtype=float))
     # a point at (or extrapolated to) 0 has no relative error: the curve's typical size
     typical = float(np.nanmean(size)) if np.any(size > 0) else 1.0
     size = np.where(np.isfinite(size) & (size > 0), size, typical)
@@ -508,6 +511,8 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     w8 = _weights(tp[:k])
     try:
         lf = fit_linear(v, m, w8.e)
+        w8 = _weights(tp[:k], model=v / lf.v_star_m_s)  # see `_reweighted`
+        lf = fit_linear(v, m, w8.e)
     except AnalysisError as exc:
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
                          f"no linear regime: {exc}")], None
@@ -518,7 +523,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
-    rows.append(_limit_row(v, m, w8, top, rng))
+    rows.append(_limit_row(tp[:k], v, m, w8, top, rng))
     return rows, float(v[-1])
 
 
@@ -549,11 +554,27 @@ def _fits(pts: Sequence[Point]) -> list[FitRow]:
     return rows
 
 
-def _limit_row(v: np.ndarray, m: np.ndarray, w8: Weights, vib: str, rng: str) -> FitRow:
+def _reweighted(pts: Sequence[Point], design: np.ndarray, y: np.ndarray, w8: Weights
+                ) -> tuple[np.ndarray, np.ndarray, float, Weights]:
+    """`_wls` of y = design @ coef, then once more with the relative scatter put on the
+    first fit's values instead of the measured means (iteratively reweighted least
+    squares). On the measured means a point that fluctuated low gets a smaller error and
+    more weight: the fit leans to the low side and its weights, hence its error, move with
+    the noise of the campaign; on a fit's values they do not."""
+    coef, _, _ = _wls(design, y, w8.e)
+    fitted = design @ coef
+    if np.all(np.isfinite(fitted)) and np.all(fitted > 0):
+        w8 = _weights(pts, model=fitted)
+    coef, cov, chi2 = _wls(design, y, w8.e)
+    return coef, cov, chi2, w8
+
+
+def _limit_row(pts: Sequence[Point], v: np.ndarray, m: np.ndarray, w8: Weights, vib: str,
+               rng: str) -> FitRow:
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
-    (weighted least squares; unbiased by a mild hardening, at the price of a larger error;
-    the error widened by `error_scale`)."""
-    coef, cov, chi2 = _wls(np.column_stack([v, v**2]), m, w8.e)
+    (weighted least squares, `_reweighted`; unbiased by a mild hardening, at the price of
+    a larger error; the error widened by `error_scale`)."""
+    coef, cov, chi2, w8 = _reweighted(pts, np.column_stack([v, v**2]), m, w8)
     a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
     dof_fit = v.size - 2
     scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
@@ -576,9 +597,13 @@ def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
         if len(sel) < 3 or (label != "all velocities" and len(sel) == len(cp)):
             continue
         w8 = _weights(sel)
+        vs, ms = np.array([p.velocity_m_s for p in sel]), np.array([p.mu_eff for p in sel])
         try:
-            lg = fit_log(np.array([p.velocity_m_s for p in sel]),
-                         np.array([p.mu_eff for p in sel]), w8.e)
+            lg = fit_log(vs, ms, w8.e)
+            fitted = lg.mu0 + lg.beta * np.log(vs / lg.v0_m_s)
+            if np.all(fitted > 0):  # see `_reweighted`
+                w8 = _weights(sel, model=fitted)
+                lg = fit_log(vs, ms, w8.e)
         except AnalysisError:
             continue
         dof_fit = lg.n - 2
