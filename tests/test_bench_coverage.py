@@ -27,3 +27,20 @@ def test_the_table_reads_the_ensembles_summaries(tmp_path: Path, capsys):
     assert len(out) == 3  # header, rule, V* (mu_eff(V0) has no truth)
     assert out[2] == ("| V* [wire 100 %] | a | 40 | 0.5 mm/s (model) | -2.0% | -0.10 | "
                       "1.05 | 68% ± 7% | 70% |")
+
+
+def test_seeds_campaigns_and_physics_reach_the_ensembles_command():
+    import pytest
+
+    args = coverage.command("bead", 80, Path("/o"), 2, True, 200, ("physics-default",))
+    assert args[:3] == ["sim", "ensemble", "--refit"]
+    assert args[args.index("--seed0") + 1] == "200" and args[args.index("-n") + 1] == "80"
+    assert [a for a in args if a.endswith(".yaml")][1:] == [
+        str(coverage.PROTOCOLS / "physics-default.yaml")]
+    assert coverage._campaigns("wire=80, vanishing=24") == {"wire": 80, "bead": 30,
+                                                            "vanishing": 24}
+    for bad in ("wires=3", "wire=0", "wire=x"):
+        with pytest.raises(SystemExit, match="NAME=N"):
+            coverage._campaigns(bad)
+    with pytest.raises(SystemExit, match=r"no .*nowhere\.yaml"):
+        coverage.main(["--physics", "nowhere", "--table-only"])

@@ -1,6 +1,7 @@
 """The coverage of the report's stated errors on the simulated rig, with changed physics.
 
-``python -m rig.bench coverage [--out DIR] [--workers K] [--quick]``
+``python -m rig.bench coverage [--out DIR] [--workers K] [--seed0 S] [--campaigns wire=N,...]
+[--physics physics-default,...] [--refit] [--table-only] [--quick]``
 
 Runs `rig sim ensemble` on the three short campaigns of tests/protocols/ (coverage-wire:
 V*, V* (V -> 0), the log law, beta_est; coverage-bead: F_b against D and mu_eff ~ D^p;
@@ -33,13 +34,26 @@ SEED0 = 100
 P68 = 0.6827
 
 
-def command(name: str, n: int, out: Path, workers: int, refit: bool = False) -> list[str]:
+def command(name: str, n: int, out: Path, workers: int, refit: bool = False,
+            seed0: int = SEED0, physics: tuple[str, ...] = PHYSICS) -> list[str]:
     args = ["sim", "ensemble", *(["--refit"] if refit else []),
             str(PROTOCOLS / f"coverage-{name}.yaml"), "-n", str(n),
-            "--workers", str(workers), "--seed0", str(SEED0), "--out", str(out / name)]
-    for p in PHYSICS:
+            "--workers", str(workers), "--seed0", str(seed0), "--out", str(out / name)]
+    for p in physics:
         args += ["--sim-config", str(PROTOCOLS / f"{p}.yaml")]
     return args
+
+
+def _campaigns(text: str) -> dict[str, int]:
+    """``wire=80,bead=80,vanishing=24`` -> campaigns per physics, over the defaults."""
+    out = dict(CAMPAIGNS)
+    for part in filter(None, text.split(",")):
+        name, _, n = part.partition("=")
+        if name.strip() not in CAMPAIGNS or not n.strip().isdigit() or int(n) < 1:
+            raise SystemExit(f"--campaigns {text!r}: NAME=N with NAME one of "
+                             f"{', '.join(CAMPAIGNS)} and N >= 1")
+        out[name.strip()] = int(n)
+    return out
 
 
 def rows(out: Path) -> list[dict[str, str]]:
@@ -104,13 +118,26 @@ def main(argv: list[str] | None = None) -> int:
                              "report's current fits, then print the table")
     parser.add_argument("--table-only", action="store_true",
                         help="print the table of what DIR holds, run nothing")
+    parser.add_argument("--seed0", type=int, default=SEED0,
+                        help=f"campaign i has sim seed SEED0 + i (default {SEED0})")
+    parser.add_argument("--campaigns", default="", metavar="NAME=N,...",
+                        help="campaigns per physics, e.g. wire=80,bead=80,vanishing=24 "
+                             f"(default {','.join(f'{k}={v}' for k, v in CAMPAIGNS.items())})")
+    parser.add_argument("--physics", default=",".join(PHYSICS), metavar="NAME,...",
+                        help="the physics variants, tests/protocols/NAME.yaml (default "
+                             f"{','.join(PHYSICS)})")
     args = parser.parse_args(argv)
     from rig.cli import main as rig
 
+    counts = _campaigns(args.campaigns)
+    physics = tuple(x.strip() for x in args.physics.split(",") if x.strip())
+    for ph in physics:
+        if not (PROTOCOLS / f"{ph}.yaml").is_file():
+            raise SystemExit(f"--physics: no {PROTOCOLS / (ph + '.yaml')}")
     if not args.table_only:
-        for name, n in CAMPAIGNS.items():
+        for name, n in counts.items():
             code = rig(command(name, 3 if args.quick else n, args.out, args.workers,
-                               args.refit))
+                               args.refit, args.seed0, physics))
             if code not in (0, 1):  # 1: some campaign failed, recorded in its result
                 return code
     print(markdown(rows(args.out)))
