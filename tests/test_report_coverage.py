@@ -10,6 +10,7 @@ support is refused with its reason rather than stated with a small error.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import pytest
@@ -165,6 +166,35 @@ def test_the_vanishing_level_is_extrapolated_to_v0_with_an_honest_error():
     assert 0.8 < float(np.std(v, ddof=1) / np.mean(e)) < 1.25
     assert abs(float(np.mean(v)) - truth) < 3 * float(np.std(v)) / math.sqrt(v.size) + 2e-3
     assert_honest(float(np.mean(np.abs(v - truth) <= e)), v.size)
+
+
+def test_relative_weights_on_the_fit_not_on_the_noisy_means(monkeypatch):
+    """With the relative scatter put on each point's measured mean, a point that
+    fluctuated low got a smaller error and more weight: at 10 % scatter and 2 repeats V*
+    came out 0.73 % high, 7.6 standard errors over 1500 campaigns. On the fit's own
+    values (one reweighting pass) it is unbiased."""
+    monkeypatch.setattr(sys.modules[__name__], "SCATTER", 0.10)
+    rng = np.random.default_rng(5)
+    design = [({"v": v}, v / VSTAR, 2) for v in (1e-5, 3.3e-5, 1e-4, 3.3e-4)]
+    values = np.array([r.value for _ in range(1500)
+                       for r in tables.fits(tables.points(campaign(rng, design)))
+                       if r.parameter == "V*" and math.isfinite(r.value)])
+    assert values.size > 1450
+    assert abs(values.mean() - VSTAR) < 3 * values.std() / math.sqrt(values.size)
+
+
+@pytest.mark.parametrize("bend", [0.0, 1e5])
+def test_vstar_limit_error_is_honest_on_a_bending_curve(bend):
+    """mu = V / V* + b V^2 over the coverage bench's wire design (10 um/s .. 1 mm/s, 3
+    repeats): V* (V -> 0) covers the true V*, straight or bending (on the simulator's
+    curve, which is not a quadratic, it covers 54 to 72 %: README)."""
+    rng = np.random.default_rng(21)
+    design = [({"v": v}, v / VSTAR + bend * v * v, 3)
+              for v in (1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)]
+    cov, found, n = coverage(rng, design, lambda r: r.parameter == "V* (V -> 0)", VSTAR,
+                             700)
+    assert found > 0.99
+    assert_honest(cov, n)
 
 
 @pytest.mark.parametrize("repeats", [1, 3])
