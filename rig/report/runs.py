@@ -22,6 +22,7 @@ whole is a `Gap` saying so; a file whose root cannot be read raises `ReportError
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -289,6 +290,15 @@ def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geom
     """The analysis's `Cell` from a rig config's ``cell`` section (and a `Geometry` if
     the section has grain_mass, cell_length and cell_width), with notes on what was
     missing and taken from the paper instead."""
+    cell, geometry, notes = _cell_from_rig_text(text, where)
+    return cell, geometry, list(notes)
+
+
+@functools.lru_cache(maxsize=16)
+def _cell_from_rig_text(text: str, where: str) -> tuple[Cell, Geometry | None,
+                                                        tuple[str, ...]]:
+    """`cell_from_rig_text`, once per stored config: the dashboard judges every pull of a
+    run from the same run file's copy (a YAML parse each time otherwise)."""
     notes: list[str] = []
     try:  # the loader with limits: a run file's copy is input like any other
         data = loads(text, where)[0] if text else None
@@ -319,7 +329,7 @@ def cell_from_rig_text(text: str, where: str = "rig config") -> tuple[Cell, Geom
     if {"grain_mass", "cell_length", "cell_width"} <= geo.keys():
         geometry = Geometry(geo["grain_mass"], geo["cell_length"], geo["cell_width"],
                             geo.get("lid_offset", 0.0))
-    return Cell(phi=PAPER_PHI, **values), geometry, notes
+    return Cell(phi=PAPER_PHI, **values), geometry, tuple(notes)
 
 
 def _cell_of(f: h5py.File, where: str) -> tuple[Cell, Geometry | None, list[str]]:
