@@ -23,7 +23,7 @@ from rig.cli.helptext import verb
 from rig.errors import EXIT_FAULTED, EXIT_INVALID, EXIT_OK, ConfigError
 
 #: what --target may change (rig.plan.search.ALLOWED; not imported: numpy at startup)
-ALLOWED = ("repeats", "distance", "velocities", "per-level")
+ALLOWED = ("repeats", "distance", "velocities", "per-level", "ends")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -9,6 +9,16 @@ proposal: the units of one level run together (each level shuffled among itself 
 sweep is ``shuffled``) instead of shuffled across levels, so a slow drift of the rig
 would follow the level. A variant whose levels make the same choice keeps the sweep
 whole.
+
+Ends-weighted repeats (``interior_repeats``): the two ends of a level's velocities (the
+slowest and the fastest) pulled ``repeats`` times, the velocities between them
+``interior_repeats`` times. A sweep's repeats hold for every velocity, so that level's
+sweep is split once more, into a sweep over the two ends and one over the interior (in
+that order, names ``-ends`` / ``-interior``), each with the sweep's own ``each``, order
+and seed: the ends and the interior run apart, each shuffled among itself when the sweep
+is ``shuffled``. A slope in ln V is best measured at the ends (its error goes like
+sigma / (sqrt(N) sd(ln V))); the interior's few pulls test the law's form (the report
+fits a law over "all velocities" only with at least 3 of them).
 """
 
 from __future__ import annotations
@@ -19,6 +29,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from rig.errors import ConfigError
+from rig.units import to_si
 from rig.vocabulary.values import format_velocity
 
 
@@ -29,13 +41,27 @@ class LevelChoice:
     level: str  # as the plan names it ("100 %")
     repeats: int | None = None
     velocities: tuple[float, ...] | None = None  # m/s
+    #: repeats of the velocities between the two ends (``repeats`` then holds for the
+    #: ends); None: every velocity ``repeats`` times
+    interior_repeats: int | None = None
+
+    @property
+    def ends_weighted(self) -> bool:
+        return self.interior_repeats is not None and self.interior_repeats != self.repeats
 
     def describe(self) -> str:
         parts = []
-        if self.repeats is not None:
+        vs = sorted(self.velocities) if self.velocities is not None else None
+        if self.ends_weighted and vs is not None and len(vs) >= 3:
+            ends = f"{format_velocity(vs[0])}, {format_velocity(vs[-1])}"
+            mid = ", ".join(format_velocity(v) for v in vs[1:-1])
+            return (f"{self.level}: ends ({ends}) x{self.repeats}, "
+                    f"interior ({mid}) x{self.interior_repeats}")
+        if self.ends_weighted:
+            parts.append(f"ends x{self.repeats}, interior x{self.interior_repeats}")
+        elif self.repeats is not None:
             parts.append(f"repeats {self.repeats}")
-        if self.velocities is not None:
-            vs = sorted(self.velocities)
+        if vs is not None:
             parts.append(f"{len(vs)} velocities ("
                          + ", ".join(format_velocity(v) for v in vs) + ")")
         return f"{self.level}: " + (", ".join(parts) or "as written")
@@ -51,16 +77,34 @@ def _choice(choices: Sequence[LevelChoice], level: object) -> LevelChoice | None
 
 
 def _apply(sweep: dict[str, Any], c: LevelChoice | None,
-           velocity_text: Any) -> dict[str, Any]:
+           velocity_text: Any) -> list[dict[str, Any]]:
+    """The sweep with the choice applied: one sweep, or the ends' and the interior's
+    when the choice is ends-weighted and the sweep has 3 velocities or more."""
     if c is None:
-        return sweep
+        return [sweep]
     if c.repeats is not None:
         sweep["repeats"] = int(c.repeats)
     over = sweep.get("over")
-    if c.velocities is not None and isinstance(over, dict) \
-            and isinstance(over.get("velocity"), list):
+    if not (isinstance(over, dict) and isinstance(over.get("velocity"), list)):
+        return [sweep]
+    if c.velocities is not None:
         over["velocity"] = [velocity_text(x) for x in sorted(c.velocities)]
-    return sweep
+    vs = over["velocity"]
+    if not c.ends_weighted or len(vs) < 3:
+        return [sweep]
+    # sorted by value: the written list need not be (the choice's velocities are)
+    try:
+        vs = sorted(vs, key=lambda x: to_si(x, "m/s"))
+    except ConfigError:  # left to validation, which names the file, line and value
+        return [sweep]
+    ends, interior = copy.deepcopy(sweep), copy.deepcopy(sweep)
+    ends["over"]["velocity"] = [vs[0], vs[-1]]
+    interior["over"]["velocity"] = vs[1:-1]
+    interior["repeats"] = int(c.interior_repeats or 1)
+    for part, tag in ((ends, "ends"), (interior, "interior")):
+        if isinstance(part.get("name"), str):
+            part["name"] = f"{part['name']}-{tag}"
+    return [ends, interior]
 
 
 def _slug(level: object) -> str:
@@ -88,22 +132,30 @@ def split_steps(steps: list[Any], choices: Sequence[LevelChoice],
         over = sweep.get("over") if isinstance(sweep.get("over"), dict) else {}
         levels = over.get("vibration")
         if not isinstance(levels, list):
-            out.append({**item, "sweep": _apply(sweep, _choice(choices, _pull_level(sweep)),
-                                                velocity_text)})
+            out += [{**item, "sweep": s} for s in _apply(
+                sweep, _choice(choices, _pull_level(sweep)), velocity_text)]
             continue
         mine = [_choice(choices, lv) for lv in levels]
-        if len({(c.repeats, c.velocities) if c else None for c in mine}) <= 1:
-            out.append({**item, "sweep": _apply(sweep, mine[0], velocity_text)})
+        if len({(c.repeats, c.velocities, c.interior_repeats if c.ends_weighted else None)
+                if c else None for c in mine}) <= 1:
+            out += [{**item, "sweep": s} for s in _apply(sweep, mine[0], velocity_text)]
             continue
         for lv, c in zip(levels, mine, strict=True):
             part = copy.deepcopy(sweep)
             part["over"]["vibration"] = [lv]
             if isinstance(part.get("name"), str):
                 part["name"] = f"{part['name']}-{_slug(lv)}"
-            out.append({**item, "sweep": _apply(part, c, velocity_text)})
+            out += [{**item, "sweep": s} for s in _apply(part, c, velocity_text)]
     return out
 
 
 def splits(steps: list[Any], choices: Sequence[LevelChoice]) -> bool:
-    """Whether the choices split a sweep of ``steps`` (its levels then run apart)."""
-    return len(split_steps(steps, choices, str)) != len(steps)
+    """Whether the choices split a sweep of ``steps`` per level (its levels then run
+    apart)."""
+    plain = [LevelChoice(c.level, c.repeats, c.velocities) for c in choices]
+    return len(split_steps(steps, plain, str)) != len(steps)
+
+
+def ends_split(choices: Sequence[LevelChoice]) -> list[LevelChoice]:
+    """The choices that are ends-weighted (their level's ends and interior run apart)."""
+    return [c for c in choices if c.ends_weighted]

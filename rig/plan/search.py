@@ -53,10 +53,13 @@ from rig.plan.variations import Row, evaluate
 from rig.protocol.errors import ProtocolError
 from rig.vocabulary.plan import Plan
 
-ALLOWED = ("repeats", "distance", "velocities", "per-level")
+ALLOWED = ("repeats", "distance", "velocities", "per-level", "ends")
 DISTANCES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 MORE_VELOCITIES = (10, 12, 16)  # log-spaced over the range, beyond the protocol's own
 DISTANCE_SLACK = 1.05  # a shorter pull may cost at most this factor on an error
+MID_REPEATS = (1,)  # the interior repeats an ends-weighted candidate is screened with
+LAW_SLACK = 1.05  # a full forecast's error that the law puts this close to a target may meet
+Z_SCREEN = 1.0  # standard errors of a screened error the optimistic/pessimistic bounds take
 
 
 @dataclass(frozen=True)
@@ -134,9 +137,11 @@ def _ratio(targets: Sequence[Target], fc: Forecast, group: _Group | None,
     return worst
 
 
-def _variant(choices: dict[tuple[str, ...], tuple[int | None, tuple[float, ...] | None]],
-             factor: float) -> Variant:
-    per = tuple(LevelChoice(lv, r, vs) for levels, (r, vs) in choices.items()
+Choice = tuple[int | None, tuple[float, ...] | None, int | None]  # repeats, set, interior
+
+
+def _variant(choices: dict[tuple[str, ...], Choice], factor: float) -> Variant:
+    per = tuple(LevelChoice(lv, r, vs, mid) for levels, (r, vs, mid) in choices.items()
                 for lv in levels)
     return Variant(distance_factor=factor, per_level=per)
 
@@ -170,16 +175,19 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     assert base.forecast is not None
     required = [q.key for q in base.forecast.quantities if q.fitted >= 0.95 * q.draws]
 
-    def shifted(fc: Forecast) -> bool:
+    def shifted(fc: Forecast, se: float = 0.0) -> bool:
         """Whether a targeted quantity's mean moved from the protocol's by more than its
         target error: another estimand (a curved regime read as linear, say), not the
-        same quantity with the same error."""
+        same quantity with the same error. ``se``: standard errors of the mean allowed
+        on top (a screen's few draws)."""
         for t in targets:
             for q in fc.quantities:
                 b = base.forecast.get(q.key) if base.forecast else None
                 if not t.matches(q) or b is None or not math.isfinite(b.mean):
                     continue
                 allowed_shift = t.value * abs(b.mean) if t.relative else t.value
+                if se and q.fitted > 1 and math.isfinite(q.sd):
+                    allowed_shift += se * q.sd / math.sqrt(q.fitted)
                 if abs(q.mean - b.mean) > allowed_shift:
                     return True
         return False
@@ -195,7 +203,9 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     sets = {g: velocity_sets(g.grid) if "velocities" in allowed else [None] for g in groups}
     top_r = max(reps) if reps else None
     largest_sets = {g: max(sets[g], key=lambda s: len(s) if s else 0) for g in groups}
-    choices = {g.levels: (top_r, largest_sets[g]) for g in groups}
+    choices: dict[tuple[str, ...], Choice] = {g.levels: (top_r, largest_sets[g], None)
+                                              for g in groups}
+    ends = "ends" in allowed and "repeats" in allowed
     factors = [f for f in DISTANCES if "distance" in allowed or f == 1.0]
     largest_v = _variant(choices, max(factors))
     largest = run(largest_v, draws)
@@ -218,46 +228,101 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                 break
         say(f"distance x{factor:g}")
 
-    # 3. per group: screen every set, rank by the rig time of the repeats it needs
+    # 3. per group: screen every candidate, refine the promising, verify from the cheapest
+    searched: set[tuple[str, ...]] = set()
     for g in groups:
         r_ref = max(g.repeats, 2) if reps else None
-        ranked = []
-        for vs in sets[g]:
-            trial = {**choices, g.levels: (r_ref, vs)}
-            row = run(_variant(trial, factor), screen)
-            ratio = _ratio(targets, row.forecast, g) if row.forecast else math.inf
-            if not math.isfinite(ratio):
-                continue
+
+        def trial(r: int | None, vs: tuple[float, ...] | None, mid: int | None,
+                  g: _Group = g, others: dict[tuple[str, ...], Choice] = choices
+                  ) -> Variant:
+            return _variant({**others, g.levels: (r, vs, mid)}, factor)
+
+        # screened with the groups not searched yet as written (their fits do not enter
+        # this group's ratio, and a smaller campaign is a faster draw), verified with
+        # them at their largest (so that their targets are met meanwhile)
+        as_seen = {**choices, **{h.levels: (None, None, None) for h in groups
+                                 if h.levels not in searched}}
+
+        def need(ratio: float, mid: int | None, r_ref: int | None = r_ref
+                 ) -> int | bool | None:
+            """The repeats a screened ratio asks for (None: repeats not allowed), or
+            False when out of reach (more than the most repeats, by the law's margin)."""
             if r_ref is None:
-                if ratio > 1.25:
+                return None if ratio <= 1.0 else False
+            if r_ref * ratio**2 > max_repeats * 1.25:
+                return False
+            return min(max((mid or 0) + 1, math.ceil(r_ref * ratio**2)), max_repeats)
+
+        def scored(vs: tuple[float, ...] | None, mid: int | None, n: int, g: _Group = g,
+                   r_ref: int | None = r_ref,
+                   as_seen: dict[tuple[str, ...], Choice] = as_seen
+                   ) -> tuple[float, float, float, int | None] | None:
+            """Screened with ``n`` draws: (rig time at the optimistic need, at the
+            pessimistic, at the estimate; the estimate's repeats), None when the set
+            fails (not fitted, another estimand, out of reach even optimistically)."""
+            row = run(trial(r_ref, vs, mid, others=as_seen), n)
+            fc = row.forecast
+            ratio = _ratio(targets, fc, g) if fc is not None else math.inf
+            if fc is None or not math.isfinite(ratio) or shifted(fc, se=3.0):
+                return None
+            noise = Z_SCREEN / math.sqrt(2 * (n - 1))
+            lo, mid_r, hi = (need(ratio / (1 + noise), mid), need(ratio, mid),
+                             need(ratio / max(1 - noise, 0.5), mid))
+            if lo is False:
+                return None
+            cost = [math.inf if x is False else seconds(trial(x, vs, mid))
+                    for x in (lo, hi, mid_r)]
+            return (cost[0], cost[1], cost[2], max_repeats if mid_r is False else mid_r)
+
+        # the uniform sets first; the ends-weighted variants of those in reach only
+        # (weighting the ends does not make a curved regime linear)
+        first = {(vs, None): sc for vs in sets[g]
+                 if (sc := scored(vs, None, screen)) is not None}
+        cands = len(sets[g])
+        if ends and r_ref is not None:
+            for vs, _ in list(first):
+                if len(vs or g.grid) >= 3:
+                    for m in MID_REPEATS:
+                        if m < r_ref and (sc := scored(vs, m, screen)) is not None:
+                            first[(vs, m)] = sc
+                        cands += 1
+        # branch and bound on verified rig times only: in the order of the screen's
+        # optimistic rig time, refine (more draws), then verify in full while the
+        # refined optimistic rig time is below the best verified; stop at the first
+        # whose screened optimistic rig time is not
+        refine = max(draws // 4, screen)
+        refined = 0
+        best: tuple[float, int | None, tuple[float, ...] | None, int | None] | None = None
+        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][2])):
+            if best is not None and sc[0] >= best[0]:
+                break  # no cheaper candidate is left, even by the screen's luck
+            if refine > screen:
+                refined += 1
+                sc2 = scored(vs, mid, refine)
+                if sc2 is None or (best is not None and sc2[0] >= best[0]):
                     continue
-                need = None
-            else:
-                need = min(max(1, math.ceil(r_ref * ratio**2)), max_repeats)
-                if r_ref * ratio**2 > max_repeats * 1.25:
-                    continue
-            cost = seconds(_variant({**choices, g.levels: (need, vs)}, factor))
-            if math.isfinite(cost):
-                ranked.append((cost, need, vs))
-        ranked.sort(key=lambda c: c[0])
-        best: tuple[float, int | None, tuple[float, ...] | None] | None = None
-        for cost, need, vs in ranked[:8]:
-            if best is not None and cost >= best[0]:
-                break
-            bound = best[0] if best is not None else math.inf
-            found = _verify(lambda r, vs=vs, key=g.levels: run(
-                _variant({**choices, key: (r, vs)}, factor), draws), meets, need, reps,
-                lambda r, vs=vs, key=g.levels, bound=bound: seconds(
-                    _variant({**choices, key: (r, vs)}, factor)) < bound)
+                sc = sc2
+            bnd = best[0] if best is not None else math.inf
+            found = _verify(
+                lambda r, vs=vs, mid=mid: run(trial(r, vs, mid), draws), meets,
+                lambda row, g=g: _ratio(targets, row.forecast, g) if row.forecast
+                is not None else math.inf, sc[3], reps,
+                lambda r, vs=vs, mid=mid, bnd=bnd: seconds(trial(r, vs, mid)) < bnd,
+                lowest=(mid or 0) + 1)
             if found is not None:
                 r, _row = found
-                c = seconds(_variant({**choices, g.levels: (r, vs)}, factor))
+                c = seconds(trial(r, vs, mid))
                 if best is None or c < best[0]:
-                    best = (c, r, vs)
+                    best = (c, r, vs, mid)
         if best is not None:
-            choices[g.levels] = (best[1], best[2])
-        say(f"{'/'.join(g.levels)}: {choices[g.levels][0]} repeats, "
-            f"{len(choices[g.levels][1] or g.grid)} velocities")
+            choices[g.levels] = (best[1], best[2], best[3])
+        searched.add(g.levels)
+        r, vs, mid = choices[g.levels]
+        say(f"{'/'.join(g.levels)}: "
+            + (f"ends x{r}, interior x{mid}" if mid is not None else f"{r} repeats")
+            + f", {len(vs or g.grid)} velocities ({len(first)} of {cands} screened "
+            f"candidates in reach, {refined} refined with {refine} draws)")
 
     # 4. the combination, in full
     v = _variant(choices, factor)
@@ -268,10 +333,10 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         assert row.forecast is not None
         g = max(groups, key=lambda g: _ratio(targets, row.forecast, g)
                 if row.forecast else 0.0)
-        r, vs = choices[g.levels]
+        r, vs, mid = choices[g.levels]
         if r is None or r >= max_repeats:
             break
-        choices[g.levels] = (r + 1, vs)
+        choices[g.levels] = (r + 1, vs, mid)
         v = _variant(choices, factor)
         row = run(v, draws)
     if not meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
@@ -286,27 +351,40 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
 
 
 def _verify(forecast_at: Callable[[int | None], Row], meets: Callable[[Row], bool],
-            need: int | None, reps: Sequence[int], affordable: Callable[[int], bool]
+            ratio_of: Callable[[Row], float], need: int | None, reps: Sequence[int],
+            affordable: Callable[[int], bool], lowest: int = 1
             ) -> tuple[int | None, Row] | None:
-    """The fewest repeats near ``need`` whose full forecast meets the targets: down from
-    ``need`` while it meets, else up at most 2 (the 1/sqrt(repeats) law is not off by
-    more) while ``affordable`` (cheaper than the best set so far)."""
+    """The fewest repeats near ``need`` whose full forecast meets the targets. The full
+    forecast at ``need`` gives the worst error / target ratio r; by the 1/sqrt(repeats)
+    law ``need r^2`` repeats just meet. When ``need`` meets, one fewer is forecast while
+    the law leaves it within the Monte Carlo's own scatter of meeting (``LAW_SLACK``);
+    when it misses, ``ceil(need r^2)`` and one more are, while ``affordable`` (cheaper
+    than the best set so far)."""
     if need is None:
         row = forecast_at(None)
         return (None, row) if meets(row) else None
+    lo, hi = max(min(reps), lowest), max(reps)
     row = forecast_at(need)
+    ratio = ratio_of(row)
+    if not math.isfinite(ratio):
+        return None
     if meets(row):
-        r = need
-        while r - 1 >= min(reps):
+        r, best = need, row
+        while r - 1 >= lo and need * ratio**2 <= (r - 1) * LAW_SLACK**2:
             lower = forecast_at(r - 1)
             if not meets(lower):
                 break
-            r, row = r - 1, lower
-        return r, row
-    for r in range(need + 1, min(need + 2, max(reps)) + 1):
+            r, best = r - 1, lower
+        return r, best
+    law = min(max(lo, math.ceil(need * ratio**2 - 1e-9)), hi)
+    if law <= need:  # the error is met, something else is not (another estimand)
+        return None
+    for r in range(law, min(law + 1, hi) + 1):
         if not affordable(r):
             return None
         row = forecast_at(r)
         if meets(row):
             return r, row
+        if ratio_of(row) <= 1.0:  # the error is met, something else is not
+            return None
     return None
