@@ -68,11 +68,11 @@ def quantity_key(row: FitRow) -> str:
     return f"{row.parameter} [{where}]" if where else row.parameter
 
 
-def _record(spec: PullSpec, pm: PullModel, model: MeasurementModel, force: float,
-            stderr: float, i: int) -> PullRecord:
-    """One synthetic pull as the report reads it from a run file."""
-    mu = wire_mu(_est(force, stderr), model.cell, phi=pm.phi) if spec.intruder != "bead" \
-        else None
+def _record(spec: PullSpec, pm: PullModel, force: float, stderr: float, i: int,
+            mu_per_n: float | None) -> PullRecord:
+    """One synthetic pull as the report reads it from a run file (``mu_per_n``: the
+    wire's mu_eff per newton of force, `wire_mu` of 1 N; None for a bead)."""
+    mu = _est(force * mu_per_n, abs(stderr * mu_per_n)) if mu_per_n is not None else None
     return PullRecord(
         run_id="plan", unit_id=f"{spec.series}-{spec.vibration}-{spec.velocity_m_s:.6g}-{i}",
         attempt=1, index=i, label="", intruder=spec.intruder,
@@ -104,16 +104,28 @@ def _stream(seed: int, draw: int, spec: PullSpec) -> np.random.Generator:
 def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
                        draw: int) -> Campaign:
     """One campaign of the design drawn from the model (draw ``draw`` of ``seed``)."""
+    return _campaign(specs, [_pull_model(s, model) for s in specs], model, seed, draw)
+
+
+def _pull_model(spec: PullSpec, model: MeasurementModel) -> tuple[PullModel, float | None]:
+    """The model of one pull kind and its mu_eff per newton (the same in every draw)."""
+    pm = model.pull(spec)
+    per_n = wire_mu(_est(1.0, 0.0), model.cell, phi=pm.phi).value \
+        if spec.intruder != "bead" else None
+    return pm, per_n
+
+
+def _campaign(specs: Sequence[PullSpec], pms: Sequence[tuple[PullModel, float | None]],
+              model: MeasurementModel, seed: int, draw: int) -> Campaign:
     c = Campaign(cell=model.cell)
-    for spec in specs:
-        pm = model.pull(spec)
+    for spec, (pm, per_n) in zip(specs, pms, strict=True):
         z = _stream(seed, draw, spec).standard_normal((spec.repeats, 2))
         for i in range(spec.repeats):
             z1, z2 = z[i]
             within = pm.within if math.isfinite(pm.within) else 0.0
             f = pm.force_n * (max(0.1, 1.0 + pm.run_scatter * z1) * (1.0 + pm.bias)
                               + within * z2)
-            c.pulls.append(_record(spec, pm, model, f, pm.force_n * within, len(c.pulls)))
+            c.pulls.append(_record(spec, pm, f, pm.force_n * within, len(c.pulls), per_n))
     return c
 
 
@@ -136,8 +148,9 @@ def forecast(protocol: Sequence[PullSpec] | Plan | str | Path, model: Measuremen
     stated: dict[str, list[float]] = {}
     meta: dict[str, FitRow] = {}
     reasons: dict[str, dict[str, int]] = {}
+    pms = [_pull_model(s, model) for s in specs]
     for d in range(draws):
-        for row in draw_fits(specs, model, seed, d):
+        for row in fits(points(_campaign(specs, pms, model, seed, d))):
             if row.fit == LEFT_OUT:
                 continue
             key = quantity_key(row)

@@ -45,11 +45,11 @@ from dataclasses import dataclass, replace
 
 from rig.config import RigConfig
 from rig.plan.design import PullSpec, Variant, design, load_variant, log_velocities
-from rig.plan.forecast import Forecast, Quantity
+from rig.plan.forecast import Forecast, Quantity, forecast
 from rig.plan.levels import LevelChoice
 from rig.plan.model import MeasurementModel
 from rig.plan.target import Check, Target, check
-from rig.plan.variations import Row, evaluate
+from rig.plan.variations import Row
 from rig.protocol.errors import ProtocolError
 from rig.vocabulary.plan import Plan
 
@@ -156,34 +156,44 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     groups = _groups(specs, "per-level" in allowed)
     screen = max(draws // 10, 12)
     counts = {"full": 0, "screen": 0}
-    cost_cache: dict[Variant, float] = {}
+    loaded: dict[Variant, Plan | ProtocolError] = {}
+
+    def load(v: Variant) -> Plan | ProtocolError:
+        """The variant validated once (its rig time and its design both come from it)."""
+        if v not in loaded:
+            try:
+                loaded[v] = load_variant(plan, v, rig)
+            except ProtocolError as exc:
+                loaded[v] = exc
+        return loaded[v]
 
     def seconds(v: Variant) -> float:
-        if v not in cost_cache:
-            try:
-                cost_cache[v] = load_variant(plan, v, rig).estimated_s
-            except ProtocolError:
-                cost_cache[v] = math.inf
-        return cost_cache[v]
+        p = load(v)
+        return math.inf if isinstance(p, ProtocolError) else p.estimated_s
 
     def run(v: Variant, n: int) -> Row:
         counts["full" if n >= draws else "screen"] += 1
-        return evaluate(plan, v, model, rig, draws=n, seed=seed, family="target",
-                        setting=v.describe())
+        p = load(v)
+        if isinstance(p, ProtocolError):
+            return Row("target", v.describe(), v, math.nan, None,
+                       p.problems[0] if p.problems else "invalid")
+        return Row("target", v.describe(), v, p.estimated_s,
+                   forecast(design(p), model, draws=n, seed=seed))
 
     base = run(Variant(), draws)
     assert base.forecast is not None
     required = [q.key for q in base.forecast.quantities if q.fitted >= 0.95 * q.draws]
 
-    def shifted(fc: Forecast, se: float = 0.0) -> bool:
-        """Whether a targeted quantity's mean moved from the protocol's by more than its
-        target error: another estimand (a curved regime read as linear, say), not the
-        same quantity with the same error. ``se``: standard errors of the mean allowed
-        on top (a screen's few draws)."""
+    def shifted(fc: Forecast, se: float = 0.0, group: _Group | None = None) -> bool:
+        """Whether a targeted quantity's mean (of ``group``'s levels) moved from the
+        protocol's by more than its target error: another estimand (a curved regime read
+        as linear, say), not the same quantity with the same error. ``se``: standard
+        errors of the mean allowed on top (a screen's few draws)."""
         for t in targets:
             for q in fc.quantities:
                 b = base.forecast.get(q.key) if base.forecast else None
-                if not t.matches(q) or b is None or not math.isfinite(b.mean):
+                if not t.matches(q) or b is None or not math.isfinite(b.mean) or (
+                        group is not None and not _affects(q, group)):
                     continue
                 allowed_shift = t.value * abs(b.mean) if t.relative else t.value
                 if se and q.fitted > 1 and math.isfinite(q.sd):
@@ -192,12 +202,24 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                     return True
         return False
 
-    def meets(row: Row) -> bool:
+    def meets(row: Row, group: _Group | None = None) -> bool:
+        """Every target met (only those of ``group``'s levels, when given: the other
+        groups' fits read none of its points)."""
         fc = row.forecast
-        if fc is None or not all(c.met for c in check(targets, fc)) or shifted(fc):
+        if fc is None or shifted(fc, group=group):
             return False
+        if group is None and not all(c.met for c in check(targets, fc)):
+            return False
+        for t in targets if group is not None else ():
+            qs = [q for q in fc.quantities if t.matches(q)]
+            if not qs or not all(q.fitted >= 0.95 * q.draws and t.error_of(q) <= t.value
+                                 for q in qs if _affects(q, group)):
+                return False
+        mine = [k for k in required if group is None or (
+            (b := base.forecast.get(k) if base.forecast else None) is not None
+            and _affects(b, group))]
         return not keep_fits or all(
-            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in required)
+            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in mine)
 
     reps = list(range(1, max_repeats + 1)) if "repeats" in allowed else []
     sets = {g: velocity_sets(g.grid) if "velocities" in allowed else [None] for g in groups}
@@ -238,9 +260,10 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                   ) -> Variant:
             return _variant({**others, g.levels: (r, vs, mid)}, factor)
 
-        # screened with the groups not searched yet as written (their fits do not enter
-        # this group's ratio, and a smaller campaign is a faster draw), verified with
-        # them at their largest (so that their targets are met meanwhile)
+        # screened and verified with the groups not searched yet as written: their fits
+        # read none of this group's points (the targets of this group's levels are
+        # checked), and a smaller campaign is a faster draw; rig times are compared
+        # with them at their largest (the same for every candidate of this group)
         as_seen = {**choices, **{h.levels: (None, None, None) for h in groups
                                  if h.levels not in searched}}
 
@@ -257,23 +280,21 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         def scored(vs: tuple[float, ...] | None, mid: int | None, n: int, g: _Group = g,
                    r_ref: int | None = r_ref,
                    as_seen: dict[tuple[str, ...], Choice] = as_seen
-                   ) -> tuple[float, float, float, int | None] | None:
+                   ) -> tuple[float, float, int | None] | None:
             """Screened with ``n`` draws: (rig time at the optimistic need, at the
-            pessimistic, at the estimate; the estimate's repeats), None when the set
-            fails (not fitted, another estimand, out of reach even optimistically)."""
+            estimate; the estimate's repeats), None when the set fails (not fitted,
+            another estimand, out of reach even optimistically)."""
             row = run(trial(r_ref, vs, mid, others=as_seen), n)
             fc = row.forecast
             ratio = _ratio(targets, fc, g) if fc is not None else math.inf
             if fc is None or not math.isfinite(ratio) or shifted(fc, se=3.0):
                 return None
             noise = Z_SCREEN / math.sqrt(2 * (n - 1))
-            lo, mid_r, hi = (need(ratio / (1 + noise), mid), need(ratio, mid),
-                             need(ratio / max(1 - noise, 0.5), mid))
+            lo, mid_r = need(ratio / (1 + noise), mid), need(ratio, mid)
             if lo is False:
                 return None
-            cost = [math.inf if x is False else seconds(trial(x, vs, mid))
-                    for x in (lo, hi, mid_r)]
-            return (cost[0], cost[1], cost[2], max_repeats if mid_r is False else mid_r)
+            est = max_repeats if mid_r is False else mid_r
+            return (seconds(trial(lo, vs, mid)), seconds(trial(est, vs, mid)), est)
 
         # the uniform sets first; the ends-weighted variants of those in reach only
         # (weighting the ends does not make a curved regime linear)
@@ -294,7 +315,7 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         refine = max(draws // 4, screen)
         refined = 0
         best: tuple[float, int | None, tuple[float, ...] | None, int | None] | None = None
-        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][2])):
+        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][1])):
             if best is not None and sc[0] >= best[0]:
                 break  # no cheaper candidate is left, even by the screen's luck
             if refine > screen:
@@ -305,9 +326,11 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                 sc = sc2
             bnd = best[0] if best is not None else math.inf
             found = _verify(
-                lambda r, vs=vs, mid=mid: run(trial(r, vs, mid), draws), meets,
+                lambda r, vs=vs, mid=mid, seen=as_seen: run(trial(r, vs, mid, others=seen),
+                                                            draws),
+                lambda row, g=g: meets(row, g),
                 lambda row, g=g: _ratio(targets, row.forecast, g) if row.forecast
-                is not None else math.inf, sc[3], reps,
+                is not None else math.inf, sc[2], reps,
                 lambda r, vs=vs, mid=mid, bnd=bnd: seconds(trial(r, vs, mid)) < bnd,
                 lowest=(mid or 0) + 1)
             if found is not None:
