@@ -10,7 +10,7 @@ from pathlib import Path
 
 from rig.plan.design import PullSpec, Variant, dump, relocated, variant_data
 from rig.plan.forecast import Forecast, Quantity
-from rig.plan.levels import splits
+from rig.plan.levels import ends_split, splits
 from rig.plan.model import MeasurementModel
 from rig.plan.search import Search
 from rig.plan.target import Check
@@ -218,6 +218,15 @@ def proposal_text(plan: Plan, s: Search, checks: Sequence[Check], model: Measure
                   "  velocities differ): the levels run one after the other, each in the",
                   "  sweep's order among itself, so a slow drift of the rig would follow the",
                   "  level."]
+    for c in ends_split(v.per_level or ()):
+        notes += [f"  Ends-weighted repeats at {c.level}: the slowest and the fastest of its",
+                  f"  velocities are pulled {c.repeats} times, those between them "
+                  f"{c.interior_repeats} time{'s' if c.interior_repeats != 1 else ''};",
+                  "  the ends and the interior are sweeps of their own that run one after",
+                  "  the other, each shuffled among itself (in the sweep's order), so a",
+                  "  slow drift of the rig would follow them. The slope in ln V is",
+                  "  measured at the ends; the interior's few pulls test the law's form",
+                  "  only (the report fits 'all velocities' with 3 of them or more)."]
     if s.given_up:
         notes += ["  Fits the protocol as written makes that this one does not (no target",
                   "  named them): " + "; ".join(s.given_up) + "."]
