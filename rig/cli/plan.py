@@ -33,7 +33,8 @@ def add_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
                      "or from earlier run files of the same rig (--from). The forecast runs "
                      "synthetic campaigns through the report's own fits. --target changes "
                      "only repeats, pull distance and the velocities, per vibration "
-                     "level (--allow); "
+                     "level, the ends of a level's velocities repeated more than its "
+                     "interior (--allow); "
                      "never the preparation, the levels or what the model does not know "
                      "(packing history).\nExit 1: no allowed protocol reaches a target (the "
                      "best reachable error is printed).",

@@ -4,9 +4,12 @@ vibration level instead of over the whole product of the knobs.
 The knobs (``--allow``): ``repeats`` (1 .. max), ``velocities`` (which velocities each
 sweep pulls at: log-even subsets of the protocol's own, or more log-spaced over its
 range), ``per-level`` (repeats and velocities chosen for each vibration level apart, the
-sweep then split per level: `rig.plan.levels`), ``distance`` (a factor on every pull).
-Never changed: the preparation, the tare, the levels themselves, the sweep's order
-keyword and seed, the fault policies, the interlocks, and what the model does not know.
+sweep then split per level: `rig.plan.levels`), ``ends`` (ends-weighted repeats: the
+slowest and the fastest velocity of a set pulled r times, those between them r_mid
+times, ``MID_REPEATS``; the sweep then split into its ends and its interior; needs
+``repeats``), ``distance`` (a factor on every pull). Never changed: the preparation,
+the tare, the levels themselves, the sweep's order keyword and seed, the fault
+policies, the interlocks, and what the model does not know.
 
 1. Reachable? Every allowed knob at its largest; when that misses a target, nothing
    smaller is tried (exit 1 with the best reachable error).
@@ -15,15 +18,28 @@ keyword and seed, the fault policies, the interlocks, and what the model does no
    distance (common random numbers make the comparison exact up to the design): the
    distance only moves the within-pull noise and the overshoot's leftover, which the run
    scatter dwarfs.
-3. Per group of levels (each level when ``per-level`` is allowed, else all together):
-   every candidate velocity set is screened once, with a tenth of the draws at a
-   reference number of repeats; its worst error / target ratio r over the targets this
-   group's fits carry gives the repeats it needs, ``ceil(R_ref r^2)`` (the errors fall
-   as 1/sqrt(repeats) when the run scatter sets them); the sets are ranked by the rig
-   time of that need and verified in full draws from the cheapest, the repeats moved by
-   one until the forecast just meets. The other groups stay at their largest meanwhile:
-   the fits of one level (V* at the top level, beta and mu_eff(V0) at each) read only
-   that level's points, so the groups are searched one after the other, not together.
+3. Per group of levels (each level when ``per-level`` is allowed, else all together),
+   one after the other: the fits of one level (V* at the top level, beta and
+   mu_eff(V0) at each) read only that level's points, so a group is forecast with the
+   groups not searched yet as written and only its own targets checked.
+   a. Screen: every candidate (velocity set; with ``ends``, also each set of 3 or more
+      velocities in reach ends-weighted) once, with a tenth of the draws, at a
+      reference number of repeats; its worst error / target ratio r over the targets of
+      this group's fits gives the repeats it needs, ``ceil(R_ref r^2)`` (the errors fall
+      as 1/sqrt(repeats) when the run scatter sets them). A screened sd is uncertain by
+      1/sqrt(2 (n - 1)) (16 % at 20 draws): the candidate's optimistic rig time takes r
+      that much smaller (``Z_SCREEN`` standard errors). A set whose mean moved beyond
+      the "same estimand" check by more than 3 standard errors is dropped here.
+   b. Branch and bound: in the order of the optimistic rig time, each candidate is
+      refined (a quarter of the draws), then verified in full while its refined
+      optimistic rig time is below the cheapest verified so far; the search stops at
+      the first candidate whose screened optimistic rig time is not. Only verified rig
+      times bound the search: a screen's unlucky draws (an error 20 % too large asks
+      for 1.4x the repeats) no longer hide the cheapest set, and there is no fixed
+      number of sets verified (the old top-8 cut).
+   c. Verify: the full forecast at the refined need gives r in full draws; while the
+      law leaves one repeat fewer within ``LAW_SLACK`` of meeting, it is tried; a miss
+      tries ``ceil(need r^2)`` and one more, while cheaper than the best so far.
 4. The combination is forecast in full; should a target miss by the Monte Carlo's
    scatter, the repeats of its group go up by one until it meets.
 
@@ -32,9 +48,9 @@ with an error at or below its target, and its mean lies within the target error 
 protocol's own mean (a set that reads the curved regime as linear buys a small error on
 another quantity: that is not the same V*).
 
-The number of forecasts grows with the number of candidate sets per group plus a few
-verifications: for paper-wire (2 levels, 8 velocities, 92 sets each) about 190 screens
-and 10-20 full forecasts, where the product of the per-level knobs would be millions.
+For paper-wire (2 levels, 8 velocities, 87 sets each, 120-130 candidates with the ends
+variants) about 250 screens, 60 refinements and 40 full forecasts, where the product of
+the per-level knobs would be millions.
 """
 
 from __future__ import annotations
