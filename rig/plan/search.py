@@ -229,7 +229,7 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         for t in targets if group is not None else ():
             qs = [q for q in fc.quantities if t.matches(q)]
             if not qs or not all(q.fitted >= 0.95 * q.draws and t.error_of(q) <= t.value
-                                 for q in qs if _affects(q, group)):
+                                 for q in qs if group is None or _affects(q, group)):
                 return False
         mine = [k for k in required if group is None or (
             (b := base.forecast.get(k) if base.forecast else None) is not None
@@ -314,8 +314,9 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
 
         # the uniform sets first; the ends-weighted variants of those in reach only
         # (weighting the ends does not make a curved regime linear)
-        first = {(vs, None): sc for vs in sets[g]
-                 if (sc := scored(vs, None, screen)) is not None}
+        first: dict[tuple[tuple[float, ...] | None, int | None],
+                    tuple[float, float, int | None]] = {
+            (vs, None): sc for vs in sets[g] if (sc := scored(vs, None, screen)) is not None}
         cands = len(sets[g])
         if ends and r_ref is not None:
             for vs, _ in list(first):
