@@ -4,9 +4,12 @@ vibration level instead of over the whole product of the knobs.
 The knobs (``--allow``): ``repeats`` (1 .. max), ``velocities`` (which velocities each
 sweep pulls at: log-even subsets of the protocol's own, or more log-spaced over its
 range), ``per-level`` (repeats and velocities chosen for each vibration level apart, the
-sweep then split per level: `rig.plan.levels`), ``distance`` (a factor on every pull).
-Never changed: the preparation, the tare, the levels themselves, the sweep's order
-keyword and seed, the fault policies, the interlocks, and what the model does not know.
+sweep then split per level: `rig.plan.levels`), ``ends`` (ends-weighted repeats: the
+slowest and the fastest velocity of a set pulled r times, those between them r_mid
+times, ``MID_REPEATS``; the sweep then split into its ends and its interior; needs
+``repeats``), ``distance`` (a factor on every pull). Never changed: the preparation,
+the tare, the levels themselves, the sweep's order keyword and seed, the fault
+policies, the interlocks, and what the model does not know.
 
 1. Reachable? Every allowed knob at its largest; when that misses a target, nothing
    smaller is tried (exit 1 with the best reachable error).
@@ -15,15 +18,28 @@ keyword and seed, the fault policies, the interlocks, and what the model does no
    distance (common random numbers make the comparison exact up to the design): the
    distance only moves the within-pull noise and the overshoot's leftover, which the run
    scatter dwarfs.
-3. Per group of levels (each level when ``per-level`` is allowed, else all together):
-   every candidate velocity set is screened once, with a tenth of the draws at a
-   reference number of repeats; its worst error / target ratio r over the targets this
-   group's fits carry gives the repeats it needs, ``ceil(R_ref r^2)`` (the errors fall
-   as 1/sqrt(repeats) when the run scatter sets them); the sets are ranked by the rig
-   time of that need and verified in full draws from the cheapest, the repeats moved by
-   one until the forecast just meets. The other groups stay at their largest meanwhile:
-   the fits of one level (V* at the top level, beta and mu_eff(V0) at each) read only
-   that level's points, so the groups are searched one after the other, not together.
+3. Per group of levels (each level when ``per-level`` is allowed, else all together),
+   one after the other: the fits of one level (V* at the top level, beta and
+   mu_eff(V0) at each) read only that level's points, so a group is forecast with the
+   groups not searched yet as written and only its own targets checked.
+   a. Screen: every candidate (velocity set; with ``ends``, also each set of 3 or more
+      velocities in reach ends-weighted) once, with a tenth of the draws, at a
+      reference number of repeats; its worst error / target ratio r over the targets of
+      this group's fits gives the repeats it needs, ``ceil(R_ref r^2)`` (the errors fall
+      as 1/sqrt(repeats) when the run scatter sets them). A screened sd is uncertain by
+      1/sqrt(2 (n - 1)) (16 % at 20 draws): the candidate's optimistic rig time takes r
+      that much smaller (``Z_SCREEN`` standard errors). A set whose mean moved beyond
+      the "same estimand" check by more than 3 standard errors is dropped here.
+   b. Branch and bound: in the order of the optimistic rig time, each candidate is
+      refined (a quarter of the draws), then verified in full while its refined
+      optimistic rig time is below the cheapest verified so far; the search stops at
+      the first candidate whose screened optimistic rig time is not. Only verified rig
+      times bound the search: a screen's unlucky draws (an error 20 % too large asks
+      for 1.4x the repeats) no longer hide the cheapest set, and there is no fixed
+      number of sets verified (the old top-8 cut).
+   c. Verify: the full forecast at the refined need gives r in full draws; while the
+      law leaves one repeat fewer within ``LAW_SLACK`` of meeting, it is tried; a miss
+      tries ``ceil(need r^2)`` and one more, while cheaper than the best so far.
 4. The combination is forecast in full; should a target miss by the Monte Carlo's
    scatter, the repeats of its group go up by one until it meets.
 
@@ -32,9 +48,9 @@ with an error at or below its target, and its mean lies within the target error 
 protocol's own mean (a set that reads the curved regime as linear buys a small error on
 another quantity: that is not the same V*).
 
-The number of forecasts grows with the number of candidate sets per group plus a few
-verifications: for paper-wire (2 levels, 8 velocities, 92 sets each) about 190 screens
-and 10-20 full forecasts, where the product of the per-level knobs would be millions.
+For paper-wire (2 levels, 8 velocities, 87 sets each, 120-130 candidates with the ends
+variants) about 250 screens, 60 refinements and 40 full forecasts, where the product of
+the per-level knobs would be millions.
 """
 
 from __future__ import annotations
@@ -45,18 +61,21 @@ from dataclasses import dataclass, replace
 
 from rig.config import RigConfig
 from rig.plan.design import PullSpec, Variant, design, load_variant, log_velocities
-from rig.plan.forecast import Forecast, Quantity
+from rig.plan.forecast import Forecast, Quantity, forecast
 from rig.plan.levels import LevelChoice
 from rig.plan.model import MeasurementModel
 from rig.plan.target import Check, Target, check
-from rig.plan.variations import Row, evaluate
+from rig.plan.variations import Row
 from rig.protocol.errors import ProtocolError
 from rig.vocabulary.plan import Plan
 
-ALLOWED = ("repeats", "distance", "velocities", "per-level")
+ALLOWED = ("repeats", "distance", "velocities", "per-level", "ends")
 DISTANCES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 MORE_VELOCITIES = (10, 12, 16)  # log-spaced over the range, beyond the protocol's own
 DISTANCE_SLACK = 1.05  # a shorter pull may cost at most this factor on an error
+MID_REPEATS = (1,)  # the interior repeats an ends-weighted candidate is screened with
+LAW_SLACK = 1.05  # a full forecast's error that the law puts this close to a target may meet
+Z_SCREEN = 1.0  # standard errors of a screened error the optimistic/pessimistic bounds take
 
 
 @dataclass(frozen=True)
@@ -134,9 +153,11 @@ def _ratio(targets: Sequence[Target], fc: Forecast, group: _Group | None,
     return worst
 
 
-def _variant(choices: dict[tuple[str, ...], tuple[int | None, tuple[float, ...] | None]],
-             factor: float) -> Variant:
-    per = tuple(LevelChoice(lv, r, vs) for levels, (r, vs) in choices.items()
+Choice = tuple[int | None, tuple[float, ...] | None, int | None]  # repeats, set, interior
+
+
+def _variant(choices: dict[tuple[str, ...], Choice], factor: float) -> Variant:
+    per = tuple(LevelChoice(lv, r, vs, mid) for levels, (r, vs, mid) in choices.items()
                 for lv in levels)
     return Variant(distance_factor=factor, per_level=per)
 
@@ -151,51 +172,78 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     groups = _groups(specs, "per-level" in allowed)
     screen = max(draws // 10, 12)
     counts = {"full": 0, "screen": 0}
-    cost_cache: dict[Variant, float] = {}
+    loaded: dict[Variant, Plan | ProtocolError] = {}
+
+    def load(v: Variant) -> Plan | ProtocolError:
+        """The variant validated once (its rig time and its design both come from it)."""
+        if v not in loaded:
+            try:
+                loaded[v] = load_variant(plan, v, rig)
+            except ProtocolError as exc:
+                loaded[v] = exc
+        return loaded[v]
 
     def seconds(v: Variant) -> float:
-        if v not in cost_cache:
-            try:
-                cost_cache[v] = load_variant(plan, v, rig).estimated_s
-            except ProtocolError:
-                cost_cache[v] = math.inf
-        return cost_cache[v]
+        p = load(v)
+        return math.inf if isinstance(p, ProtocolError) else p.estimated_s
 
     def run(v: Variant, n: int) -> Row:
         counts["full" if n >= draws else "screen"] += 1
-        return evaluate(plan, v, model, rig, draws=n, seed=seed, family="target",
-                        setting=v.describe())
+        p = load(v)
+        if isinstance(p, ProtocolError):
+            return Row("target", v.describe(), v, math.nan, None,
+                       p.problems[0] if p.problems else "invalid")
+        return Row("target", v.describe(), v, p.estimated_s,
+                   forecast(design(p), model, draws=n, seed=seed))
 
     base = run(Variant(), draws)
     assert base.forecast is not None
     required = [q.key for q in base.forecast.quantities if q.fitted >= 0.95 * q.draws]
 
-    def shifted(fc: Forecast) -> bool:
-        """Whether a targeted quantity's mean moved from the protocol's by more than its
-        target error: another estimand (a curved regime read as linear, say), not the
-        same quantity with the same error."""
+    def shifted(fc: Forecast, se: float = 0.0, group: _Group | None = None) -> bool:
+        """Whether a targeted quantity's mean (of ``group``'s levels) moved from the
+        protocol's by more than its target error: another estimand (a curved regime read
+        as linear, say), not the same quantity with the same error. ``se``: standard
+        errors of the mean allowed on top (a screen's few draws)."""
         for t in targets:
             for q in fc.quantities:
                 b = base.forecast.get(q.key) if base.forecast else None
-                if not t.matches(q) or b is None or not math.isfinite(b.mean):
+                if not t.matches(q) or b is None or not math.isfinite(b.mean) or (
+                        group is not None and not _affects(q, group)):
                     continue
                 allowed_shift = t.value * abs(b.mean) if t.relative else t.value
+                if se and q.fitted > 1 and math.isfinite(q.sd):
+                    allowed_shift += se * q.sd / math.sqrt(q.fitted)
                 if abs(q.mean - b.mean) > allowed_shift:
                     return True
         return False
 
-    def meets(row: Row) -> bool:
+    def meets(row: Row, group: _Group | None = None) -> bool:
+        """Every target met (only those of ``group``'s levels, when given: the other
+        groups' fits read none of its points)."""
         fc = row.forecast
-        if fc is None or not all(c.met for c in check(targets, fc)) or shifted(fc):
+        if fc is None or shifted(fc, group=group):
             return False
+        if group is None and not all(c.met for c in check(targets, fc)):
+            return False
+        for t in targets if group is not None else ():
+            qs = [q for q in fc.quantities if t.matches(q)]
+            if not qs or not all(q.fitted >= 0.95 * q.draws and t.error_of(q) <= t.value
+                                 for q in qs if group is None or _affects(q, group)):
+                return False
+        mine = [k for k in required if group is None or (
+            (b := base.forecast.get(k) if base.forecast else None) is not None
+            and _affects(b, group))]
         return not keep_fits or all(
-            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in required)
+            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in mine)
 
     reps = list(range(1, max_repeats + 1)) if "repeats" in allowed else []
     sets = {g: velocity_sets(g.grid) if "velocities" in allowed else [None] for g in groups}
     top_r = max(reps) if reps else None
     largest_sets = {g: max(sets[g], key=lambda s: len(s) if s else 0) for g in groups}
-    choices = {g.levels: (top_r, largest_sets[g]) for g in groups}
+    choices: dict[tuple[str, ...], Choice] = {g.levels: (top_r, largest_sets[g], None)
+                                              for g in groups}
+    ends = "ends" in allowed and "repeats" in allowed
     factors = [f for f in DISTANCES if "distance" in allowed or f == 1.0]
     largest_v = _variant(choices, max(factors))
     largest = run(largest_v, draws)
@@ -218,46 +266,103 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                 break
         say(f"distance x{factor:g}")
 
-    # 3. per group: screen every set, rank by the rig time of the repeats it needs
+    # 3. per group: screen every candidate, refine the promising, verify from the cheapest
+    searched: set[tuple[str, ...]] = set()
     for g in groups:
         r_ref = max(g.repeats, 2) if reps else None
-        ranked = []
-        for vs in sets[g]:
-            trial = {**choices, g.levels: (r_ref, vs)}
-            row = run(_variant(trial, factor), screen)
-            ratio = _ratio(targets, row.forecast, g) if row.forecast else math.inf
-            if not math.isfinite(ratio):
-                continue
+
+        def trial(r: int | None, vs: tuple[float, ...] | None, mid: int | None,
+                  g: _Group = g, others: dict[tuple[str, ...], Choice] = choices
+                  ) -> Variant:
+            return _variant({**others, g.levels: (r, vs, mid)}, factor)
+
+        # screened and verified with the groups not searched yet as written: their fits
+        # read none of this group's points (the targets of this group's levels are
+        # checked), and a smaller campaign is a faster draw; rig times are compared
+        # with them at their largest (the same for every candidate of this group)
+        as_seen = {**choices, **{h.levels: (None, None, None) for h in groups
+                                 if h.levels not in searched}}
+
+        def need(ratio: float, mid: int | None, r_ref: int | None = r_ref
+                 ) -> int | bool | None:
+            """The repeats a screened ratio asks for (None: repeats not allowed), or
+            False when out of reach (more than the most repeats, by the law's margin)."""
             if r_ref is None:
-                if ratio > 1.25:
+                return None if ratio <= 1.0 else False
+            if r_ref * ratio**2 > max_repeats * 1.25:
+                return False
+            return min(max((mid or 0) + 1, math.ceil(r_ref * ratio**2)), max_repeats)
+
+        def scored(vs: tuple[float, ...] | None, mid: int | None, n: int, g: _Group = g,
+                   r_ref: int | None = r_ref,
+                   as_seen: dict[tuple[str, ...], Choice] = as_seen
+                   ) -> tuple[float, float, int | None] | None:
+            """Screened with ``n`` draws: (rig time at the optimistic need, at the
+            estimate; the estimate's repeats), None when the set fails (not fitted,
+            another estimand, out of reach even optimistically)."""
+            row = run(trial(r_ref, vs, mid, others=as_seen), n)
+            fc = row.forecast
+            ratio = _ratio(targets, fc, g) if fc is not None else math.inf
+            if fc is None or not math.isfinite(ratio) or shifted(fc, se=3.0):
+                return None
+            noise = Z_SCREEN / math.sqrt(2 * (n - 1))
+            lo, mid_r = need(ratio / (1 + noise), mid), need(ratio, mid)
+            if lo is False:
+                return None
+            est = max_repeats if mid_r is False else mid_r
+            return (seconds(trial(lo, vs, mid)), seconds(trial(est, vs, mid)), est)
+
+        # the uniform sets first; the ends-weighted variants of those in reach only
+        # (weighting the ends does not make a curved regime linear)
+        first: dict[tuple[tuple[float, ...] | None, int | None],
+                    tuple[float, float, int | None]] = {
+            (vs, None): sc for vs in sets[g] if (sc := scored(vs, None, screen)) is not None}
+        cands = len(sets[g])
+        if ends and r_ref is not None:
+            for vs, _ in list(first):
+                if len(vs or g.grid) >= 3:
+                    for m in MID_REPEATS:
+                        if m < r_ref and (sc := scored(vs, m, screen)) is not None:
+                            first[(vs, m)] = sc
+                        cands += 1
+        # branch and bound on verified rig times only: in the order of the screen's
+        # optimistic rig time, refine (more draws), then verify in full while the
+        # refined optimistic rig time is below the best verified; stop at the first
+        # whose screened optimistic rig time is not
+        refine = max(draws // 4, screen)
+        refined = 0
+        best: tuple[float, int | None, tuple[float, ...] | None, int | None] | None = None
+        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][1])):
+            if best is not None and sc[0] >= best[0]:
+                break  # no cheaper candidate is left, even by the screen's luck
+            if refine > screen:
+                refined += 1
+                sc2 = scored(vs, mid, refine)
+                if sc2 is None or (best is not None and sc2[0] >= best[0]):
                     continue
-                need = None
-            else:
-                need = min(max(1, math.ceil(r_ref * ratio**2)), max_repeats)
-                if r_ref * ratio**2 > max_repeats * 1.25:
-                    continue
-            cost = seconds(_variant({**choices, g.levels: (need, vs)}, factor))
-            if math.isfinite(cost):
-                ranked.append((cost, need, vs))
-        ranked.sort(key=lambda c: c[0])
-        best: tuple[float, int | None, tuple[float, ...] | None] | None = None
-        for cost, need, vs in ranked[:8]:
-            if best is not None and cost >= best[0]:
-                break
-            bound = best[0] if best is not None else math.inf
-            found = _verify(lambda r, vs=vs, key=g.levels: run(
-                _variant({**choices, key: (r, vs)}, factor), draws), meets, need, reps,
-                lambda r, vs=vs, key=g.levels, bound=bound: seconds(
-                    _variant({**choices, key: (r, vs)}, factor)) < bound)
+                sc = sc2
+            bnd = best[0] if best is not None else math.inf
+            found = _verify(
+                lambda r, vs=vs, mid=mid, seen=as_seen: run(trial(r, vs, mid, others=seen),
+                                                            draws),
+                lambda row, g=g: meets(row, g),
+                lambda row, g=g: _ratio(targets, row.forecast, g) if row.forecast
+                is not None else math.inf, sc[2], reps,
+                lambda r, vs=vs, mid=mid, bnd=bnd: seconds(trial(r, vs, mid)) < bnd,
+                lowest=(mid or 0) + 1)
             if found is not None:
                 r, _row = found
-                c = seconds(_variant({**choices, g.levels: (r, vs)}, factor))
+                c = seconds(trial(r, vs, mid))
                 if best is None or c < best[0]:
-                    best = (c, r, vs)
+                    best = (c, r, vs, mid)
         if best is not None:
-            choices[g.levels] = (best[1], best[2])
-        say(f"{'/'.join(g.levels)}: {choices[g.levels][0]} repeats, "
-            f"{len(choices[g.levels][1] or g.grid)} velocities")
+            choices[g.levels] = (best[1], best[2], best[3])
+        searched.add(g.levels)
+        r, vs, mid = choices[g.levels]
+        say(f"{'/'.join(g.levels)}: "
+            + (f"ends x{r}, interior x{mid}" if mid is not None else f"{r} repeats")
+            + f", {len(vs or g.grid)} velocities ({len(first)} of {cands} screened "
+            f"candidates in reach, {refined} refined with {refine} draws)")
 
     # 4. the combination, in full
     v = _variant(choices, factor)
@@ -268,10 +373,10 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         assert row.forecast is not None
         g = max(groups, key=lambda g: _ratio(targets, row.forecast, g)
                 if row.forecast else 0.0)
-        r, vs = choices[g.levels]
+        r, vs, mid = choices[g.levels]
         if r is None or r >= max_repeats:
             break
-        choices[g.levels] = (r + 1, vs)
+        choices[g.levels] = (r + 1, vs, mid)
         v = _variant(choices, factor)
         row = run(v, draws)
     if not meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
@@ -286,27 +391,40 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
 
 
 def _verify(forecast_at: Callable[[int | None], Row], meets: Callable[[Row], bool],
-            need: int | None, reps: Sequence[int], affordable: Callable[[int], bool]
+            ratio_of: Callable[[Row], float], need: int | None, reps: Sequence[int],
+            affordable: Callable[[int], bool], lowest: int = 1
             ) -> tuple[int | None, Row] | None:
-    """The fewest repeats near ``need`` whose full forecast meets the targets: down from
-    ``need`` while it meets, else up at most 2 (the 1/sqrt(repeats) law is not off by
-    more) while ``affordable`` (cheaper than the best set so far)."""
+    """The fewest repeats near ``need`` whose full forecast meets the targets. The full
+    forecast at ``need`` gives the worst error / target ratio r; by the 1/sqrt(repeats)
+    law ``need r^2`` repeats just meet. When ``need`` meets, one fewer is forecast while
+    the law leaves it within the Monte Carlo's own scatter of meeting (``LAW_SLACK``);
+    when it misses, ``ceil(need r^2)`` and one more are, while ``affordable`` (cheaper
+    than the best set so far)."""
     if need is None:
         row = forecast_at(None)
         return (None, row) if meets(row) else None
+    lo, hi = max(min(reps), lowest), max(reps)
     row = forecast_at(need)
+    ratio = ratio_of(row)
+    if not math.isfinite(ratio):
+        return None
     if meets(row):
-        r = need
-        while r - 1 >= min(reps):
+        r, best = need, row
+        while r - 1 >= lo and need * ratio**2 <= (r - 1) * LAW_SLACK**2:
             lower = forecast_at(r - 1)
             if not meets(lower):
                 break
-            r, row = r - 1, lower
-        return r, row
-    for r in range(need + 1, min(need + 2, max(reps)) + 1):
+            r, best = r - 1, lower
+        return r, best
+    law = min(max(lo, math.ceil(need * ratio**2 - 1e-9)), hi)
+    if law <= need:  # the error is met, something else is not (another estimand)
+        return None
+    for r in range(law, min(law + 1, hi) + 1):
         if not affordable(r):
             return None
         row = forecast_at(r)
         if meets(row):
             return r, row
+        if ratio_of(row) <= 1.0:  # the error is met, something else is not
+            return None
     return None
