@@ -217,6 +217,13 @@ def test_other_campaigns_under_the_same_keys_are_refused_not_reused(ensemble, tm
     assert "default-0.json: campaign default-0 there ran with sim seed 10, this ensemble " \
            "asks 11" in err and "another --out" in err
     assert {p.name: p.read_bytes() for p in (out / "results").glob("*.json")} == before
+    edited = tmp_path / ensemble["proto"].name  # the same file name, another protocol
+    edited.write_text(ensemble["proto"].read_text().replace("repeats: 2", "repeats: 3"))
+    code = main(["sim", "ensemble", str(edited), "-n", "4", "--seed0", "10", "--out",
+                 str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "ran with protocol the text sha256" in err, err
+    assert {p.name: p.read_bytes() for p in (out / "results").glob("*.json")} == before
 
 
 def test_a_scheduler_given_by_address_and_a_varied_physics(tmp_path, capsys):

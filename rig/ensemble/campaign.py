@@ -63,7 +63,8 @@ def run_campaign(task: dict[str, Any]) -> dict[str, Any]:
     t0, c0 = time.perf_counter(), time.process_time()
     result: dict[str, Any] = {k: task[k] for k in ("key", "variant", "index", "sim_seed",
                                                    "order_seed", "command", "protocol",
-                                                   "sim_config")}
+                                                   "sim_config", "texts")
+              if k in task}
     result.update(worker=f"{socket.gethostname()}:{os.getpid()}", started=time.time())
     work = Path(task["work"])
     log = io.StringIO()

@@ -62,15 +62,28 @@ def task(spec: CampaignSpec, ens: Ensemble, out: Path, *, keep_runs: bool,
             "command": spec.command(ens.protocol),
             "protocol": str(ens.protocol.resolve()),
             "sim_config": str(spec.variant.path) if spec.variant.path else None,
+            "texts": _texts(ens.protocol, spec.variant.path),
             "work": str((out / "work" / spec.key).resolve()), "keep_runs": keep_runs,
             "hooks": hooks, "token": token}
+
+
+def _texts(protocol: Path, sim_config: Path | None) -> dict[str, str | None]:
+    """SHA-256 of the protocol's and the sim config's text, as a result records them."""
+    import hashlib
+
+    def digest(path: Path | None) -> str | None:
+        return hashlib.sha256(path.read_bytes()).hexdigest() if path else None
+
+    return {"protocol": digest(protocol), "sim config": digest(sim_config)}
 
 
 def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any]]) -> None:
     """Refuse (`ConfigError`) when a result already in ``out`` has a campaign's key but was
     another campaign (other seeds, another protocol or sim config file): reusing it would
     report those campaigns as these ones (a key names the variant and the index only).
-    Files are compared by name, so that a checkout moved elsewhere still resumes."""
+    Files are compared by the SHA-256 of their text (an edited protocol is another
+    campaign), by name for results written before the texts were recorded, so that a
+    checkout moved elsewhere still resumes."""
     from rig.errors import ConfigError
 
     def name(path: object) -> str | None:
@@ -84,6 +97,13 @@ def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any
                   "protocol": ens.protocol.name, "sim config": name(c.variant.path)}
         stored = {"sim seed": r.get("sim_seed"), "order seed": r.get("order_seed"),
                   "protocol": name(r.get("protocol")), "sim config": name(r.get("sim_config"))}
+        texts = r.get("texts")
+        if isinstance(texts, dict):
+            now = _texts(ens.protocol, c.variant.path)
+            for what in ("protocol", "sim config"):
+                wanted[what], stored[what] = (
+                    f"the text sha256 {now[what][:12]}" if now[what] else None,
+                    f"the text sha256 {texts[what][:12]}" if texts.get(what) else None)
         for what, value in wanted.items():
             if stored[what] != value:
                 raise ConfigError(

@@ -73,7 +73,11 @@ ALLOWED = ("repeats", "distance", "velocities", "per-level", "ends")
 DISTANCES = (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0)
 MORE_VELOCITIES = (10, 12, 16)  # log-spaced over the range, beyond the protocol's own
 DISTANCE_SLACK = 1.05  # a shorter pull may cost at most this factor on an error
-MID_REPEATS = (1,)  # the interior repeats an ends-weighted candidate is screened with
+#: the interior repeats an ends-weighted candidate is screened with: two, so that one
+#: interior pull that is not steady does not lose the law's fit (with one, 1 of the 12
+#: campaigns of paper-wire's proposal lost beta at 0 %; the model cannot see it: it takes
+#: a pull kind as always or never steady)
+MID_REPEATS = (2,)
 LAW_SLACK = 1.05  # a full forecast's error that the law puts this close to a target may meet
 Z_SCREEN = 1.0  # standard errors of a screened error the optimistic/pessimistic bounds take
 
