@@ -77,3 +77,12 @@ def test_the_bench_runs_end_to_end_on_the_smallest_settings(tmp_path, capsys):
     assert t["speedup"] == pytest.approx(t["workers_1"]["wall_s"] / t["workers_2"]["wall_s"])
     assert t["workers_1"]["campaigns_per_core_hour"] > 0
     assert "proposal / protocol rig time" in text and "throughput" in text
+
+
+def test_the_targets_are_rounded_up_so_the_protocol_meets_its_own():
+    from rig.bench.plan import _up, targets_for
+
+    assert [_up(x) for x in (1.1201, 1.13, 0.0086383)] == ["1.13", "1.13", "0.00864"]
+    fc = {"V*": {"relative": 0.0112011}, "beta": {"sd": 0.0086301}}
+    assert targets_for(fc, "100 %") == ["V* [100 %]: 1.13 %",
+                                        "beta [0 %, all velocities]: 0.00864"]

@@ -163,7 +163,7 @@ def test_refit_fits_the_stored_points_again_without_running(ensemble, tmp_path, 
     made again from its stored points, by the report's current fits."""
     import shutil
 
-    from rig.report import tables
+    from rig.report import fitting
 
     out = tmp_path / "out"
     shutil.copytree(ensemble["out"], out)
@@ -173,8 +173,8 @@ def test_refit_fits_the_stored_points_again_without_running(ensemble, tmp_path, 
     for r in result["fits"]:  # a stale fit: what the points do not say
         r["value"], r["stderr"] = 123.0, 0.0
     path.write_text(json.dumps(result))
-    real = tables.error_scale
-    monkeypatch.setattr(tables, "error_scale",  # a changed rule: every error twice
+    real = fitting.error_scale
+    monkeypatch.setattr(fitting, "error_scale",  # a changed rule: every error twice
                         lambda *a: real(*a)._replace(factor=2 * real(*a).factor))
     capsys.readouterr()
     code = main(["sim", "ensemble", str(ensemble["proto"]), "-n", "4", "--seed0", "10",
@@ -231,8 +231,9 @@ def test_a_scheduler_given_by_address_and_a_varied_physics(tmp_path, capsys):
     command re-runs it by hand to the same fitted V*."""
     from distributed import LocalCluster
 
+    from rig.report.fitting import fits
     from rig.report.runs import load_campaign
-    from rig.report.tables import fits, points
+    from rig.report.tables import points
 
     proto = _protocol(tmp_path)
     out = tmp_path / "out"

@@ -204,13 +204,13 @@ def _synthetic_campaign(rng: np.random.Generator, vstar: float, repeats: int):
 
 @pytest.mark.parametrize(("repeats", "n"), [(2, 1000), (3, 600)])
 def test_vstar_error_covers_the_truth_at_68_percent(repeats: int, n: int) -> None:
-    from rig.report import tables
+    from rig.report import fitting, tables
 
     rng = np.random.default_rng(repeats)
     vstar = 8.5e-4
     pulls = []
     for _ in range(n):
-        rows = tables.fits(tables.points(_synthetic_campaign(rng, vstar, repeats)))
+        rows = fitting.fits(tables.points(_synthetic_campaign(rng, vstar, repeats)))
         (row,) = [r for r in rows if r.parameter == "V*"]
         pulls.append((row.value - vstar) / row.stderr)
     t = np.array(pulls)
@@ -225,7 +225,7 @@ def test_vstar_error_covers_the_truth_at_68_percent(repeats: int, n: int) -> Non
 def test_error_scale() -> None:
     from scipy import stats
 
-    from rig.report.tables import error_scale
+    from rig.report.weighting import error_scale
 
     t68 = stats.t.ppf(stats.norm.cdf(1.0), [2, 6, 8])
     # no pool (one repeat per point): the residuals alone, Student t with the fit's dof

@@ -15,7 +15,7 @@ import sys
 import numpy as np
 import pytest
 
-from rig.report import tables
+from rig.report import fitting, tables
 from rig.report.runs import Campaign, PullRecord
 
 SCATTER = 0.05  # the simulator's run-to-run scatter of a pull's steady force
@@ -52,7 +52,7 @@ def coverage(rng, design, select, truth: float, n: int) -> tuple[float, float, i
     """(coverage, found fraction, found count) of the row ``select`` picks."""
     t = []
     for _ in range(n):
-        rows = [r for r in tables.fits(tables.points(campaign(rng, design))) if select(r)]
+        rows = [r for r in fitting.fits(tables.points(campaign(rng, design))) if select(r)]
         assert len(rows) == 1, rows
         t.append((rows[0].value - truth) / rows[0].stderr)
     t = np.array(t)
@@ -80,7 +80,7 @@ def test_one_repeat_per_velocity_still_gives_an_honest_vstar():
 def test_vstar_from_two_velocities_is_refused_not_stated_small():
     rng = np.random.default_rng(3)
     design = [({"v": v}, v / VSTAR, 5) for v in (3.3e-4, 1e-3)]
-    rows = tables.fits(tables.points(campaign(rng, design)))
+    rows = fitting.fits(tables.points(campaign(rng, design)))
     (row,) = [r for r in rows if r.parameter == "V*"]
     assert math.isnan(row.value) and math.isnan(row.stderr)
     assert "not fitted" in row.note and "3 or more" in row.note
@@ -128,7 +128,7 @@ def test_bead_slope_and_exponent_errors_are_honest():
 def test_two_bead_sizes_give_no_slope_with_a_small_error():
     rng = np.random.default_rng(2)
     design = _bead_design(slope=7.0, wire_force=0.02)[:3]
-    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+    (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design)))
               if r.parameter == "slope b"]
     assert math.isnan(row.stderr) and "not fitted" in row.note
 
@@ -157,7 +157,7 @@ def test_the_vanishing_level_is_extrapolated_to_v0_with_an_honest_error():
     truth = 1 / GAMMA_MAX
     values, errors = [], []
     for _ in range(400):
-        (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+        (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design)))
                   if r.fit.startswith("threshold vanishing")]
         values.append(row.value)
         errors.append(row.stderr)
@@ -177,7 +177,7 @@ def test_relative_weights_on_the_fit_not_on_the_noisy_means(monkeypatch):
     rng = np.random.default_rng(5)
     design = [({"v": v}, v / VSTAR, 2) for v in (1e-5, 3.3e-5, 1e-4, 3.3e-4)]
     values = np.array([r.value for _ in range(1500)
-                       for r in tables.fits(tables.points(campaign(rng, design)))
+                       for r in fitting.fits(tables.points(campaign(rng, design)))
                        if r.parameter == "V*" and math.isfinite(r.value)])
     assert values.size > 1450
     assert abs(values.mean() - VSTAR) < 3 * values.std() / math.sqrt(values.size)
@@ -201,7 +201,7 @@ def test_vstar_limit_error_is_honest_on_a_bending_curve(bend):
 def test_beta_est_is_refused_inside_the_linear_regime(repeats):
     rng = np.random.default_rng(1)
     design = [({"v": v}, v / VSTAR, repeats) for v in (1e-5, 3.3e-5, 1e-4, 5e-4)]
-    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design)))
+    (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design)))
               if r.parameter == "beta_est"]
     assert math.isnan(row.value) and "not fitted" in row.note
 
@@ -210,7 +210,7 @@ def test_every_fitted_quantity_has_its_definition():
     rng = np.random.default_rng(4)
     design = [*_bead_design(7.0, 0.02),
               *[({"v": v}, v / VSTAR, 3) for v in (1e-6, 2e-6, 5e-6, 1e-5, 3.3e-5)]]
-    rows = tables.fits(tables.points(campaign(rng, design)))
+    rows = fitting.fits(tables.points(campaign(rng, design)))
     assert rows and all(r.definition for r in rows), [r.parameter for r in rows
                                                       if not r.definition]
 
@@ -226,9 +226,9 @@ def test_a_vanishing_level_the_design_cannot_give_is_named_or_refused():
                 for lv in (0.0, 0.08, 0.16, 0.24, 0.5) for v in (2e-6, 5e-6, 1e-5)
                 if not (lv == 0.16 and v != kept)]
 
-    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design(2e-6))))
+    (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design(2e-6))))
               if r.fit.startswith("threshold vanishing")]
     assert row.fit.endswith("at a finite V") and row.parameter == "drive fraction at V"
-    (row,) = [r for r in tables.fits(tables.points(campaign(rng, design(5e-6))))
+    (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design(5e-6))))
               if r.fit.startswith("threshold vanishing")]
     assert math.isnan(row.value) and "16%" in row.note and "not fitted" in row.note

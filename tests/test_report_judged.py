@@ -17,8 +17,9 @@ matplotlib.use("Agg")
 
 from rig.cli import main
 from rig.report import figures
+from rig.report.fitting import fits
 from rig.report.runs import Options, load_campaign
-from rig.report.tables import fits, points
+from rig.report.tables import points
 
 #: A unit in parentheses, or a quantity that has none (friction coefficients, counts).
 UNIT = re.compile(r"\([^)]*[A-Za-zµ°%][^)]*\)")

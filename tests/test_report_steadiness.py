@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from rig.report import figures, tables
+from rig.report import figures, fitting, tables
 from rig.report.runs import Campaign, PullRecord
 
 VELOCITIES = (1e-4, 3.3e-4, 1e-3)
@@ -70,15 +70,15 @@ def test_a_point_with_no_steady_pull_is_marked_and_left_out_of_the_fits():
     p = _point(pts, "100 %", 1e-3)
     assert not p.steady and p.count == 2 and p.n_not_steady == 2
     assert p.note.startswith("NOT steady")
-    rows = tables.fits(pts)
+    rows = fitting.fits(pts)
     (vstar,) = [r for r in rows if r.parameter == "V*"]
     # the same campaign, all steady: the fit takes the 3 velocities
-    (full,) = [r for r in tables.fits(tables.points(_campaign(set()))) if r.parameter == "V*"]
+    (full,) = [r for r in fitting.fits(tables.points(_campaign(set()))) if r.parameter == "V*"]
     assert full.n == 3 and "not-steady" not in full.note
     # 2 velocities are left: a line through them tests nothing, so no V* (and why)
     assert vstar.value != vstar.value and "not fitted" in vstar.note, vstar
     assert "1 not-steady point(s) left out (V = 1 mm/s)" in vstar.note
-    (left,) = [r for r in rows if r.fit == tables.LEFT_OUT]
+    (left,) = [r for r in rows if r.fit == fitting.LEFT_OUT]
     assert (left.vibration, left.velocity_m_s, left.value) == ("100 %", 1e-3, p.mu_eff)
     # the unvibrated curve's fits are untouched
     assert all("not-steady" not in r.note for r in rows if r.vibration == "0 %")
@@ -106,7 +106,7 @@ def _hollow(line) -> bool:
 def test_figure3_draws_a_not_steady_point_hollow_and_faded(drawn, tmp_path: Path):
     bad = {("100 %", 1e-3, 0), ("100 %", 1e-3, 1)}
     pts = tables.points(_campaign(bad))
-    rows = tables.fits(pts)
+    rows = fitting.fits(pts)
     assert figures.figure3(pts, rows, tmp_path / "f3.png") is not None
     (fig,) = drawn
     ax = fig.axes[0]  # (a) linear axes, V in mm/s
@@ -133,7 +133,7 @@ def test_figure3_draws_a_not_steady_point_hollow_and_faded(drawn, tmp_path: Path
 
 def test_figure3_without_a_not_steady_point_has_no_such_legend(drawn, tmp_path: Path):
     pts = tables.points(_campaign(set()))
-    figures.figure3(pts, tables.fits(pts), tmp_path / "f3.png")
+    figures.figure3(pts, fitting.fits(pts), tmp_path / "f3.png")
     labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
     assert figures.NOT_STEADY_LABEL not in labels
     assert not [ln for ln in drawn[0].axes[0].get_lines()

@@ -80,7 +80,7 @@ def forecast_errors(fc: Any, top: str) -> dict[str, dict[str, float]]:
 
 
 def _match(row: Any, q: Quantity, top: str) -> bool:
-    from rig.report.tables import LINEAR_FIT
+    from rig.report.fitting import LINEAR_FIT
 
     if q.name == "V*":
         return row.fit == LINEAR_FIT and row.parameter == "V*" and row.vibration == top
@@ -114,10 +114,20 @@ def within(forecast_sd: float, measured_sd: float, rtol: float = GOAL_FORECAST_R
             and abs(forecast_sd / measured_sd - 1.0) <= rtol)
 
 
+def _up(x: float) -> str:
+    """``x`` to 3 significant digits, rounded up: the protocol meets its own target."""
+    if not (math.isfinite(x) and x > 0):
+        return f"{x:.3g}"
+    step = 10.0 ** (math.floor(math.log10(x)) - 2)
+    return f"{math.ceil(x / step - 1e-9) * step:.3g}"
+
+
 def targets_for(fc: dict[str, dict[str, float]], top: str) -> list[str]:
-    """``--target`` texts asking for the protocol's own forecast V* and beta errors."""
-    return [f"V* [{top}]: {fc['V*']['relative'] * 100:.3g} %",
-            f"beta [0 %, all velocities]: {fc['beta']['sd']:.3g}"]
+    """``--target`` texts asking for the protocol's own forecast V* and beta errors
+    (rounded up: rounded to the nearest, the protocol could miss its own target and the
+    search then propose something dearer)."""
+    return [f"V* [{top}]: {_up(fc['V*']['relative'] * 100)} %",
+            f"beta [0 %, all velocities]: {_up(fc['beta']['sd'])}"]
 
 
 def _ensemble(protocol: Path, out: Path, n: int, seed0: int, workers: int,

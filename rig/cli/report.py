@@ -87,9 +87,10 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from rig.report.columns import fit_value
     from rig.report.figures import write_figures
+    from rig.report.fitting import fits
     from rig.report.page import write_page
     from rig.report.runs import Geometry, Options, ReportError, load_campaign
-    from rig.report.tables import fits, points, write_tables
+    from rig.report.tables import points, write_tables
 
     files, problems = _expand(list(args.runs))
     geo_args = (args.grain_mass, args.cell_length, args.cell_width)

@@ -5,8 +5,8 @@ does (`rig.cli.run`: the plan validated against the simulated rig, the simulated
 started in this process, `rig.engine.session.run_plan` with its stand-ins for the
 operator's hands), without the terminal's parts (signal handlers, which only the main
 thread may set, the progress display, RUN.log), then what `rig report` computes
-(`rig.report.runs.load_campaign`, `rig.report.tables.points` and `fits`), and adds the
-simulator's truth (`rig.ensemble.truth`). It returns a result dict (JSON-ready: NaN as
+(`rig.report.runs.load_campaign`, `rig.report.tables.points`, `rig.report.fitting.fits`),
+and adds the simulator's truth (`rig.ensemble.truth`). It returns a result dict (JSON-ready: NaN as
 None); an exception is returned as a ``failed`` result with its message, never raised,
 so one bad campaign does not stop the ensemble.
 
@@ -131,7 +131,7 @@ def fit_rows(pts: list[Any], sim: Any, rig_validation: Any) -> list[dict[str, An
     """The report's fits of a campaign's points, each row with the simulator's truth (its
     closed form, else the same fit on the model's noise-free means) and the estimand."""
     from rig.ensemble.truth import ESTIMAND, MODEL, TruthModel, closed_form, estimands, row_key
-    from rig.report.tables import LEFT_OUT, fits
+    from rig.report.fitting import LEFT_OUT, fits
 
     rows = [r for r in fits(pts) if r.fit != LEFT_OUT]
     gen = rig_validation.generator

@@ -1,4 +1,4 @@
-"""The simulator's true value of each quantity the report fits (`rig.report.tables.fits`).
+"""The simulator's true value of each quantity the report fits (`rig.report.fitting.fits`).
 
 Two kinds, named in every result row (``truth_kind``):
 
@@ -33,7 +33,7 @@ Two kinds, named in every result row (``truth_kind``):
     F_b = pi D l mu_b(V) P(h) exactly linear in D: b = pi l mu_b(V) P(h) (P at the
     prepared packing's phi and the intruder's depth), a = 0, p = -1.
 
-- ``noise-free fit`` (the estimand): the report's own fits (`rig.report.tables.fits`) on
+- ``noise-free fit`` (the estimand): the report's own fits (`rig.report.fitting.fits`) on
   the campaign's points with each mean replaced by the model's noise-free mean at the
   same intruder, drive level and velocity (and the run scatter ``run_scatter`` as each
   point's rms over its repeats, the weights the report would use). It exists for every
@@ -221,7 +221,7 @@ def row_key(row: Any) -> tuple[str, str, str, str, str]:
 
 def estimands(pts: Sequence[Any], model: TruthModel) -> dict[tuple[str, ...], float]:
     """Each quantity's value from the report's fits on `noise_free_points`."""
-    from rig.report.tables import LEFT_OUT, fits
+    from rig.report.fitting import LEFT_OUT, fits
 
     rows = fits(noise_free_points(pts, model))
     return {row_key(r): r.value for r in rows if r.fit != LEFT_OUT and math.isfinite(r.value)}

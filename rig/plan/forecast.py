@@ -2,7 +2,7 @@
 
 Monte Carlo through the report's own code: each draw makes one synthetic campaign of
 the design (every unit a pull drawn from the `MeasurementModel`), turns it into points
-with `rig.report.tables.points` and fits them with `rig.report.tables.fits`, whatever
+with `rig.report.tables.points` and fits them with `rig.report.fitting.fits`, whatever
 those become. Over the draws (seeded), each fitted quantity's standard deviation is its
 forecast error; the mean of the errors the report states is given beside it, and a fit
 the design cannot support is given with the report's own reason (the note of its row)
@@ -23,8 +23,9 @@ from rig.analysis import Estimate
 from rig.analysis.derived import wire_mu
 from rig.plan.design import PullSpec, design
 from rig.plan.model import MeasurementModel, PullModel
+from rig.report.fitting import LEFT_OUT, fits
 from rig.report.runs import Campaign, PullRecord
-from rig.report.tables import LEFT_OUT, FitRow, fits, points
+from rig.report.tables import FitRow, points
 from rig.vocabulary.plan import Plan
 
 

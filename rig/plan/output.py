@@ -53,7 +53,7 @@ def pull_lines(specs: Sequence[PullSpec], model: MeasurementModel) -> list[str]:
 
 def forecast_lines(fc: Forecast) -> list[str]:
     lines = [f"forecast ({fc.draws} synthetic campaigns, seed {fc.seed}, through "
-             "rig.report.tables.fits)",
+             "rig.report.fitting.fits)",
              f"  {'quantity':<44} {'mean':>14} {'1-sigma error':>14} {'rel.':>7} "
              f"{'stated':>14}  fitted"]
     for q in fc.quantities:

@@ -385,6 +385,8 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
         row = run(v, draws)
     if not meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
         row = base if meets(base) and base.rig_time_s <= largest.rig_time_s else largest
+    elif meets(base) and base.rig_time_s < row.rig_time_s:
+        row = base  # nothing found beats the protocol as written: propose it unchanged
     row = replace(row, setting=row.variant.describe())
     assert row.forecast is not None
     lost = tuple(k for k in required if (q := row.forecast.get(k)) is None

@@ -12,7 +12,7 @@
 A point that is not steady (`Point.steady` False: none of its pulls reached a steady
 state) is never drawn like a measurement: a hollow grey marker (alpha `NOT_STEADY_ALPHA`),
 not joined to its curve, with a legend entry saying it is left out of the fits (which
-`rig.report.tables.fits` does). A pull that is not steady has its averaged part shaded
+`rig.report.fitting.fits` does). A pull that is not steady has its averaged part shaded
 grey and labelled as such, never as a "steady window".
 
 Each function returns the written path, or None when the campaign has no data for it.
@@ -130,7 +130,7 @@ def _vstar(fits: Sequence[FitRow]) -> FitRow | None:
 
 def _linear_range(fit: FitRow, wire: dict[str, list[Point]]) -> tuple[float, float]:
     """The velocities the V* fit spans: its ``n`` lowest steady points at its level (the
-    points `rig.report.tables.fits` gave it)."""
+    points `rig.report.fitting.fits` gave it)."""
     used = [p.velocity_m_s for p in wire.get(fit.vibration, [])
             if p.steady and math.isfinite(p.mu_eff)][:fit.n]
     return (min(used), max(used)) if used else (math.nan, math.nan)

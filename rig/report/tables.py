@@ -1,4 +1,4 @@
-"""Per-unit records -> points over repeats -> fits, and their CSV tables.
+"""Per-unit records -> points over repeats, and the report's CSV tables.
 
 - `points`: one `Point` per (intruder, vibration, velocity): mean, rms (the paper's error
   bar) and standard error of the force and of mu_eff; for a bead, F_b = F(wire + bead) -
@@ -8,19 +8,9 @@
   is left out of its point's mean when the point has a steady pull; a point with no
   steady pull is averaged over its pulls and marked not steady (``steady`` False, a
   bead point also when its wire partner is): the figures draw it hollow and grey, and
-  `fits` leaves it out of every fit and says so (one "left out" row per point, and the
-  note of each fit on that curve).
-- `fits`: V* of the wire's linear regime at the maximal vibration, mu0 and beta of the
-  logarithmic regime per vibration level, beta_est from two velocities, the vibration
-  level at which the wire's threshold vanishes, F_b against D (slope, linearity) and
-  mu_eff against D (power law) per vibration and velocity.
-
-Fit weights: the standard errors of the points from the scatter pooled over the curve
-(`pooled_stderr`, relative model), since the rms of 3-5 repeats is itself uncertain by
-35-50 %; a point's own error when no repeats exist. That pool has few degrees of freedom
-(6 for 3 repeats at 3 velocities), so V* and V* (V -> 0) get `error_scale`: the scatter
-pooled with the fit's residuals and a Student-t 68.3 % interval (docs/report.md has the
-coverage measured over seeds).
+  `rig.report.fitting.fits` leaves it out of every fit and says so.
+- `FitRow`: one fitted quantity, as `rig.report.fitting` makes them and fits.csv holds.
+- `write_tables`: units.csv, points.csv and fits.csv, in the figures' units.
 """
 
 from __future__ import annotations
@@ -28,32 +18,23 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
-from scipy import stats
 
 from rig.analysis import (
-    AnalysisError,
     Estimate,
     PointStats,
     Repeat,
     aggregate,
     bead_mu,
-    beta_est,
-    fit_linear,
-    fit_log,
-    threshold_vanishing,
 )
-from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
 from rig.config import STANDARD_GRAVITY
 from rig.report import columns
 from rig.report.runs import Campaign, PullRecord
 
 VELOCITY_RTOL = 1e-3  # pulls at one planned velocity differ only by the stage's quantisation
-LINEAR_P_MIN = 1e-3  # a linear-regime fit worse than this (chi^2 p-value) is too long
 
 
 @dataclass(frozen=True)
@@ -109,7 +90,8 @@ def _members(pulls: Sequence[PullRecord], p: PointStats) -> list[PullRecord]:
             and math.isclose(r.velocity_m_s, p.velocity_m_s, rel_tol=VELOCITY_RTOL)]
 
 
-def _nanmean(values: Iterable[float]) -> float:
+def finite_mean(values: Iterable[float]) -> float:
+    """The mean of the finite values (NaN when none)."""
     a = np.array([v for v in values if math.isfinite(v)], dtype=float)
     return float(a.mean()) if a.size else math.nan
 
@@ -159,8 +141,8 @@ def points(campaign: Campaign) -> list[Point]:
         first = mem[0]
         steady = any(r.steady for r in mem)
         note = _steadiness_note(everyone, mem)
-        lid = _nanmean(r.lid_height_m for r in mem)
-        pres = _nanmean(r.pressure_pa for r in mem)
+        lid = finite_mean(r.lid_height_m for r in mem)
+        pres = finite_mean(r.pressure_pa for r in mem)
         mu = mus.get((f.intruder, f.vibration, round(f.velocity_m_s, 12)))
         mu_v, mu_r, mu_s = (mu.mean, mu.rms, mu.stderr) if mu is not None else (math.nan,) * 3
         fb = fb_r = fb_s = math.nan
@@ -171,7 +153,7 @@ def points(campaign: Campaign) -> list[Point]:
                 fb = f.mean - partner.mean
                 fb_r = math.hypot(f.rms, partner.rms)
                 fb_s = math.hypot(f.stderr, partner.stderr)
-                phi = _nanmean(r.phi for r in mem)
+                phi = finite_mean(r.phi for r in mem)
                 est = bead_mu(Estimate(fb, fb_s, float(f.count), "F_b"), first.bead_diameter_m,
                               campaign.cell, phi=phi if math.isfinite(phi) else None)
                 mu_v, mu_s = est.value, est.stderr
@@ -183,7 +165,7 @@ def points(campaign: Campaign) -> list[Point]:
                         "bead) - F(wire)) has no steady pull; left out of the fits"]))
         out.append(Point(
             series=f.intruder, intruder=first.intruder, bead_diameter_m=first.bead_diameter_m,
-            vibration=str(f.vibration), level=_nanmean(r.drive_fraction for r in mem),
+            vibration=str(f.vibration), level=finite_mean(r.drive_fraction for r in mem),
             velocity_m_s=f.velocity_m_s, count=f.count,
             n_not_steady=sum(1 for r in everyone if not r.steady), force_n=f.mean,
             force_rms=f.rms, force_stderr=f.stderr, mu_eff=mu_v, mu_rms=mu_r, mu_stderr=mu_s,
@@ -203,624 +185,12 @@ def curves(pts: Sequence[Point], series: str) -> dict[str, list[Point]]:
             by.setdefault(p.vibration, []).append(p)
     for v in by.values():
         v.sort(key=lambda p: p.velocity_m_s)
-    return dict(sorted(by.items(), key=lambda kv: (_nanmean(p.level for p in kv[1]), kv[0])))
+    return dict(sorted(by.items(), key=lambda kv: (finite_mean(p.level for p in kv[1]), kv[0])))
 
 
-# ---- errors ---------------------------------------------------------------------------
-ONE_SIGMA = float(stats.norm.cdf(1.0))  # 0.8413: the upper end of a 68.3 % interval
-
-
-@dataclass(frozen=True)
-class Weights:
-    """Fit errors of some points: ``e`` are 1-sigma errors from the run-to-run scatter
-    pooled over the points (relative model), with ``pool_dof`` degrees of freedom; with
-    ``pool_dof`` 0 (one repeat per point: no scatter measured) they are only relative
-    weights (``|y|``: the run scatter is relative) and the fit's scale comes from its
-    residuals alone (`error_scale`)."""
-
-    e: np.ndarray
-    pool_dof: int
-
-
-def _weights(pts: Sequence[Point], value: str = "mu_eff", rms: str = "mu_rms",
-             model: np.ndarray | None = None) -> Weights:
-    """`Weights` of ``value`` (a Point attribute) over ``pts``, from the scatter ``rms`` of
-    their repeats pooled over them. The pulls' own (blocking) errors are never used: they
-    leave out the run-to-run scatter, which is 10 times larger. The relative scatter is
-    put on ``model``, a fit's values at the points, when given (`_reweighted`), else on the
-    measured means."""
-    y = np.array([getattr(p, value) for p in pts], dtype=float)
-    r = np.array([getattr(p, rms) for p in pts], dtype=float)
-    n = np.array([p.count for p in pts], dtype=float)
-    use = (n > 1) & np.isfinite(r) & np.isfinite(y) & (y != 0)
-    dof = int(np.sum(n[use] - 1))
-    size = np.abs(y if model is None else np.asarray(model, dtype=float))
-    # a point at (or extrapolated to) 0 has no relative error: the curve's typical size
-    typical = float(np.nanmean(size)) if np.any(size > 0) else 1.0
-    size = np.where(np.isfinite(size) & (size > 0), size, typical)
-    if dof <= 0:
-        return Weights(size, 0)
-    rel = math.sqrt(float(np.sum((n[use] - 1) * (r[use] / y[use]) ** 2)) / dof)
-    if not rel > 0:  # identical repeats (a noiseless model): no scatter to weigh with
-        return Weights(size, 0)
-    return Weights(rel * size / np.sqrt(n), dof)
-
-
-LACK_OF_FIT_P = 0.05  # residuals this unlikely under the repeats' scatter: said in the note
-
-
-class ErrorScale(NamedTuple):
-    """Factor on a fit's errors (weighted with `Weights`), its degrees of freedom, and the
-    note that says where the error comes from."""
-
-    factor: float
-    dof: int
-    note: str
-
-
-def lack_of_fit(chi2: float, dof_fit: int, pool_dof: int) -> float:
-    """p-value of the residuals about a fit against the repeats' pooled scatter (the F
-    test of lack of fit); NaN when either has no degree of freedom."""
-    if pool_dof <= 0 or dof_fit <= 0 or not math.isfinite(chi2):
-        return math.nan
-    return float(stats.f.sf(chi2 / dof_fit, dof_fit, pool_dof))
-
-
-def error_scale(chi2: float, dof_fit: int, pool_dof: int) -> ErrorScale:
-    """The `ErrorScale` of a fit weighted with `Weights`: one rule for every fit.
-
-    The pooled scatter of 3 repeats at 3 velocities has 6 degrees of freedom: a fit that
-    takes it as exact states errors whose 1-sigma interval covers 64 % of the time, not
-    68 % (Student t), and ignores what the residuals about the fit say. So the variance is
-    pooled over both, the repeats about their means and the means about the fit,
-    (pool_dof + chi2) / (pool_dof + dof_fit) in units of the pooled one, and the error is
-    widened to the 68.3 % quantile of Student's t with that many degrees of freedom (1.07
-    for 8, 1.02 for 32). When the residuals are beyond the repeats' scatter (lack of fit p
-    < LACK_OF_FIT_P) the note says the model misfits the points: the value is then the
-    best fit of that model over them, and the widened error is kept (the points may also
-    scatter more than their repeats say; using the repeats alone was tried and did not
-    change the measured coverage, README "Coverage of the stated errors"). With one repeat
-    per point (no pool) the residuals alone give the scale, sqrt(chi2 / dof_fit) times t
-    with dof_fit; with neither (no degree of freedom at all) the error is unknown: NaN.
-    """
-    pool, fit = max(pool_dof, 0), max(dof_fit, 0)
-    dof = pool + fit
-    if dof <= 0 or not math.isfinite(chi2):
-        return ErrorScale(math.nan, 0, "error unknown: no degree of freedom")
-    if pool > 0:
-        note = (f"error: 68.3 % interval (Student t, {dof} dof: scatter of the repeats "
-                "and the residuals)")
-        p = lack_of_fit(chi2, fit, pool)
-        if p < LACK_OF_FIT_P:
-            note = (f"the model misfits these points (lack of fit p = {p:.2g}, reduced "
-                    f"chi^2 {chi2 / fit:.3g}): the value is its best fit over them; " + note)
-    else:
-        note = (f"error: 68.3 % interval from the residuals alone (Student t, {dof} dof; "
-                "one repeat per point, no run scatter measured)")
-    return ErrorScale(math.sqrt((pool + chi2) / dof) * _t_one_sigma(dof), dof, note)
-
-
-def _t_one_sigma(dof: int) -> float:
-    """The 68.3 % quantile of Student's t (1 for infinite dof, NaN for none)."""
-    return float(stats.t.ppf(ONE_SIGMA, dof)) if dof > 0 else math.nan
-
-
-def linear_points(pts: Sequence[Point]) -> int:
-    """How many of the lowest velocities are in the linear regime mu = V / V*: the most
-    (at least 2) that a line through the origin fits with neither a chi^2 p-value below
-    LINEAR_P_MIN nor, from 3 points, a quadratic term (mu = a V + b V^2) beyond 3 sigma;
-    0 when not even the 2 lowest fit. The thresholds are loose on purpose: a test at 5 %
-    would cut a truly linear curve every twentieth campaign.
-
-    The errors are pooled from few repeats, so the chi^2 is judged against its F
-    distribution and the quadratic term against Student's t with the pool's degrees of
-    freedom. With one repeat per point there is no scatter to judge a chi^2 against:
-    only the quadratic term is tested, its error from the residuals (t with k - 2)."""
-    v = np.array([p.velocity_m_s for p in pts])
-    m = np.array([p.mu_eff for p in pts])
-    w8 = _weights(pts)
-    e, pool = w8.e, w8.pool_dof
-    for k in range(len(pts), 1, -1):
-        try:
-            lf = fit_linear(v[:k], m[:k], e[:k])
-        except AnalysisError:
-            continue
-        g = lf.goodness
-        if pool > 0:
-            p_fit = (float(stats.f.sf(g.chi2 / g.dof, g.dof, pool)) if g.dof > 0
-                     else g.p_value)
-            if not p_fit >= LINEAR_P_MIN:
-                continue
-        if k == 2:
-            return k
-        coef, cov, chi2 = _wls(np.column_stack([v[:k], v[:k] ** 2]), m[:k], e[:k])
-        if pool > 0:
-            se, dof = math.sqrt(cov[1, 1]), pool
-        else:  # the scale from the quadratic fit's own residuals
-            dof = k - 2
-            se = math.sqrt(cov[1, 1] * chi2 / dof)
-        three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), dof))
-        if abs(coef[1]) <= three_sigma * se:
-            return k
-    return 0
-
-
-# ---- fit rows ---------------------------------------------------------------------------
 def mm_s(v: float) -> str:
     """A velocity in m/s written in mm/s, as every note and figure gives it."""
     return f"{float(v) * 1e3:.3g}"
-
-
-#: What each reported quantity is, written next to it in fits.csv (and docs/report.md),
-#: with the paper's where they differ.
-DEFINITIONS = {
-    "V*": "mu_eff = V / V*: the inverse slope of a weighted line through the origin over "
-          "the linear regime at the highest vibration (the paper's V*); a secant over the "
-          "velocities fitted, so it includes the friction's own growth with V there (on "
-          "the simulated rig 2-5 % below the V -> 0 slope for velocities up to 0.4 V*)",
-    "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the same points "
-                   "(unbiased by a mild curvature, at the price of a larger error)",
-    "beta": "d mu_eff / d ln V of a weighted line mu_eff = mu_eff(V0) + beta ln(V / V0) "
-            "over the velocities named (the paper's beta, there from two velocities)",
-    "mu_eff(V0)": "the same log law's value at V0, the geometric mean of the velocities "
-                  "fitted (the paper's mu0 is the law's constant at an unstated V0)",
-    "beta_est": "(mu_eff(V2) - mu_eff(V1)) / ln(V2 / V1) at the paper's 0.033 and 0.5 mm/s "
-                "or the nearest measured (the paper's figure 5d)",
-    "drive fraction": "the vibration level where the V -> 0 threshold of the wire vanishes: "
-                      "each level's threshold mu_th from mu_eff = mu_th + c sqrt(V) at its "
-                      "lowest velocities, then where a line through the thresholds "
-                      "reaches 0 (the spring-block F_th = 1 - gamma)",
-    "drive fraction at V": "the vibration level where mu_eff at one finite velocity falls "
-                           "to its floor (not the V -> 0 threshold: too few velocities "
-                           "per level to extrapolate)",
-    "slope b": "dF_b / dD of F_b = a + b D, F_b = F(wire + bead) - F(wire) (the paper's "
-               "'F_b grows linearly with D')",
-    "intercept a": "F_b at D = 0 of the same line",
-    "exponent p": "p of mu_eff = A D^p (-1: mu_eff ~ 1/D, the paper's geometrical "
-                  "hardening)",
-    "mu_eff": "mean over the repeats of a point with no steady pull",
-}
-
-
-def _row(fit: str, series: str, vib: str, vel: float, par: str, value: float, err: float,
-         unit: str, n: int, rchi2: float = math.nan, p: float = math.nan,
-         note: str = "") -> FitRow:
-    return FitRow(fit, series, vib, vel, par, float(value), float(err), unit, int(n),
-                  float(rchi2), float(p), note, DEFINITIONS.get(par, ""))
-
-
-def _refused(fit: str, series: str, vib: str, vel: float, par: str, unit: str,
-             why: str) -> FitRow:
-    """A fit the design cannot support: no value, no error, and why."""
-    return _row(fit, series, vib, vel, par, math.nan, math.nan, unit, 0,
-                note=f"not fitted: {why}")
-
-
-def _goodness(chi2: float, dof: int, pool: int) -> tuple[float, float]:
-    """(reduced chi^2, p-value) of a fit weighted with `Weights`: against the pooled
-    scatter (F distribution); NaN without a pool (the weights are only relative)."""
-    if pool <= 0 or dof <= 0 or not math.isfinite(chi2):
-        return math.nan, math.nan
-    return chi2 / dof, float(stats.f.sf(chi2 / dof, dof, pool))
-
-
-def _nearest(pts: Sequence[Point], target: float) -> Point:
-    return min(pts, key=lambda p: abs(math.log(p.velocity_m_s / target)))
-
-
-def _beta_est(series: str, vib: str, pts: Sequence[Point],
-              linear_top: float | None = None) -> FitRow | None:
-    """The paper's two-point slope; refused with one repeat (no scatter for its error)
-    and where the lower velocity is inside the linear regime (``linear_top``: its highest
-    velocity), where a slope in ln V is not a log hardening."""
-    usable = [p for p in pts if math.isfinite(p.mu_eff)]
-    if len(usable) < 2:
-        return None
-    lo = _nearest(usable, PAPER_BETA_VELOCITIES_M_S[0])
-    hi = _nearest(usable, PAPER_BETA_VELOCITIES_M_S[1])
-    if lo is hi:
-        lo, hi = usable[0], usable[-1]
-    if lo.velocity_m_s > hi.velocity_m_s:
-        lo, hi = hi, lo
-    if linear_top is not None and lo.velocity_m_s <= linear_top * (1 + VELOCITY_RTOL):
-        return _refused("beta_est", series, vib, math.nan, "beta_est", "",
-                        f"V = {mm_s(lo.velocity_m_s)} mm/s is in the linear regime "
-                        "mu_eff = V / V*: a slope in ln V there is not a log hardening")
-    w8 = _weights(usable)
-    if w8.pool_dof <= 0:
-        return _refused("beta_est", series, vib, math.nan, "beta_est", "",
-                        "one repeat per velocity: no scatter to give a two-point slope an "
-                        "error")
-    e = {id(p): float(x) for p, x in zip(usable, w8.e, strict=True)}
-    est = beta_est(Estimate(lo.mu_eff, e[id(lo)], lo.count, ""),
-                   Estimate(hi.mu_eff, e[id(hi)], hi.count, ""),
-                   v_low_m_s=lo.velocity_m_s, v_high_m_s=hi.velocity_m_s)
-    paper = (math.isclose(lo.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[0], rel_tol=0.05)
-             and math.isclose(hi.velocity_m_s, PAPER_BETA_VELOCITIES_M_S[1], rel_tol=0.05))
-    note = (f"two-point slope between V = {mm_s(lo.velocity_m_s)} and "
-            f"{mm_s(hi.velocity_m_s)} mm/s"
-            + ("" if paper else " (the paper's 0.033 and 0.5 mm/s were not both measured)")
-            + f"; error: 68.3 % interval (Student t, {w8.pool_dof} dof of the repeats)")
-    return _row("beta_est", series, vib, math.nan, "beta_est", est.value,
-                est.stderr * _t_one_sigma(w8.pool_dof), "", min(lo.count, hi.count),
-                note=note)
-
-
-LEFT_OUT = "left out: not steady"
-
-
-def fits(pts: Sequence[Point]) -> list[FitRow]:
-    """Every fit the points allow (see the module doc); a fit the data cannot give is
-    left out, and a row with ``note`` says why when the figure needs it.
-
-    Points that are not steady are used by no fit: each has a `LEFT_OUT` row (its mu_eff,
-    and why), and every fit row of its curve says how many were left out."""
-    left_out = [p for p in pts if not p.steady]
-    rows = _fits([p for p in pts if p.steady])
-    for p in left_out:
-        rows.append(_row(LEFT_OUT, p.series, p.vibration, p.velocity_m_s, "mu_eff",
-                         p.mu_eff, p.mu_stderr, "", p.count,
-                         note=p.note or "no steady pull; used by no fit"))
-    if not left_out:
-        return rows
-    out: list[FitRow] = []
-    for r in rows:
-        mine = [p for p in left_out if _on_curve(r, p)]
-        if r.fit != LEFT_OUT and mine:
-            vs = ", ".join(mm_s(p.velocity_m_s) for p in mine)
-            r = replace(r, note=(f"{r.note}; " if r.note else "") + f"{len(mine)} not-steady "
-                        f"point(s) left out (V = {vs} mm/s)")
-        out.append(r)
-    return out
-
-
-def _on_curve(row: FitRow, p: Point) -> bool:
-    """Whether the fit of ``row`` would have used point ``p``."""
-    if row.series == "bead":  # F_b and mu_eff against D at one vibration and velocity
-        return (p.intruder == "bead" and p.vibration == row.vibration
-                and math.isclose(p.velocity_m_s, row.velocity_m_s, rel_tol=VELOCITY_RTOL))
-    return p.series == row.series and (not row.vibration or p.vibration == row.vibration)
-
-
-LINEAR_FIT = "linear mu = V / V*"
-LIMIT_FIT = "V -> 0 limit: mu = V / V* + b V^2"
-LOG_FIT = "log mu = mu_eff(V0) + beta ln(V/V0)"
-LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
-MIN_LINEAR_VELOCITIES = 3  # two points lie on a line whatever the curve: nothing tested
-
-
-def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]:
-    """V* (and V* (V -> 0)) of the highest level's points ``tp``, and the highest velocity
-    of the linear regime (None when there is none)."""
-    if not _nanmean(p.level for p in tp) > 0:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         "the highest level is no vibration: no linear regime")], None
-    if len(tp) < MIN_LINEAR_VELOCITIES:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"{len(tp)} velocities at the highest vibration: a linear regime "
-                         f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")], None
-    k = linear_points(tp)
-    if k < MIN_LINEAR_VELOCITIES:
-        why = ("even the 2 lowest velocities are not on a line through the origin" if k == 0
-               else f"only the {k} lowest velocities are on a line through the origin, "
-               "and the linearity of 2 points cannot be tested")
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {why}")], None
-    v = np.array([p.velocity_m_s for p in tp[:k]])
-    m = np.array([p.mu_eff for p in tp[:k]])
-    w8 = _weights(tp[:k])
-    try:
-        lf = fit_linear(v, m, w8.e)
-        w8 = _weights(tp[:k], model=v / lf.v_star_m_s)  # see `_reweighted`
-        lf = fit_linear(v, m, w8.e)
-    except AnalysisError as exc:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {exc}")], None
-    scale, _, why = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
-    rchi2, p = _goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
-    rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
-           "at the highest vibration")
-    rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
-                 lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
-                 f"{rng}; {why}")]
-    rows.append(_limit_row(tp[:k], v, m, w8, top, rng))
-    return rows, float(v[-1])
-
-
-def _fits(pts: Sequence[Point]) -> list[FitRow]:
-    rows: list[FitRow] = []
-    wire = curves(pts, "wire")
-    levels = list(wire)
-    linear_level, linear_top = None, None
-    if levels:
-        top = levels[-1]
-        tp = [p for p in wire[top] if math.isfinite(p.mu_eff)]
-        if tp:
-            lin, linear_top = _linear_rows(top, tp)
-            rows.extend(lin)
-            linear_level = top if linear_top is not None else None
-    for series in sorted({p.series for p in pts}):
-        for vib, cp in curves(pts, series).items():
-            cp = [p for p in cp if math.isfinite(p.mu_eff) and p.mu_eff > 0]
-            if len(cp) >= 3 and not (series == "wire" and vib == linear_level):
-                rows.extend(_log_rows(series, vib, cp))
-            be = _beta_est(series, vib, cp, linear_top if vib == linear_level
-                           and series == "wire" else None)
-            if be is not None:
-                rows.append(be)
-    if len(levels) >= 4:  # a line and a floor need two levels each
-        rows.extend(_vanishing_rows(wire))
-    rows.extend(_diameter_fits(pts))
-    return rows
-
-
-def _reweighted(pts: Sequence[Point], design: np.ndarray, y: np.ndarray, w8: Weights
-                ) -> tuple[np.ndarray, np.ndarray, float, Weights]:
-    """`_wls` of y = design @ coef, then once more with the relative scatter put on the
-    first fit's values instead of the measured means (iteratively reweighted least
-    squares). On the measured means a point that fluctuated low gets a smaller error and
-    more weight: the fit leans to the low side and its weights, hence its error, move with
-    the noise of the campaign; on a fit's values they do not."""
-    coef, _, _ = _wls(design, y, w8.e)
-    fitted = design @ coef
-    if np.all(np.isfinite(fitted)) and np.all(fitted > 0):
-        w8 = _weights(pts, model=fitted)
-    coef, cov, chi2 = _wls(design, y, w8.e)
-    return coef, cov, chi2, w8
-
-
-def _limit_row(pts: Sequence[Point], v: np.ndarray, m: np.ndarray, w8: Weights, vib: str,
-               rng: str) -> FitRow:
-    """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
-    (weighted least squares, `_reweighted`; unbiased by a mild hardening, at the price of
-    a larger error; the error widened by `error_scale`)."""
-    coef, cov, chi2, w8 = _reweighted(pts, np.column_stack([v, v**2]), m, w8)
-    a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
-    dof_fit = v.size - 2
-    scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
-    rchi2, p = _goodness(chi2, dof_fit, w8.pool_dof)
-    vstar = 1.0 / a if a > 0 else math.nan
-    return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
-                scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
-                f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
-                f"s^2/m^2; {why}")
-
-
-def _log_rows(series: str, vib: str, cp: Sequence[Point]) -> list[FitRow]:
-    """mu_eff(V0) and beta over all velocities, and over the top LOG_DECADES decades; the
-    errors widened by `error_scale` (repeats and residuals)."""
-    rows: list[FitRow] = []
-    vmax = max(p.velocity_m_s for p in cp)
-    for label, sel in (("all velocities", list(cp)),
-                       (f"top {LOG_DECADES:g} decades", [p for p in cp if p.velocity_m_s
-                                                         >= vmax / 10**LOG_DECADES * 0.999])):
-        if len(sel) < 3 or (label != "all velocities" and len(sel) == len(cp)):
-            continue
-        w8 = _weights(sel)
-        vs, ms = np.array([p.velocity_m_s for p in sel]), np.array([p.mu_eff for p in sel])
-        try:
-            lg = fit_log(vs, ms, w8.e)
-            fitted = lg.mu0 + lg.beta * np.log(vs / lg.v0_m_s)
-            if np.all(fitted > 0):  # see `_reweighted`
-                w8 = _weights(sel, model=fitted)
-                lg = fit_log(vs, ms, w8.e)
-        except AnalysisError:
-            continue
-        dof_fit = lg.n - 2
-        scale, _, why = error_scale(lg.goodness.chi2, dof_fit, w8.pool_dof)
-        rchi2, p = _goodness(lg.goodness.chi2, dof_fit, w8.pool_dof)
-        note = (f"{label}: {mm_s(sel[0].velocity_m_s)} .. {mm_s(sel[-1].velocity_m_s)} mm/s; "
-                f"V0 = {mm_s(lg.v0_m_s)} mm/s fixed (geometric mean); "
-                + why)
-        fit = f"{LOG_FIT}, {label}"
-        rows.append(_row(fit, series, vib, math.nan, "beta", lg.beta,
-                         lg.beta_stderr * scale, "", lg.n, rchi2, p, note))
-        rows.append(_row(fit, series, vib, math.nan, "mu_eff(V0)", lg.mu0,
-                         lg.mu0_stderr * scale, "", lg.n, rchi2, p, note))
-    return rows
-
-
-VANISHING_FIT = "threshold vanishing"
-SQRT_VELOCITIES = 3  # the lowest velocities of a level that give its V -> 0 threshold
-
-
-def _threshold(cp: Sequence[Point]) -> tuple[float, float, int] | None:
-    """(mu_th, its error, pool dof) of one level: mu_eff = mu_th + c sqrt(V) over its
-    SQRT_VELOCITIES lowest velocities (the spring-block model's approach to its threshold:
-    <F~> - (1 - gamma) grows like sqrt(V~)); None with fewer than 2 velocities."""
-    low = [p for p in cp if math.isfinite(p.mu_eff)][:SQRT_VELOCITIES]
-    if len({round(p.velocity_m_s, 12) for p in low}) < 2:
-        return None
-    w8 = _weights(low)
-    s = np.sqrt(np.array([p.velocity_m_s for p in low]))
-    m = np.array([p.mu_eff for p in low])
-    coef, cov, chi2 = _wls(_line(s), m, w8.e)
-    scale, dof, _ = error_scale(chi2, len(low) - 2, w8.pool_dof)
-    return float(coef[0]), scale * math.sqrt(float(cov[0, 0])), dof
-
-
-def _vanishing_from_thresholds(lv: np.ndarray, ths: Sequence[tuple[float, float, int]],
-                               n_levels: int) -> FitRow:
-    """The falling branch: from the lowest level up, the levels whose threshold is present
-    (above 2 of its sigmas) and falls; a weighted line through them, extrapolated to 0
-    (the spring-block F_th = 1 - gamma, gamma proportional to the drive). The levels
-    beyond only show that it has vanished: the sqrt(V) extrapolation of a linear curve is
-    near 0 with a tiny absolute error, which would pin any line through it."""
-    mu = np.array([t[0] for t in ths])
-    err = np.array([t[1] for t in ths])
-    if not np.all(np.isfinite(err) & (err > 0)):
-        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                        "the thresholds' errors are unknown (one repeat and no residual "
-                        "degree of freedom per level)")
-    branch: list[int] = []
-    for i in np.argsort(lv, kind="stable"):
-        present = mu[i] > 2 * err[i]
-        falls = not branch or mu[i] < mu[branch[-1]] + 2 * math.hypot(err[i],
-                                                                      err[branch[-1]])
-        if not (present and falls):
-            break
-        branch.append(int(i))
-    if len(branch) < 2:
-        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                        f"{len(branch)} level(s) with a threshold: a line needs 2")
-    coef, cov, chi2 = _wls(_line(lv[branch]), mu[branch], err[branch])
-    a, b = float(coef[0]), float(coef[1])
-    if not b < 0:
-        return _refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                        "the threshold does not fall with the vibration")
-    x0 = -a / b
-    grad = np.array([-1.0 / b, a / b**2])
-    dof_fit = len(branch) - 2
-    scale = math.sqrt(chi2 / dof_fit) if dof_fit > 0 and chi2 > dof_fit else 1.0
-    beyond = n_levels - len(branch)
-    return _row(VANISHING_FIT, "wire", "", math.nan, "drive fraction", x0,
-                scale * math.sqrt(max(float(grad @ cov @ grad), 0.0)), "", len(branch),
-                chi2 / dof_fit if dof_fit > 0 else math.nan,
-                note=f"V -> 0 thresholds mu_eff = mu_th + c sqrt(V) over the "
-                f"{SQRT_VELOCITIES} lowest velocities of each level; a line through the "
-                f"{len(branch)} lowest levels, where it is present and falls, extrapolated "
-                f"to 0 ({beyond} level(s) beyond show none"
-                + ("; beyond the levels measured" if beyond == 0 else "")
-                + "); error: delta method on the thresholds' errors (Student t of their "
-                "repeats), widened by the line's residuals")
-
-
-def _vanishing_rows(wire: dict[str, list[Point]]) -> list[FitRow]:
-    """The level where the V -> 0 threshold vanishes (see DEFINITIONS): each level's
-    threshold extrapolated with sqrt(V), then `_vanishing_from_thresholds`; without 2
-    velocities per level, the finite-V level, named so."""
-    levels = list(wire)
-    lv = np.array([_nanmean(p.level for p in wire[v]) for v in levels])
-    ths = [_threshold(wire[v]) for v in levels]
-    if all(t is not None for t in ths):
-        return [_vanishing_from_thresholds(lv, ths, len(levels))]  # type: ignore[arg-type]
-    lows = [wire[v][0] for v in levels]
-    if not all(math.isclose(p.velocity_m_s, lows[0].velocity_m_s, rel_tol=VELOCITY_RTOL)
-               for p in lows):
-        short = [v for v, t in zip(levels, ths, strict=True) if t is None]
-        return [_refused(VANISHING_FIT, "wire", "", math.nan, "drive fraction", "",
-                         f"vibration {', '.join(short)}: fewer than 2 steady velocities, "
-                         "so no V -> 0 threshold there, and the levels' lowest velocities "
-                         "differ, so no finite-V level either")]
-    w8 = _weights(lows)
-    if w8.pool_dof <= 0:
-        return [_refused(VANISHING_FIT, "wire", "", lows[0].velocity_m_s,
-                         "drive fraction at V", "", "one velocity per level and one repeat: "
-                         "no V -> 0 extrapolation and no scatter for an error")]
-    try:
-        tv = threshold_vanishing(lv, np.array([p.mu_eff for p in lows]), w8.e)
-    except AnalysisError:
-        return []
-    if not tv.found:
-        return []
-    return [_row(VANISHING_FIT + " at a finite V", "wire", "", lows[0].velocity_m_s,
-                 "drive fraction at V", tv.level, tv.level_stderr * _t_one_sigma(w8.pool_dof),
-                 "", len(tv.used), note=f"at V = {mm_s(lows[0].velocity_m_s)} mm/s, NOT the "
-                 "V -> 0 threshold (one velocity per level): higher than it; " + tv.method)]
-
-
-def _bead_cov(group: Sequence[Point], wire: Point | None) -> tuple[np.ndarray, int]:
-    """Covariance of F_b over the diameters of one (vibration, V), and its pool dof: each
-    bead point's run scatter on the diagonal, plus the wire partner's error in every
-    element (common to every F_b = F(wire + bead) - F(wire)). The scatter is one relative
-    run scatter pooled over the bead points and the wire's (the run scatter of a total
-    force): the wire's own 3 repeats would give its error to 50 % only."""
-    members = [*group, *([wire] if wire is not None and wire.count > 1 else [])]
-    w8 = _weights(members, "force_n", "force_rms")
-    cov = np.diag(w8.e[:len(group)] ** 2)
-    if len(members) > len(group):
-        cov = cov + w8.e[-1] ** 2
-    return cov, w8.pool_dof
-
-
-def _gls(design: np.ndarray, y: np.ndarray, cov: np.ndarray
-         ) -> tuple[np.ndarray, np.ndarray, float]:
-    """Generalised least squares of y = design @ coef with covariance ``cov`` of y: the
-    coefficients, their covariance and chi^2 (every fit of this module goes through it)."""
-    chol = np.linalg.cholesky(cov)
-    dw = np.linalg.solve(chol, design)
-    yw = np.linalg.solve(chol, y)
-    coef, *_ = np.linalg.lstsq(dw, yw, rcond=None)
-    return coef, np.linalg.inv(dw.T @ dw), float(np.sum((yw - dw @ coef) ** 2))
-
-
-def _wls(design: np.ndarray, y: np.ndarray, e: np.ndarray
-         ) -> tuple[np.ndarray, np.ndarray, float]:
-    """`_gls` with independent errors ``e``."""
-    return _gls(design, y, np.diag(e**2))
-
-
-def _line(x: np.ndarray) -> np.ndarray:
-    return np.column_stack([np.ones_like(x), x])
-
-
-def _diameter_fits(pts: Sequence[Point]) -> list[FitRow]:
-    """F_b = a + b D and mu_eff = A D^p per (vibration, V), by generalised least squares:
-    the wire partner's error is common to every F_b of the group (it moves a, hardly b),
-    the bead pulls' scatter is pooled over the group; the errors widened by
-    `error_scale` (repeats and residuals)."""
-    rows: list[FitRow] = []
-    beads = [p for p in pts if p.intruder == "bead" and math.isfinite(p.bead_force_n)]
-    wires = [p for p in pts if p.intruder == "wire"]
-    keys = sorted({(p.vibration, p.velocity_m_s) for p in beads}, key=lambda k: (k[0], k[1]))
-    seen: set[tuple[str, float]] = set()
-    for vib, vel in keys:
-        key = (vib, round(vel, 12))
-        if key in seen:
-            continue
-        seen.add(key)
-        group = sorted((p for p in beads if p.vibration == vib and math.isclose(
-            p.velocity_m_s, vel, rel_tol=VELOCITY_RTOL)), key=lambda p: p.bead_diameter_m)
-        nd = len({p.bead_diameter_m for p in group})
-        if nd < 2:
-            continue
-        fit = "F_b = a + b D"
-        if nd < 3:
-            rows.append(_refused(fit, "bead", vib, vel, "slope b", "N/m",
-                                 "2 diameters: a line through 2 points has no residual and "
-                                 "its linearity cannot be tested"))
-            continue
-        wire = next((w for w in wires if w.vibration == vib and math.isclose(
-            w.velocity_m_s, vel, rel_tol=VELOCITY_RTOL)), None)
-        cov, pool = _bead_cov(group, wire)
-        d = np.array([p.bead_diameter_m for p in group])
-        fb = np.array([p.bead_force_n for p in group])
-        coef, c, chi2 = _gls(_line(d), fb, cov)
-        dof_fit = d.size - 2
-        scale, _, why = error_scale(chi2, dof_fit, pool)
-        rchi2, pv = _goodness(chi2, dof_fit, pool)
-        lin = _linearity(d, fb, cov, pool)
-        note = f"{nd} diameters; {lin}; {why}"
-        rows.append(_row(fit, "bead", vib, vel, "slope b", coef[1],
-                         scale * math.sqrt(c[1, 1]), "N/m", d.size, rchi2, pv, note))
-        rows.append(_row(fit, "bead", vib, vel, "intercept a", coef[0],
-                         scale * math.sqrt(c[0, 0]), "N", d.size, rchi2, pv, note))
-        mu = np.array([p.mu_eff for p in group])
-        if not np.all(mu > 0) or not np.all(fb > 0):
-            continue
-        lcov = cov / np.outer(fb, fb)  # mu_eff is F_b times a factor per point
-        lc, lcc, lchi2 = _gls(_line(np.log(d)), np.log(mu), lcov)
-        scale, _, why = error_scale(lchi2, dof_fit, pool)
-        rchi2, pv = _goodness(lchi2, dof_fit, pool)
-        rows.append(_row("mu_eff = A D^p", "bead", vib, vel, "exponent p", lc[1],
-                         scale * math.sqrt(lcc[1, 1]), "", d.size, rchi2, pv,
-                         f"{nd} diameters; p = -1 is mu_eff ~ 1/D (F_b linear in D through "
-                         f"the origin); {why}"))
-    return rows
-
-
-def _linearity(d: np.ndarray, fb: np.ndarray, cov: np.ndarray, pool: int) -> str:
-    """Whether F_b needs a quadratic term in D (t test, from 4 diameters)."""
-    if np.unique(d).size < 4:
-        return "linearity not tested (< 4 diameters)"
-    coef, c, chi2 = _gls(np.column_stack([np.ones_like(d), d, d * d]), fb, cov)
-    scale, dof, _ = error_scale(chi2, d.size - 3, pool)
-    if not dof > 0:
-        return "linearity not tested (no degree of freedom)"
-    t = float(coef[2]) / (math.sqrt(float(c[2, 2])) * scale / _t_one_sigma(dof))
-    p = float(2 * stats.t.sf(abs(t), dof))
-    return (f"linear (quadratic term not significant, p = {p:.2g})" if p > 0.05
-            else f"NOT linear (quadratic term significant, p = {p:.2g})")
 
 
 # ---- CSV --------------------------------------------------------------------------------
