@@ -80,9 +80,9 @@ def test_the_bench_runs_end_to_end_on_the_smallest_settings(tmp_path, capsys):
 
 
 def test_the_targets_are_rounded_up_so_the_protocol_meets_its_own():
-    from rig.bench.plan import _up, targets_for
+    from rig.bench.plan import round_up_3, targets_for
 
-    assert [_up(x) for x in (1.1201, 1.13, 0.0086383)] == ["1.13", "1.13", "0.00864"]
+    assert [round_up_3(x) for x in (1.1201, 1.13, 0.0086383)] == ["1.13", "1.13", "0.00864"]
     fc = {"V*": {"relative": 0.0112011}, "beta": {"sd": 0.0086301}}
     assert targets_for(fc, "100 %") == ["V* [100 %]: 1.13 %",
                                         "beta [0 %, all velocities]: 0.00864"]

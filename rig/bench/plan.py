@@ -114,7 +114,7 @@ def within(forecast_sd: float, measured_sd: float, rtol: float = GOAL_FORECAST_R
             and abs(forecast_sd / measured_sd - 1.0) <= rtol)
 
 
-def _up(x: float) -> str:
+def round_up_3(x: float) -> str:
     """``x`` to 3 significant digits, rounded up: the protocol meets its own target."""
     if not (math.isfinite(x) and x > 0):
         return f"{x:.3g}"
@@ -126,8 +126,8 @@ def targets_for(fc: dict[str, dict[str, float]], top: str) -> list[str]:
     """``--target`` texts asking for the protocol's own forecast V* and beta errors
     (rounded up: rounded to the nearest, the protocol could miss its own target and the
     search then propose something dearer)."""
-    return [f"V* [{top}]: {_up(fc['V*']['relative'] * 100)} %",
-            f"beta [0 %, all velocities]: {_up(fc['beta']['sd'])}"]
+    return [f"V* [{top}]: {round_up_3(fc['V*']['relative'] * 100)} %",
+            f"beta [0 %, all velocities]: {round_up_3(fc['beta']['sd'])}"]
 
 
 def _ensemble(protocol: Path, out: Path, n: int, seed0: int, workers: int,
