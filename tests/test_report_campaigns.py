@@ -181,47 +181,6 @@ def test_bead_force_linear_in_d_and_mu_like_one_over_d(tmp_path: Path) -> None:
             assert shown in text, f"{doc.name}: the bead campaign now gives {shown}"
 
 
-# ---- the V* error's coverage, over many seeded short campaigns ---------------------------
-# A simulated campaign takes ~10 s, too slow for the hundreds coverage needs: these are
-# synthetic pulls mu = V / V* (1 + 5 % z), the simulator's run-to-run scatter (its force
-# chain adds < 1 % per pull; docs/report.md), through the report's own points and fits.
-def _synthetic_campaign(rng: np.random.Generator, vstar: float, repeats: int):
-    from rig.report.runs import Campaign, PullRecord
-
-    campaign = Campaign()
-    for i, (v, _) in enumerate((v, r) for v in (2e-6, 5e-6, 1e-5) for r in range(repeats)):
-        mu = v / vstar * (1.0 + 0.05 * rng.standard_normal())
-        campaign.pulls.append(PullRecord(
-            run_id="r", unit_id=f"u{i}", attempt=1, index=i, label="", intruder="wire",
-            bead_diameter_m=0.0, vibration="100 %", vibration_kind="fraction",
-            vibration_value=1.0, drive_fraction=1.0, velocity_m_s=v, repeat=1,
-            travel_m=8e-3, window_start_m=3e-3, window_end_m=8e-3, steady=True,
-            window_rule="", force_n=mu, force_stderr=0.005 * mu, force_n_eff=50.0,
-            lid_height_m=0.08, phi=math.nan, pressure_pa=352.0, mu_eff=mu,
-            mu_stderr=0.005 * mu, accel_rms_m_s2=3.4))
-    return campaign
-
-
-@pytest.mark.parametrize(("repeats", "n"), [(2, 1000), (3, 600)])
-def test_vstar_error_covers_the_truth_at_68_percent(repeats: int, n: int) -> None:
-    from rig.report import fitting, tables
-
-    rng = np.random.default_rng(repeats)
-    vstar = 8.5e-4
-    pulls = []
-    for _ in range(n):
-        rows = fitting.fits(tables.points(_synthetic_campaign(rng, vstar, repeats)))
-        (row,) = [r for r in rows if r.parameter == "V*"]
-        pulls.append((row.value - vstar) / row.stderr)
-    t = np.array(pulls)
-    found = np.isfinite(t)
-    assert found.mean() > 0.99  # a truly linear curve is (almost) never refused
-    covered = float(np.mean(np.abs(t[found]) < 1.0))
-    p = 0.6827
-    # 3 binomial sigmas; the error as a plain pooled stderr covered 62 % with 2 repeats
-    assert abs(covered - p) < 3 * math.sqrt(p * (1 - p) / found.sum()), covered
-
-
 def test_error_scale() -> None:
     from scipy import stats
 

@@ -77,6 +77,18 @@ def test_one_repeat_per_velocity_still_gives_an_honest_vstar():
     assert_honest(cov, n)
 
 
+@pytest.mark.parametrize(("repeats", "n"), [(2, 1000), (3, 600)])
+def test_vstar_error_covers_the_truth_at_68_percent(repeats: int, n: int) -> None:
+    """A simulated campaign takes ~10 s, too slow for the hundreds coverage needs: these
+    are synthetic pulls with the simulator's 5 % run scatter (its force chain adds < 1 %
+    per pull). The error as a plain pooled stderr covered 62 % with 2 repeats."""
+    rng = np.random.default_rng(repeats)
+    design = [({"v": v}, v / VSTAR, repeats) for v in (2e-6, 5e-6, 1e-5)]
+    cov, found, count = coverage(rng, design, lambda r: r.parameter == "V*", VSTAR, n)
+    assert found > 0.99  # a truly linear curve is (almost) never refused
+    assert_honest(cov, count)
+
+
 def test_vstar_from_two_velocities_is_refused_not_stated_small():
     rng = np.random.default_rng(3)
     design = [({"v": v}, v / VSTAR, 5) for v in (3.3e-4, 1e-3)]
