@@ -244,3 +244,15 @@ def test_a_frequency_response_run_has_its_data_in_a_csv(tmp_path):
     freqs = sorted({float(r["frequency_hz"]) for r in rows})
     assert freqs[0] == 50.0 and freqs[-1] == 1000.0 and len(freqs) >= 10
     assert all(0.0 < float(r["accel_rms_g"]) < 10.0 for r in rows)  # in g, not m/s^2
+
+
+def test_the_page_says_each_definition_once_not_in_every_fit_row(tmp_path: Path) -> None:
+    from rig.report.page import fits_table
+    from rig.report.tables import FitRow
+
+    rows = [FitRow("F_b = a + b D", "bead", "0 %", 3.3e-5, "slope b", 12.0, 1.0, "N/m", 4,
+                   0.8, 0.5, "4 diameters",
+                   "dF_b / dD of F_b = a + b D") for _ in range(3)]
+    html = fits_table(rows)
+    assert html.count("dF_b / dD of F_b = a + b D") == 1
+    assert "<dt>slope b</dt>" in html and "<th>definition</th>" not in html

@@ -120,10 +120,7 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
         parts.append("<h2>Assumptions</h2><ul>" + "".join(f"<li>{_e(n)}</li>"
                                                         for n in campaign.notes) + "</ul>")
     parts.append("<h2>Fits</h2>")
-    fnames = [f.name for f in fields(FitRow)]
-    parts.append(_table(*columns.fit_table(fnames, [[getattr(f, n) for n in fnames]
-                                                    for f in fits]))
-                 if fits else "<p>No fit: too few points.</p>")
+    parts.append(fits_table(fits) if fits else "<p>No fit: too few points.</p>")
     parts.append("<h2>Figures</h2>")
     captions = {
         "figure3": "Figure 3: wire mu_eff against V; error bars: rms over repeats; dashed: "
@@ -161,6 +158,21 @@ def render(campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
         parts.append("</details>")
     parts.append("</body></html>")
     return "\n".join(parts)
+
+
+def fits_table(fits: Sequence[FitRow]) -> str:
+    """The fits as fits.csv has them, but each quantity's definition (long, the same on
+    every row of it) said once under the table instead of in a column of every row."""
+    fnames = [f.name for f in fields(FitRow) if f.name != "definition"]
+    table = _table(*columns.fit_table(fnames, [[getattr(f, n) for n in fnames]
+                                               for f in fits]))
+    said = dict.fromkeys((f.parameter, f.definition) for f in fits if f.definition)
+    if not said:
+        return table
+    return (table + "<details open><summary>What each quantity is (the definition "
+            "column of fits.csv)</summary><dl>"
+            + "".join(f"<dt>{_e(par)}</dt><dd>{_e(text)}</dd>" for par, text in said)
+            + "</dl></details>")
 
 
 def write_page(path: Path, campaign: Campaign, pts: Sequence[Point], fits: Sequence[FitRow],
