@@ -24,6 +24,7 @@ table{border-collapse:collapse;font-size:12px;margin:.5em 0}
 td,th{border:1px solid #ccc;padding:2px 6px;text-align:left;vertical-align:top}
 th{background:#f0f0f0} tr.gap td{background:#fff2f0} .num{text-align:right}
 img{max-width:100%;border:1px solid #ddd;margin:.5em 0} .warn{color:#a40}
+dl{font-size:13px;margin:.3em 0} dt{font-weight:600;margin-top:.3em} dd{margin-left:1.5em}
 pre{background:#f7f7f7;padding:.5em;font-size:11px;overflow:auto;max-height:30em}
 details{margin:.5em 0}
 """
