@@ -154,7 +154,7 @@ def fit_rows(pts: list[Any], sim: Any, rig_validation: Any) -> list[dict[str, An
     return out_rows
 
 
-def refit(result: dict[str, Any]) -> dict[str, Any]:
+def refit(result: dict[str, Any], sims: dict[Any, Any] | None = None) -> dict[str, Any]:
     """``result`` with its fits made again from its stored points by the report's current
     fits (and the truth again): what a change of the fit rules gives on the same
     campaigns, without running them again. The points (windows, steadiness, means) stay
@@ -167,5 +167,9 @@ def refit(result: dict[str, Any]) -> dict[str, Any]:
         return result
     pts = [Point(**{k: (math.nan if v is None else v) for k, v in p.items()})
            for p in result["points"]]
-    sim = load_sim_config(Path(result["sim_config"]) if result.get("sim_config") else None)
-    return clean({**result, "fits": fit_rows(pts, sim, sim_rig_config()), "refitted": True})
+    key = result.get("sim_config")
+    cache = {} if sims is None else sims  # ``sims``: the parsed configs, shared by calls
+    if key not in cache:
+        cache[key] = (load_sim_config(Path(key) if key else None), sim_rig_config())
+    sim, rig = cache[key]
+    return clean({**result, "fits": fit_rows(pts, sim, rig), "refitted": True})

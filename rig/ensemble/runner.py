@@ -55,14 +55,15 @@ class EnsembleRun:
 
 
 def task(spec: CampaignSpec, ens: Ensemble, out: Path, *, keep_runs: bool,
-         hooks: dict[str, Any], token: str) -> dict[str, Any]:
+         hooks: dict[str, Any], token: str,
+         texts: dict[str, str | None] | None = None) -> dict[str, Any]:
     """The dict `rig.ensemble.campaign.run_campaign` runs (plain data, for pickling)."""
     return {"key": spec.key, "variant": spec.variant.name, "index": spec.index,
             "sim_seed": spec.sim_seed, "order_seed": spec.order_seed,
             "command": spec.command(ens.protocol),
             "protocol": str(ens.protocol.resolve()),
             "sim_config": str(spec.variant.path) if spec.variant.path else None,
-            "texts": _texts(ens.protocol, spec.variant.path),
+            "texts": texts or _texts(ens.protocol, spec.variant.path),
             "work": str((out / "work" / spec.key).resolve()), "keep_runs": keep_runs,
             "hooks": hooks, "token": token}
 
@@ -77,7 +78,13 @@ def _texts(protocol: Path, sim_config: Path | None) -> dict[str, str | None]:
     return {"protocol": digest(protocol), "sim config": digest(sim_config)}
 
 
-def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any]]) -> None:
+def variant_texts(ens: Ensemble) -> dict[str, dict[str, str | None]]:
+    """`_texts` of each variant of ``ens``, by variant name (each file read once)."""
+    return {v.name: _texts(ens.protocol, v.path) for v in ens.variants}
+
+
+def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any]],
+                         texts: dict[str, dict[str, str | None]] | None = None) -> None:
     """Refuse (`ConfigError`) when a result already in ``out`` has a campaign's key but was
     another campaign (other seeds, another protocol or sim config file): reusing it would
     report those campaigns as these ones (a key names the variant and the index only).
@@ -89,6 +96,8 @@ def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any
     def name(path: object) -> str | None:
         return Path(str(path)).name if path else None
 
+    texts_now = texts if texts is not None else variant_texts(ens)
+
     for c in ens.campaigns:
         r = have.get(c.key)
         if r is None:
@@ -97,13 +106,13 @@ def check_same_campaigns(ens: Ensemble, out: Path, have: dict[str, dict[str, Any
                   "protocol": ens.protocol.name, "sim config": name(c.variant.path)}
         stored = {"sim seed": r.get("sim_seed"), "order seed": r.get("order_seed"),
                   "protocol": name(r.get("protocol")), "sim config": name(r.get("sim_config"))}
-        texts = r.get("texts")
-        if isinstance(texts, dict):
-            now = _texts(ens.protocol, c.variant.path)
+        was = r.get("texts")
+        if isinstance(was, dict):
+            now = texts_now[c.variant.name]
             for what in ("protocol", "sim config"):
                 wanted[what], stored[what] = (
                     f"the text sha256 {now[what][:12]}" if now[what] else None,
-                    f"the text sha256 {texts[what][:12]}" if texts.get(what) else None)
+                    f"the text sha256 {was[what][:12]}" if was.get(what) else None)
         for what, value in wanted.items():
             if stored[what] != value:
                 raise ConfigError(
@@ -127,7 +136,8 @@ def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     have = existing(out)
-    check_same_campaigns(ens, out, have)
+    texts = variant_texts(ens)
+    check_same_campaigns(ens, out, have, texts)
     todo = [] if refit else [c for c in ens.campaigns if c.key not in have
                              or (retry_failed and have[c.key].get("status") != "done")]
     run = EnsembleRun(total=len(ens.campaigns), skipped=len(ens.campaigns) - len(todo))
@@ -138,7 +148,8 @@ def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
     if refit:
         from rig.ensemble.campaign import refit as refit_result
 
-        again = [refit_result(have[c.key]) for c in ens.campaigns if c.key in have]
+        sims: dict[Any, Any] = {}  # each sim config parsed once
+        again = [refit_result(have[c.key], sims) for c in ens.campaigns if c.key in have]
         for r in again:
             write_result(out, r)
         say(f"refitted {sum(1 for r in again if r.get('refitted'))} of {run.total} "
@@ -149,8 +160,8 @@ def run_ensemble(ens: Ensemble, out: Path, *, scheduler: str | None = None,
             "again")
     if todo:
         token = secrets.token_hex(4)
-        tasks = [task(c, ens, out, keep_runs=keep_runs, hooks=hooks, token=token)
-                 for c in todo]
+        tasks = [task(c, ens, out, keep_runs=keep_runs, hooks=hooks, token=token,
+                      texts=texts[c.variant.name]) for c in todo]
 
         def on_result(result: dict[str, Any]) -> None:
             write_result(out, result)

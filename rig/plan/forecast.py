@@ -102,12 +102,6 @@ def _stream(seed: int, draw: int, spec: PullSpec) -> np.random.Generator:
     return np.random.default_rng([seed, draw, key])
 
 
-def synthetic_campaign(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
-                       draw: int) -> Campaign:
-    """One campaign of the design drawn from the model (draw ``draw`` of ``seed``)."""
-    return _campaign(specs, [_pull_model(s, model) for s in specs], model, seed, draw)
-
-
 def _pull_model(spec: PullSpec, model: MeasurementModel) -> tuple[PullModel, float | None]:
     """The model of one pull kind and its mu_eff per newton (the same in every draw)."""
     pm = model.pull(spec)
@@ -118,6 +112,7 @@ def _pull_model(spec: PullSpec, model: MeasurementModel) -> tuple[PullModel, flo
 
 def _campaign(specs: Sequence[PullSpec], pms: Sequence[tuple[PullModel, float | None]],
               model: MeasurementModel, seed: int, draw: int) -> Campaign:
+    """One campaign of the design drawn from the model (draw ``draw`` of ``seed``)."""
     c = Campaign(cell=model.cell)
     for spec, (pm, per_n) in zip(specs, pms, strict=True):
         z = _stream(seed, draw, spec).standard_normal((spec.repeats, 2))
@@ -128,12 +123,6 @@ def _campaign(specs: Sequence[PullSpec], pms: Sequence[tuple[PullModel, float | 
                               + within * z2)
             c.pulls.append(_record(spec, pm, f, pm.force_n * within, len(c.pulls), per_n))
     return c
-
-
-def draw_fits(specs: Sequence[PullSpec], model: MeasurementModel, seed: int,
-              draw: int) -> list[FitRow]:
-    """The report's fits of one synthetic campaign."""
-    return fits(points(synthetic_campaign(specs, model, seed, draw)))
 
 
 def forecast(protocol: Sequence[PullSpec] | Plan | str | Path, model: MeasurementModel, *,

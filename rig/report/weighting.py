@@ -124,9 +124,8 @@ def t_one_sigma(dof: int) -> float:
 def goodness(chi2: float, dof: int, pool: int) -> tuple[float, float]:
     """(reduced chi^2, p-value) of a fit weighted with `Weights`: against the pooled
     scatter (F distribution); NaN without a pool (the weights are only relative)."""
-    if pool <= 0 or dof <= 0 or not math.isfinite(chi2):
-        return math.nan, math.nan
-    return chi2 / dof, float(stats.f.sf(chi2 / dof, dof, pool))
+    p = lack_of_fit(chi2, dof, pool)
+    return (chi2 / dof if math.isfinite(p) else math.nan), p
 
 
 def gls(design: np.ndarray, y: np.ndarray, cov: np.ndarray
