@@ -4,7 +4,9 @@ matrix's child): ``faultchild.py PROTOCOL OUT PHASE FAULT RIG``.
 FAULT is ``SIGTERM`` (sent to this process), ``kill -9`` (SIGKILL to this process) or
 ``disk full`` (from that moment the run file may grow by 256 kB beyond the writer's
 reserve, then no more: RLIMIT_FSIZE, so a later write fails with EFBIG as on a full
-disk). The run goes
+disk; the run file is flushed at every block, so that where the refusal falls does not
+depend on the machine's speed: a flush once a wall second met it in CI at the first
+block of a phase, whose samples were then lost). The run goes
 through `rig.cli.main`, signal handlers and all. Writes OUT/child.json: the run file,
 whether the fault was injected, the delivered force samples at the first fault, and
 what the simulated instruments said after the run.
@@ -97,6 +99,10 @@ def run_child(proto: str, out: str, phase: str, fault: str, rig: str) -> int:
             report["world_unsafe"] = sim.world().unsafe()
             write()
 
+    if fault == "disk full":
+        import rig.storage.runfile as runfile
+
+        runfile.FLUSH_INTERVAL_S = 0.0
     session.run_plan = run_plan
     runcmd.simulated_rig = simulated_rig
     code = main(["run", proto, "--sim", "--out", out])

@@ -264,3 +264,34 @@ def test_errno_is_read_from_hdf5_messages() -> None:
 if __name__ == "__main__":
     a = sys.argv[1:]
     sys.exit(child(a[0], a[1], a[2], int(a[3]), int(a[4]), int(a[5])))
+
+
+def test_below_the_reserve_samples_in_hand_are_stored_and_the_next_read_refused(
+        tmp_path: Path) -> None:
+    # The run file is into its reserve (a reserve larger than any disk): a new unit and
+    # a flush are refused, and so is the engine's next read (`refuse_if_full`), but a
+    # channel made for a block already read, its samples, the unit's end and the close
+    # still go in, so that nothing read is lost.
+    path = tmp_path / "reserve.h5"
+    run = RunFile.create(path, RunMeta(run_id="r", protocol_name="r",
+                                       protocol_text="steps: []\n"))
+    u = run.unit("u000", {"k": 0})
+    run.reserve_bytes = 10**18
+    with pytest.raises(DiskFull, match="reading the next block refused"):
+        u.refuse_if_full("reading the next block")
+    with pytest.raises(DiskFull, match="structure refused"):
+        run.unit("u001", {"k": 1})
+    with pytest.raises(DiskFull, match="flushing samples refused"):
+        run.flush()
+    block = force_values(0, 0, 1234)
+    ch = u.channel("force", "N", rate_hz=FORCE_HZ, t0_s=0.0)
+    ch.append(block)
+    u.table("stats", {"mean": "N"}).append(mean=1.5)
+    u.end("failed: disk_full", {"n": len(block)})
+    run.close("faulted", "disk full", {})
+    with open_run(path) as h5:
+        g = h5[attempt_path("u000", 1)]
+        np.testing.assert_array_equal(g["force"][:], block)
+        assert g["stats/mean"][:].tolist() == [1.5]
+        assert h5[Entry.PATH].attrs[Entry.STATUS] == "faulted"
+        assert "u001" not in h5["entry/units"]

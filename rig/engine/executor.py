@@ -408,6 +408,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
     def _take(self, phase: Phase, seconds: float) -> Block:
         """Read, store, then judge one block of ``phase``."""
         self._check_stop()
+        self.unit.refuse_if_full("reading the next block")  # what is read is then stored
         if not phase.snapshots:
             self._maybe_check_accel()
         try:
@@ -495,6 +496,7 @@ class Executor(MotionCommands, PersonCommands, TareCommand):
 
     def _snapshot(self, length_s: float) -> Block:
         """``length_s`` of accelerometer alone (its own task), stamped with the run clock."""
+        self.unit.refuse_if_full("taking an accelerometer snapshot")
         daq = self.inst.snap if self.inst.snap is not None else self.inst.daq
         own = daq is self.inst.daq
         if own:

@@ -247,6 +247,7 @@ class Engine:
             outcome = Outcome("faulted", f"{exc.kind}: {exc}",
                               EXIT_ENVIRONMENT if exc.kind == "disk_full" else EXIT_FAULTED)
         except DiskFull as exc:  # outside a unit: the journal or the run file's own writes
+            self._trip(exc, "between units: ")  # recorded like a fault in a unit
             self.machine.fire_if("fault")
             outcome = Outcome("faulted", f"disk_full: {exc}", EXIT_ENVIRONMENT)
         except KeyboardInterrupt:

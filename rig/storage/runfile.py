@@ -149,7 +149,9 @@ class UnitWriter:
         """An appendable channel dataset `name` with `units`; regular (t0_s + i/rate_hz)
         or, with rate_hz=None, irregular with a `<name>_time` dataset (s)."""
         chunk = chunk_length(rate_hz, np.dtype(dtype).itemsize)
-        with self._run._structure() as h5:
+        # in the reserve: a channel is made for samples already read (the refusal comes
+        # before a read, `refuse_if_full`), and refusing it then would lose them
+        with self._run._structure(grow=False) as h5:
             g = h5[self.path]
             extra = {Channel.T0_S: t0_s, Channel.KIND: kind, **attrs}
             if rate_hz is not None:
@@ -175,7 +177,7 @@ class UnitWriter:
         units ("" for none); dtypes default to f8 (counts may be i8, text fixed-length
         "S<bytes>" UTF-8: SWMR does not protect variable-length data)."""
         dtypes = dtypes or {}
-        with self._run._structure() as h5:
+        with self._run._structure(grow=False) as h5:  # for rows in hand, as `channel`
             g = h5[self.path].create_group(safe_name(name))
             g.attrs[NX_CLASS] = Table.NX_CLASS
             g.attrs[Table.KIND] = Kind.TABLE
@@ -189,6 +191,10 @@ class UnitWriter:
         w = TableWriter(self._run, f"{self.path}/{safe_name(name)}", list(fields))
         self._writers.append(w)
         return w
+
+    def refuse_if_full(self, what: str) -> None:
+        """Raise DiskFull when the file is into its reserve: before reading samples."""
+        self._run.refuse_if_full(what)
 
     def set_attrs(self, **attrs: Any) -> None:
         with self._run._structure(grow=False) as h5:
@@ -249,9 +255,10 @@ class RunFile:
     """One run's HDF5 file; see docs/run-file.md for the layout.
 
     Every method may raise `DiskFull`. Before the disk is full (less than
-    ``reserve_bytes`` left to the file) only growing the file is refused (a new unit,
-    channel or table, a flush of samples): the unit's end and `close` still work, in the
-    reserve, and record why the run stopped. After a write that failed, the file is
+    ``reserve_bytes`` left to the file) only growing the file is refused (a new unit, a
+    flush of samples, `refuse_if_full` before a read): a channel or table for samples
+    already read, the unit's end and `close` still work, in the reserve, and record what
+    was read and why the run stopped. After a write that failed, the file is
     abandoned as it is on disk (`failure` says why): every method, `close` too, raises
     that same `DiskFull` again without calling HDF5.
     """
@@ -420,6 +427,13 @@ class RunFile:
     def _check_room(self, what: str) -> None:
         """Refuse to grow the file into the reserve kept for closing it cleanly."""
         diskfull.refuse_below_reserve(self.path, self.reserve_bytes, what, self._last_flush_wall)
+
+    def refuse_if_full(self, what: str) -> None:
+        """Raise DiskFull (writing nothing) when the file may grow by less than its
+        reserve. The engine asks before every read of samples, so that what it read is
+        always stored: channels and tables for samples in hand are made in the reserve."""
+        self._check_open()
+        self._check_room(what)
 
     # ---- SWMR / structure windows ---------------------------------------------------
     def _ensure_swmr(self) -> None:
