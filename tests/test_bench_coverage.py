@@ -4,6 +4,7 @@ summary: one line per quantity and physics with a truth, velocities in mm/s."""
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 from rig.bench import coverage
@@ -44,3 +45,19 @@ def test_seeds_campaigns_and_physics_reach_the_ensembles_command():
             coverage._campaigns(bad)
     with pytest.raises(SystemExit, match=r"no .*nowhere\.yaml"):
         coverage.main(["--physics", "nowhere", "--table-only"])
+
+
+def test_the_table_names_a_quantity_as_rig_plan_does():
+    from rig.bench.coverage import _label
+    from rig.plan.forecast import quantity_key
+    from rig.report.tables import FitRow
+
+    for fit, series, vib, v in (("linear mu = V / V*", "wire", "100 %", math.nan),
+                                ("log mu = mu_eff(V0) + beta ln(V/V0), all velocities",
+                                 "wire", "0 %", math.nan),
+                                ("F_b = a + b D", "bead", "0 %", 3.3e-5)):
+        row = FitRow(fit, series, vib, v, "x", 1.0, 0.1, "", 3, 1.0, 0.5, "")
+        csv_row = {"fit": fit, "series": series, "vibration": vib, "parameter": "x",
+                   "velocity_m_s": "" if math.isnan(v) else repr(v)}
+        assert _label(csv_row) == quantity_key(row)
+    assert quantity_key(row) == "x [bead 0 %, V = 3.3e-05 m/s]"

@@ -25,6 +25,8 @@ import csv
 import math
 from pathlib import Path
 
+from rig.report.tables import quantity_label
+
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOLS = ROOT / "tests" / "protocols"
 #: protocol -> campaigns per physics variant
@@ -74,10 +76,9 @@ def _f(text: str) -> float:
 
 
 def _label(r: dict[str, str]) -> str:
-    where = " ".join(x for x in (r["series"], r["vibration"]) if x)
-    if r["fit"].startswith("log mu"):
-        where += ", " + r["fit"].split(", ", 1)[-1]
-    return f"{r['parameter']} [{where}]"
+    """The quantity's name, as `rig plan` gives it (a row of ensemble.csv)."""
+    return quantity_label(r["parameter"], r["series"], r["vibration"], r["fit"],
+                          _f(r.get("velocity_m_s", "")))
 
 
 def markdown(table: list[dict[str, str]]) -> str:

@@ -25,7 +25,7 @@ from rig.plan.design import PullSpec, design
 from rig.plan.model import MeasurementModel, PullModel
 from rig.report.fitting import LEFT_OUT, fits
 from rig.report.runs import Campaign, PullRecord
-from rig.report.tables import FitRow, points
+from rig.report.tables import FitRow, points, quantity_label
 from rig.vocabulary.plan import Plan
 
 
@@ -61,12 +61,8 @@ class Forecast:
 
 def quantity_key(row: FitRow) -> str:
     """A stable name of a fitted quantity across draws and designs."""
-    where = " ".join(x for x in (row.series, row.vibration) if x)
-    if row.fit.startswith("log mu"):
-        where += ", " + row.fit.split(", ", 1)[-1]
-    if row.series.startswith("bead") and math.isfinite(row.velocity_m_s):
-        where += f", V = {row.velocity_m_s:.3g} m/s"
-    return f"{row.parameter} [{where}]" if where else row.parameter
+    return quantity_label(row.parameter, row.series, row.vibration, row.fit,
+                          row.velocity_m_s)
 
 
 def _record(spec: PullSpec, pm: PullModel, force: float, stderr: float, i: int,

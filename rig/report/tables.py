@@ -85,6 +85,18 @@ class FitRow:
     definition: str = ""  # what the quantity is (DEFINITIONS), the paper's where it differs
 
 
+def quantity_label(parameter: str, series: str, vibration: str, fit: str,
+                   velocity_m_s: float = math.nan) -> str:
+    """A fitted quantity's name, stable across campaigns and designs: "V* [wire 100 %]",
+    "beta [wire 0 %, all velocities]", a bead's fit with its velocity."""
+    where = " ".join(x for x in (series, vibration) if x)
+    if fit.startswith("log mu"):
+        where += ", " + fit.split(", ", 1)[-1]
+    if series.startswith("bead") and math.isfinite(velocity_m_s):
+        where += f", V = {velocity_m_s:.3g} m/s"
+    return f"{parameter} [{where}]" if where else parameter
+
+
 def _members(pulls: Sequence[PullRecord], p: PointStats) -> list[PullRecord]:
     return [r for r in pulls if r.series == p.intruder and r.vibration == p.vibration
             and math.isclose(r.velocity_m_s, p.velocity_m_s, rel_tol=VELOCITY_RTOL)]
