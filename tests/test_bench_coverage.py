@@ -48,7 +48,7 @@ def test_seeds_campaigns_and_physics_reach_the_ensembles_command():
 
 
 def test_the_table_names_a_quantity_as_rig_plan_does():
-    from rig.bench.coverage import _label
+    from rig.bench.coverage import row_label
     from rig.plan.forecast import quantity_key
     from rig.report.tables import FitRow
 
@@ -59,5 +59,5 @@ def test_the_table_names_a_quantity_as_rig_plan_does():
         row = FitRow(fit, series, vib, v, "x", 1.0, 0.1, "", 3, 1.0, 0.5, "")
         csv_row = {"fit": fit, "series": series, "vibration": vib, "parameter": "x",
                    "velocity_m_s": "" if math.isnan(v) else repr(v)}
-        assert _label(csv_row) == quantity_key(row)
+        assert row_label(csv_row) == quantity_key(row)
     assert quantity_key(row) == "x [bead 0 %, V = 3.3e-05 m/s]"

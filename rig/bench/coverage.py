@@ -75,7 +75,7 @@ def _f(text: str) -> float:
         return math.nan
 
 
-def _label(r: dict[str, str]) -> str:
+def row_label(r: dict[str, str]) -> str:
     """The quantity's name, as `rig plan` gives it (a row of ensemble.csv)."""
     return quantity_label(r["parameter"], r["series"], r["vibration"], r["fit"],
                           _f(r.get("velocity_m_s", "")))
@@ -86,7 +86,7 @@ def markdown(table: list[dict[str, str]]) -> str:
     lines = ["| quantity | physics | n | truth | estimand - truth | bias / sd | "
              "sd / stated error | coverage (truth) | coverage (estimand) |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for r in sorted(table, key=lambda r: (_label(r), r["variant"])):
+    for r in sorted(table, key=lambda r: (row_label(r), r["variant"])):
         n = int(r["n"] or 0)
         if n < 3 or not math.isfinite(_f(r["truth"])):
             continue
@@ -101,7 +101,7 @@ def markdown(table: list[dict[str, str]]) -> str:
         definition = (f"{(est - t) / abs(t):+.1%}" if r["truth_kind"] == "model" and t
                       and math.isfinite(est) else "-")
         lines.append(
-            f"| {_label(r)} | {r['variant'].removeprefix('physics-')} | {n} | {truth} | "
+            f"| {row_label(r)} | {r['variant'].removeprefix('physics-')} | {n} | {truth} | "
             f"{definition} | {bias / sd:+.2f} | {_f(r['sd_over_stderr']):.2f} | "
             f"{cov:.0%} ± {ce:.0%} | {cove:.0%} |".replace("nan%", "-"))
     return "\n".join(lines)
