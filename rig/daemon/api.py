@@ -361,11 +361,10 @@ class Handler(BaseHTTPRequestHandler):
     def get_jobs(self) -> None:
         db = self.server.worker.db
         active = db.jobs(("running", "queued", "waiting", "interrupted"))
-        status = self.server.worker.status()
+        running, doing = self.server.worker.running_activity()
         for job in active:  # the running job as it is: paused, suspended, waiting ...
-            if job["status"] == "running" and status["job"] and \
-                    job["id"] == status["job"]["id"]:
-                job["activity"] = status["activity"]
+            if job["status"] == "running" and job["id"] == running:
+                job["activity"] = doing
         limit = _int(self.query.get("limit", "50"), "limit")
         history = [j for j in db.jobs(None, limit=limit) if j["status"] not in
                    ("running", "queued", "waiting", "interrupted")]

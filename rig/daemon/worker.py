@@ -153,14 +153,29 @@ class Worker:
         return self.controls.clear()
 
     # ---- status --------------------------------------------------------------------
+    @staticmethod
+    def _activity(cur: Any, eng: Any, fault: Any) -> tuple[str, str]:
+        """The engine's state and what a person is told it is doing."""
+        state = str(eng.state.value) if eng is not None else "idle"
+        doing = (activity(state, prompt=cur.prompt is not None, unsafe=bool(eng.progress.unsafe))
+                 if eng is not None else "faulted" if fault else "idle")
+        return state, doing
+
+    def running_activity(self) -> tuple[int | None, str]:
+        """The running job's id (None when none runs) and its activity: what the job
+        list needs, without building the whole status."""
+        cur = self.current
+        eng = cur.engine
+        job = self._queue_info["job"]
+        _, doing = self._activity(cur, eng, cur.fault)
+        return (int(job["id"]) if job else None), doing
+
     def status(self) -> dict[str, Any]:
         cur = self.current
         eng, fault, held = cur.engine, cur.fault, cur.held  # each read once
         info = self._queue_info
         queue_state = "faulted" if fault else "held" if held else "running"
-        state = str(eng.state.value) if eng is not None else "idle"
-        doing = (activity(state, prompt=cur.prompt is not None, unsafe=bool(eng.progress.unsafe))
-                 if eng is not None else "faulted" if fault else "idle")
+        state, doing = self._activity(cur, eng, fault)
         return {
             "state": state,
             "activity": doing,  # what a person is told: rig.daemon.activity
