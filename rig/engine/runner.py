@@ -512,21 +512,30 @@ class Engine:
                    fault=kind, waited_s=waited)
 
     def _probe(self, kind: str) -> tuple[bool, float]:
-        """Is the condition of ``kind`` gone? And the seconds the check took."""
+        """Is the condition of ``kind`` gone? And the seconds the check took. A kind with
+        no probe of its own clears after one poll's wait."""
+        probe = {"link_lost": self._links_answer,
+                 "accel_out_of_band": self._accel_in_band}.get(kind, self._one_poll)
+        return probe()
+
+    def _links_answer(self) -> tuple[bool, float]:
+        """Every instrument answers again: the generator reprogrammed (outputs off until a
+        step drives), the stage read, the DAQ started and stopped (raises while not)."""
         ex = self.executor
-        if kind == "link_lost":
-            # Every instrument answers again: the generator reprogrammed (outputs off
-            # until a step drives), the stage read, the DAQ started and stopped.
-            self.drive.note_readback(self.inst.generator.configure())
-            self.drive.forget()
-            ex.last_position_m = float(self.inst.stage.position())
-            ex.check_daq()
-            return True, 0.0
+        self.drive.note_readback(self.inst.generator.configure())
+        self.drive.forget()
+        ex.last_position_m = float(self.inst.stage.position())
+        ex.check_daq()
+        return True, 0.0
+
+    def _accel_in_band(self) -> tuple[bool, float]:
+        ex = self.executor
         spent = ex.idle(SUSPEND_POLL_S)
-        if kind == "accel_out_of_band":
-            return ex.interlocks.accel_in_band(ex.accel_rms(), full_drive=self.drive.full,
-                                               recovering=True), spent
-        return True, spent
+        return ex.interlocks.accel_in_band(ex.accel_rms(), full_drive=self.drive.full,
+                                           recovering=True), spent
+
+    def _one_poll(self) -> tuple[bool, float]:
+        return True, self.executor.idle(SUSPEND_POLL_S)
 
     def _update_eta(self, unit: Unit) -> None:
         remaining = sum(u.estimated_s for u in self.plan.units[unit.index:]
