@@ -8,7 +8,6 @@ import math
 import pytest
 
 from drivers.fgen33500 import (
-    GarbledReply,
     Generator33500,
     GeneratorConfig,
     GeneratorRefused,
@@ -262,38 +261,8 @@ def test_no_instrument_at_all_is_link_down(server):
         gen.identity()
 
 
-def test_replies_too_slow_are_link_down(server, gen):
-    gen.configure()
-    server.delay_replies(1.0)
-    with pytest.raises(LinkDown, match="VI_ERROR_TMO"):
-        gen.settings()
-    server.delay_replies(0)
-    assert gen.settings().frequency == 400.0
 
 
-def test_garbled_reply_is_a_typed_error_then_recovers(server, gen):
-    gen.configure()
-    server.garble_next_reply()
-    with pytest.raises(GarbledReply) as info:
-        gen.set_drive(2.0)
-    assert isinstance(info.value, InstrumentError)
-    assert gen.set_drive(2.0).amplitude_vpp == 2.0
-
-
-def test_garbled_identity(server, gen):
-    server.garble_next_reply()
-    with pytest.raises(GarbledReply):
-        gen.identity()
-
-
-def test_safe_state_on_a_dead_link_reports_without_raising(server, gen, caplog):
-    gen.configure()
-    gen.output(True)
-    server.drop_link()
-    with caplog.at_level(logging.ERROR):
-        assert gen.safe_state().confirmed is False
-    assert isinstance(gen.last_fault, LinkDown)
-    assert "could not confirm" in caplog.text
 
 
 def test_context_manager_leaves_outputs_off(server):

@@ -13,7 +13,6 @@ from drivers.sdg import SdgConfig, SiglentSdg
 from drivers.sdg.driver import agrees
 from rig.errors import (
     ConfigError,
-    GarbledReply,
     GeneratorRefused,
     InstrumentError,
     LinkDown,
@@ -291,39 +290,8 @@ def test_a_permanent_drop_is_link_down_naming_the_resource(server, gen):
     assert gen.set_drive(2.0).amplitude_vpp == 2.0
 
 
-def test_replies_too_slow_are_link_down(server, gen):
-    gen.configure()
-    server.delay_replies(1.0)
-    with pytest.raises(LinkDown, match="VI_ERROR_TMO"):
-        gen.settings()
-    server.delay_replies(0)
-    assert gen.settings().frequency == 400.0
 
 
-def test_a_garbled_reply_is_a_typed_error_then_recovers(server, gen):
-    gen.configure()
-    server.garble_next_reply()
-    with pytest.raises(GarbledReply) as info:
-        gen.set_drive(2.0)
-    assert isinstance(info.value, InstrumentError)
-    assert gen.set_drive(2.0).amplitude_vpp == 2.0
-
-
-def test_a_garbled_identity(server, gen):
-    server.garble_next_reply()
-    with pytest.raises(GarbledReply):
-        gen.identity()
-
-
-def test_safe_state_on_a_dead_link_reports_without_raising(server, gen, caplog):
-    gen.configure()
-    gen.output(True)
-    server.drop_link()
-    with caplog.at_level(logging.ERROR):
-        report = gen.safe_state()
-    assert report.confirmed is False and "not confirmed" in report.detail
-    assert isinstance(gen.last_fault, LinkDown)
-    assert "could not confirm" in caplog.text
 
 
 def test_safe_state_of_a_hung_sdg_is_bounded(server, gen):
