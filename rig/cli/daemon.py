@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 from rig.cli.helptext import verb
-from rig.config import STANDARD_GRAVITY
 from rig.daemon.client import ApiRefused, Client, NoDaemon, NoToken
 from rig.errors import EXIT_ENVIRONMENT, EXIT_FAULTED, EXIT_INTERRUPTED, EXIT_INVALID, EXIT_OK
 
@@ -118,6 +117,8 @@ def _submit(c: Client, args: argparse.Namespace) -> int:
 
 
 def _status(c: Client, args: argparse.Namespace) -> int:
+    from scipy.constants import g as STANDARD_GRAVITY  # rig.config's g; it loads drivers
+
     s = c.get("/api/status")
     if args.json:
         print(json.dumps(s, indent=1))

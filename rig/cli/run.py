@@ -32,10 +32,22 @@ from rig.errors import (
     ConfigError,
     RigError,
 )
-from rig.protocol.rigload import SIM_RIG
-from rig.simulated import SimHooks, check_simulated, simulated_rig
 
 log = logging.getLogger("rig")
+
+
+def simulated_rig(*args: Any, **kw: Any) -> Any:
+    """`rig.simulated.simulated_rig`, imported when a run needs it (not by `rig status`);
+    a seam the fault matrix replaces."""
+    from rig.simulated import simulated_rig as start
+
+    return start(*args, **kw)
+
+
+def _sim_rig_path() -> Path:
+    from rig.protocol.rigload import SIM_RIG
+
+    return SIM_RIG
 
 
 def add_parsers(sub: Any) -> None:
@@ -202,6 +214,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         if args.sim:
             if rig_path is not None:
+                from rig.simulated import check_simulated
+
                 check_simulated(rig_path)
             rig = _sim_rig(rig_path)
         elif rig_path is not None:
@@ -233,7 +247,8 @@ def _library_rig(path: Path | None) -> Path | None:
     packaged protocols/rigs/sim-sdg.yaml, as a protocol is named by ``rig run demo``)."""
     if path is None or path.exists():
         return path
-    for candidate in (SIM_RIG.parent / path.name, SIM_RIG.parent / f"{path.name}.yaml"):
+    rigs = _sim_rig_path().parent
+    for candidate in (rigs / path.name, rigs / f"{path.name}.yaml"):
         if path.parent == Path(".") and candidate.is_file():
             return candidate
     return path
@@ -246,9 +261,9 @@ def _refuse_simulated_rig_without_sim(plan: Any, rig_path: Path | None = None) -
     if rig is None:
         return
     rig = Path(rig).resolve()
-    if rig.parent != SIM_RIG.resolve().parent or not rig.name.startswith("sim"):
+    if rig.parent != _sim_rig_path().resolve().parent or not rig.name.startswith("sim"):
         return
-    endpoints = SIM_RIG.parent / "sim-endpoints.json"
+    endpoints = _sim_rig_path().parent / "sim-endpoints.json"
     if not endpoints.exists():
         raise ConfigError(f"{plan.path}: its rig config {rig_path or plan.rig_path} is a "
                           f"simulated rig's, and no simulated rig serves it "
@@ -311,14 +326,14 @@ def _recorded_sim_rig(started: dict[str, Any], notes: list[str]) -> Path:
     """The simulated rig config a run on the simulated rig started with (the journal's
     ``rig``), sim.yaml when it is gone (said in ``notes``)."""
     recorded = started.get("rig")
-    if not recorded or Path(str(recorded)).resolve() == SIM_RIG.resolve():
-        return SIM_RIG
+    if not recorded or Path(str(recorded)).resolve() == _sim_rig_path().resolve():
+        return _sim_rig_path()
     path = Path(str(recorded))
     if path.is_file():
         return path
     notes.append(f"the simulated rig's config {path} is gone: the run goes on with "
-                 f"{SIM_RIG}")
-    return SIM_RIG
+                 f"{_sim_rig_path()}")
+    return _sim_rig_path()
 
 
 def _sim_rig(path: Path | None = None) -> Any:
@@ -326,7 +341,7 @@ def _sim_rig(path: Path | None = None) -> Any:
     for validation before the simulator starts."""
     from rig.protocol.rigload import load_rig_for_validation, sim_rig_config
 
-    if path is None or Path(path).resolve() == SIM_RIG.resolve():
+    if path is None or Path(path).resolve() == _sim_rig_path().resolve():
         return sim_rig_config()
     return load_rig_for_validation(Path(path))[0]
 
@@ -371,10 +386,16 @@ def _run_logged(plan: Any, paths: Any, *, sim: bool, sim_seed: int, resume: bool
     try:
         display = (progress if isinstance(progress, ProgressDisplay)
                    else contextlib.nullcontext())
-        simulated = (simulated_rig(sim_seed, sim_config, rig_config=rig_path or SIM_RIG)
+        simulated = (simulated_rig(sim_seed, sim_config,
+                                   rig_config=rig_path or _sim_rig_path())
                      if sim else contextlib.nullcontext((None, None)))
         with _signals(box), display, simulated as (rig_sim, rig_cfg):
-            hooks = SimHooks(rig_sim) if rig_sim is not None else None
+            if rig_sim is not None:
+                from rig.simulated import SimHooks
+
+                hooks = SimHooks(rig_sim)
+            else:
+                hooks = None
             if rig_cfg is None:
                 rig_file = rig_path or plan.rig_path
                 if rig_file is None:

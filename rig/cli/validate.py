@@ -8,13 +8,14 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rig.cli.helptext import verb
-from rig.config import RigConfig, load_rig_config
 from rig.errors import EXIT_INVALID, EXIT_OK, ConfigError
-from rig.protocol.errors import ProtocolError
-from rig.protocol.load import load_protocol
-from rig.vocabulary.plan import Plan
+
+if TYPE_CHECKING:  # the protocol stack is imported by the verb that needs it, not by `rig`
+    from rig.config import RigConfig
+    from rig.vocabulary.plan import Plan
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> None:
@@ -34,7 +35,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rig.config import load_rig_config
+    from rig.protocol.errors import ProtocolError
     from rig.protocol.library import resolve
+    from rig.protocol.load import load_protocol
 
     args.protocol = resolve(args.protocol)
     rig, what = None, ""
