@@ -12,12 +12,12 @@ import sys
 HEAVY = ("rig.protocol", "rig.config", "rig.simulated", "simulators", "drivers", "h5py",
          "numpy", "scipy", "pint", "matplotlib")
 
-PROBE = """
+PROBE = f"""
 import json, sys
 from rig.cli import main
 code = main(sys.argv[1:])
-print(json.dumps({"code": code, "loaded": [m for m in %r if m in sys.modules]}))
-""" % (HEAVY,)
+print(json.dumps({{"code": code, "loaded": [m for m in {HEAVY!r} if m in sys.modules]}}))
+"""
 
 
 def _loaded(*argv: str) -> dict:

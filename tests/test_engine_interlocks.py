@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from enginekit import SIM_RIG, protocol, run
 
+from rig.engine.tare import TARE_WINDOW_S
 from rig.storage import Journal
 from rig.storage.schema import (
     FREQUENCY_RESPONSE,
@@ -155,8 +156,8 @@ def test_a_tare_waits_for_the_force_to_stop_creeping_after_a_pull(tmp_path):
     assert len(tares) == 2
     # At rest from the start: two windows agree at once. After the pull the held force
     # creeps away (30 s in the simulator): the tare waits it out.
-    assert tares[0]["settle_s"] == pytest.approx(20.0, abs=0.1)
-    assert tares[1]["settle_s"] >= 60.0
+    assert tares[0]["settle_s"] == pytest.approx(2 * TARE_WINDOW_S, abs=0.1)
+    assert tares[1]["settle_s"] >= 4 * TARE_WINDOW_S
     # The second tare is the first one's zero to 20 uN, below the drag of a slow pull
     # (the driver accumulates: the second adds what is left of the held force, which
     # was 70 mN when tared at once).

@@ -65,7 +65,7 @@ def test_a_pull_by_duration_and_snapshots_by_hand():
 
 def test_defaults_prepare_tare_wait_home_operator_by_hand():
     # prepare 1 h: lid stats 1 s (3600 rows x 32 B), accel 1 s every 10 min (6 x 25600 x 8);
-    # tare: 20 s waiting for the force to settle + 1 s, force and lid raw (1 kS/s, 100 S/s);
+    # tare: 60 s waiting for the force to settle (two 30 s windows) + 1 s, force and lid raw (1 kS/s, 100 S/s);
     # wait 10 min with lid stats 1 s; home: 50 mm at 5 mm/s = 10 s, force and lid raw.
     plan = loads_protocol(
         "protocol: e\nattended: true\nsteps:\n"
@@ -73,10 +73,10 @@ def test_defaults_prepare_tare_wait_home_operator_by_hand():
         "  - wait: {duration: 10 min}\n  - home\n  - operator: reset the depth\n",
         "e.yaml", rig=LAB)
     secs = [u.estimated_s for u in plan.units]
-    assert secs == pytest.approx([3600, 21, 600, 10, 0])
+    assert secs == pytest.approx([3600, 61, 600, 10, 0])
     sizes = [u.estimated_bytes for u in plan.units]
     raw = (1000 + 100) * 8  # bytes per second of force and lid raw
-    assert sizes == [3600 * 32 + 6 * 25600 * 8, 21 * raw, 600 * 32, 10 * raw, 0]
+    assert sizes == [3600 * 32 + 6 * 25600 * 8, 61 * raw, 600 * 32, 10 * raw, 0]
     assert plan.estimated_s == pytest.approx(sum(secs))
     assert plan.estimated_bytes == sum(sizes)
 
@@ -93,14 +93,14 @@ def test_frequency_response_by_hand():
 def test_paper_wire_total_by_hand():
     plan = load_protocol(ROOT / "protocols" / "paper-wire.yaml", rig=LAB, seed=3)
     velocities = [1e-6, 3.3e-6, 1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3, 5e-3]
-    per_pass = sum(4 * 3600 + 21 + 10 + 0.02 / v + 0.02 / 5e-3 for v in velocities)
+    per_pass = sum(4 * 3600 + 61 + 10 + 0.02 / v + 0.02 / 5e-3 for v in velocities)
     assert plan.estimated_s == pytest.approx(2 * 5 * per_pass)
     assert 390 < plan.estimated_s / 3600 < 410
 
 
 def test_demo_total_by_hand():
     plan = load_protocol(ROOT / "protocols" / "demo.yaml", rig=LAB)
-    # prepare 120 s, tare 20 s settling + 1 s, 12 pulls of 10 mm (3 velocities x 2
+    # prepare 120 s, tare 60 s settling + 1 s, 12 pulls of 10 mm (3 velocities x 2
     # levels x 2 repeats) with 2 s settle and the return at 5 mm/s
     pulls = sum(2 + 10e-3 / v + 10e-3 / 5e-3 for v in (1e-4, 3.3e-4, 1e-3)) * 2 * 2
-    assert plan.estimated_s == pytest.approx(141 + pulls)
+    assert plan.estimated_s == pytest.approx(181 + pulls)

@@ -19,10 +19,11 @@ from rig.vocabulary import commands as c
 if TYPE_CHECKING:
     from rig.engine.executor import Instruments
 
-#: Before a tare the force must be at rest: windows of this length, a drift below this,
-#: and never longer than this (a probe that never settles is recorded, then tared).
-TARE_WINDOW_S = 10.0
-TARE_DRIFT_N = 5e-6  # a tenth of the whole drag of a wire at 2 um/s
+#: Before a tare the force must be at rest: windows of this length (long against the
+#: creep of a held force, 30 s in the simulator, so that what still creeps after two
+#: windows agree is a fraction of their difference), and never longer than this (a
+#: probe that never settles is recorded, then tared).
+TARE_WINDOW_S = 30.0
 TARE_SETTLE_MAX_S = 600.0
 
 
@@ -42,7 +43,7 @@ class TareCommand:
     def _do_tare(self, cmd: c.Tare) -> float:
         phase = self._phase("tare", MOVE_RECORD)
         try:
-            settled_after = self._settle_force(phase)
+            settled_after = self._settle_force(phase, cmd.duration_s)
             block = self._take(phase, cmd.duration_s)
         finally:
             phase.recorder.close()
@@ -65,13 +66,16 @@ class TareCommand:
                     settle_s=settled_after)
         return tare
 
-    def _settle_force(self, phase: Phase) -> float:
+    def _settle_force(self, phase: Phase, tare_s: float) -> float:
         """Wait (DAQ time) until the force at rest stops drifting, so that the tare does
         not take in what is left of the last pull's held force as it creeps away.
 
-        Settled: two consecutive windows' means differ by less than three standard
-        errors of that difference (1 s sub-means), or TARE_DRIFT_N if that is larger;
-        at most TARE_SETTLE_MAX_S. Returns the seconds waited.
+        Settled: two consecutive windows' means differ by less than the tare's own
+        error (a mean over ``tare_s``, from the windows' 1 s sub-means), or than twice
+        the standard error of that difference if it is larger; at most
+        TARE_SETTLE_MAX_S. A drift floor in newtons (5 uN before) let a tare take in
+        up to 18 uN of creep, 17 times its stated error in the simulator.
+        Returns the seconds waited.
         """
         t0 = self.t_s
         rate = phase.rates["force"]
@@ -83,10 +87,12 @@ class TareCommand:
             k = block.force.size // per_s
             subs = block.force[: k * per_s].reshape(k, per_s).mean(axis=1)
             mean = float(np.mean(block.force))
-            se = float(np.std(subs, ddof=1) / math.sqrt(k)) if k > 1 else 0.0
+            sd_1s = float(np.std(subs, ddof=1)) if k > 1 else 0.0
+            se = sd_1s / math.sqrt(k) if k > 1 else 0.0
             if previous is not None:
                 drift = abs(mean - previous[0])
-                if drift < max(TARE_DRIFT_N, 3.0 * math.hypot(se, previous[1])):
+                tare_error = sd_1s / math.sqrt(max(tare_s, 1.0))
+                if drift < max(tare_error, 2.0 * math.hypot(se, previous[1])):
                     return self.t_s - t0
             previous = (mean, se)
         self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "

@@ -10,9 +10,9 @@ from rig.vocabulary.rig_limits import RigLimits
 from rig.vocabulary.values import format_duration
 
 DEFAULT_TARE_S = 1.0
-#: A tare first waits for the force to stop drifting: at least two 10 s windows
-#: (rig.engine.tare.TARE_WINDOW_S), usually no more.
-TARE_SETTLE_S = 20.0
+#: A tare first waits for the force to stop drifting: at least two 30 s windows
+#: (rig.engine.tare.TARE_WINDOW_S), usually no more after a preparation.
+TARE_SETTLE_S = 60.0
 
 
 @dataclass(frozen=True)
