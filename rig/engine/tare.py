@@ -92,7 +92,7 @@ class TareCommand:
             if previous is not None:
                 drift = abs(mean - previous[0])
                 tare_error = sd_1s / math.sqrt(max(tare_s, 1.0))
-                if drift < max(tare_error, 2.0 * math.hypot(se, previous[1])):
+                if drift <= max(tare_error, 2.0 * math.hypot(se, previous[1])):
                     return self.t_s - t0
             previous = (mean, se)
         self.events("tare_unsettled", f"the force still drifted after {TARE_SETTLE_MAX_S:g} "
