@@ -65,7 +65,8 @@ def test_a_pull_by_duration_and_snapshots_by_hand():
 
 def test_defaults_prepare_tare_wait_home_operator_by_hand():
     # prepare 1 h: lid stats 1 s (3600 rows x 32 B), accel 1 s every 10 min (6 x 25600 x 8);
-    # tare: 60 s waiting for the force to settle (two 30 s windows) + 1 s, force and lid raw (1 kS/s, 100 S/s);
+    # tare: 60 s waiting for the force to settle (two 30 s windows) + 1 s, force and lid
+    # raw (1 kS/s, 100 S/s);
     # wait 10 min with lid stats 1 s; home: 50 mm at 5 mm/s = 10 s, force and lid raw.
     plan = loads_protocol(
         "protocol: e\nattended: true\nsteps:\n"
