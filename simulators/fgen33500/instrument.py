@@ -104,10 +104,6 @@ class InstrumentModel(ScpiDevice):
         super().__init__(f"{vendor},33522B,{serial},{firmware}")
 
     # ---- public -----------------------------------------------------------------
-    def channel_state(self, n: int) -> ChannelState:
-        with self._lock:
-            return self._state(n)
-
     def snapshot(self) -> GeneratorSnapshot:
         with self._lock:
             return GeneratorSnapshot((self._state(1), self._state(2)), self._track,

@@ -19,6 +19,7 @@ import threading
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from simulators.scpi.syntax import (
     PatternNode,
@@ -67,7 +68,16 @@ class ScpiDevice:
         short mnemonic); ScpiError -114 for one the instrument does not have."""
         return 1
 
+    def _state(self, n: int) -> Any:
+        """Channel ``n``'s output now (the caller holds the lock)."""
+        raise NotImplementedError
+
     # ---- public -----------------------------------------------------------------
+    def channel_state(self, n: int) -> Any:
+        """Channel ``n``'s output, as the rest of the simulated rig reads it."""
+        with self._lock:
+            return self._state(n)
+
     def execute(self, message: str) -> str | None:
         """Run one message (no terminator); the reply line, or None when nothing is due."""
         with self._lock:

@@ -108,10 +108,6 @@ class SdgModel(ScpiDevice):
         super().__init__(f"Siglent Technologies,{model},{serial},{firmware}")
 
     # ---- the instrument as the rest of the simulated rig reads it --------------------
-    def channel_state(self, n: int) -> ChannelState:
-        with self._lock:
-            return self._state(n)
-
     def snapshot(self) -> SdgSnapshot:
         with self._lock:
             return SdgSnapshot((self._state(1), self._state(2)), self._mode,
