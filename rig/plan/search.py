@@ -58,6 +58,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Literal
 
 from rig.config import RigConfig
 from rig.plan.design import PullSpec, Variant, design, load_variant, log_velocities
@@ -158,12 +159,198 @@ def _ratio(targets: Sequence[Target], fc: Forecast, group: _Group | None,
 
 
 Choice = tuple[int | None, tuple[float, ...] | None, int | None]  # repeats, set, interior
+#: (set, interior) -> (optimistic rig time, estimated rig time, estimated repeats)
+Screened = dict[tuple[tuple[float, ...] | None, int | None], tuple[float, float, int | None]]
 
 
 def _variant(choices: dict[tuple[str, ...], Choice], factor: float) -> Variant:
     per = tuple(LevelChoice(lv, r, vs, mid) for levels, (r, vs, mid) in choices.items()
                 for lv in levels)
     return Variant(distance_factor=factor, per_level=per)
+
+
+class _Forecaster:
+    """What every stage of the search shares: the protocol, the model and the targets,
+    each variant validated once, the forecasts counted, and the protocol's own forecast
+    that "the same estimand" and the fits it keeps are judged against."""
+
+    def __init__(self, plan: Plan, model: MeasurementModel, targets: Sequence[Target],
+                 rig: RigConfig | None, *, draws: int, seed: int, keep_fits: bool) -> None:
+        self.plan, self.model, self.targets, self.rig = plan, model, targets, rig
+        self.draws, self.seed, self.keep_fits = draws, seed, keep_fits
+        self.counts = {"full": 0, "screen": 0}
+        self._loaded: dict[Variant, Plan | ProtocolError] = {}
+        self.base = self.run(Variant(), draws)
+        assert self.base.forecast is not None
+        self.required = [q.key for q in self.base.forecast.quantities
+                         if q.fitted >= 0.95 * q.draws]
+
+    def load(self, v: Variant) -> Plan | ProtocolError:
+        """The variant validated once (its rig time and its design both come from it)."""
+        if v not in self._loaded:
+            try:
+                self._loaded[v] = load_variant(self.plan, v, self.rig)
+            except ProtocolError as exc:
+                self._loaded[v] = exc
+        return self._loaded[v]
+
+    def seconds(self, v: Variant) -> float:
+        p = self.load(v)
+        return math.inf if isinstance(p, ProtocolError) else p.estimated_s
+
+    def run(self, v: Variant, n: int) -> Row:
+        self.counts["full" if n >= self.draws else "screen"] += 1
+        p = self.load(v)
+        if isinstance(p, ProtocolError):
+            return Row("target", v.describe(), v, math.nan, None,
+                       p.problems[0] if p.problems else "invalid")
+        return Row("target", v.describe(), v, p.estimated_s,
+                   forecast(design(p), self.model, draws=n, seed=self.seed))
+
+    def shifted(self, fc: Forecast, se: float = 0.0, group: _Group | None = None) -> bool:
+        """Whether a targeted quantity's mean (of ``group``'s levels) moved from the
+        protocol's by more than its target error: another estimand (a curved regime read
+        as linear, say), not the same quantity with the same error. ``se``: standard
+        errors of the mean allowed on top (a screen's few draws)."""
+        base = self.base.forecast
+        for t in self.targets:
+            for q in fc.quantities:
+                b = base.get(q.key) if base else None
+                if not t.matches(q) or b is None or not math.isfinite(b.mean) or (
+                        group is not None and not _affects(q, group)):
+                    continue
+                allowed_shift = t.value * abs(b.mean) if t.relative else t.value
+                if se and q.fitted > 1 and math.isfinite(q.sd):
+                    allowed_shift += se * q.sd / math.sqrt(q.fitted)
+                if abs(q.mean - b.mean) > allowed_shift:
+                    return True
+        return False
+
+    def meets(self, row: Row, group: _Group | None = None) -> bool:
+        """Every target met (only those of ``group``'s levels, when given: the other
+        groups' fits read none of its points)."""
+        fc = row.forecast
+        if fc is None or self.shifted(fc, group=group):
+            return False
+        if group is None and not all(c.met for c in check(self.targets, fc)):
+            return False
+        for t in self.targets if group is not None else ():
+            qs = [q for q in fc.quantities if t.matches(q)]
+            if not qs or not all(q.fitted >= 0.95 * q.draws and t.error_of(q) <= t.value
+                                 for q in qs if group is None or _affects(q, group)):
+                return False
+        base = self.base.forecast
+        mine = [k for k in self.required if group is None or (
+            (b := base.get(k) if base else None) is not None and _affects(b, group))]
+        return not self.keep_fits or all(
+            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in mine)
+
+
+class _GroupSearch:
+    """Step 3 of the module doc for one group of levels: screen every candidate, refine
+    the promising, verify from the cheapest (branch and bound on verified rig times).
+
+    ``choices``: every group's choice so far (the groups searched before this one at
+    theirs, the others at their largest), which rig times are compared with;
+    ``as_seen``: the same with the groups not searched yet as written, which the
+    candidates are forecast with (their fits read none of this group's points, and a
+    smaller campaign is a faster draw)."""
+
+    def __init__(self, fc: _Forecaster, g: _Group, choices: dict[tuple[str, ...], Choice],
+                 as_seen: dict[tuple[str, ...], Choice], factor: float,
+                 reps: Sequence[int], max_repeats: int, screen: int) -> None:
+        self.fc, self.g, self.choices, self.as_seen = fc, g, choices, as_seen
+        self.factor, self.reps, self.max_repeats, self.screen = factor, reps, max_repeats, screen
+        self.r_ref = max(g.repeats, 2) if reps else None
+        self.refine = max(fc.draws // 4, screen)
+        self.candidates = 0  # screened
+        self.in_reach = 0  # screened and not dropped
+        self.refined = 0
+
+    def trial(self, r: int | None, vs: tuple[float, ...] | None, mid: int | None, *,
+              seen: bool = False) -> Variant:
+        """The whole protocol with this group at (r, vs, mid); the other groups as in
+        ``as_seen`` (forecasts) or ``choices`` (rig times)."""
+        others = self.as_seen if seen else self.choices
+        return _variant({**others, self.g.levels: (r, vs, mid)}, self.factor)
+
+    def need(self, ratio: float, mid: int | None) -> int | bool | None:
+        """The repeats a screened ratio asks for (None: repeats not allowed), or False
+        when out of reach (more than the most repeats, by the law's margin)."""
+        if self.r_ref is None:
+            return None if ratio <= 1.0 else False
+        if self.r_ref * ratio**2 > self.max_repeats * 1.25:
+            return False
+        return min(max((mid or 0) + 1, math.ceil(self.r_ref * ratio**2)), self.max_repeats)
+
+    def scored(self, vs: tuple[float, ...] | None, mid: int | None, n: int
+               ) -> tuple[float, float, int | None] | None:
+        """Screened with ``n`` draws: (rig time at the optimistic need, at the estimate;
+        the estimate's repeats), None when the set fails (not fitted, another estimand,
+        out of reach even optimistically)."""
+        row = self.fc.run(self.trial(self.r_ref, vs, mid, seen=True), n)
+        f = row.forecast
+        ratio = _ratio(self.fc.targets, f, self.g) if f is not None else math.inf
+        if f is None or not math.isfinite(ratio) or self.fc.shifted(f, se=3.0):
+            return None
+        noise = Z_SCREEN / math.sqrt(2 * (n - 1))
+        lo, mid_r = self.need(ratio / (1 + noise), mid), self.need(ratio, mid)
+        if lo is False:
+            return None
+        est = self.max_repeats if mid_r is False else mid_r
+        return (self.fc.seconds(self.trial(lo, vs, mid)),
+                self.fc.seconds(self.trial(est, vs, mid)), est)
+
+    def screened(self, sets: Sequence[tuple[float, ...] | None], ends: bool) -> Screened:
+        """The uniform sets first; the ends-weighted variants of those in reach only
+        (weighting the ends does not make a curved regime linear)."""
+        first: Screened = {(vs, None): sc for vs in sets
+                           if (sc := self.scored(vs, None, self.screen)) is not None}
+        self.candidates = len(sets)
+        if ends and self.r_ref is not None:
+            for vs, _ in list(first):
+                if len(vs or self.g.grid) >= 3:
+                    for m in MID_REPEATS:
+                        if m < self.r_ref and (sc := self.scored(vs, m, self.screen)) is not None:
+                            first[(vs, m)] = sc
+                        self.candidates += 1
+        self.in_reach = len(first)
+        return first
+
+    def cheapest(self, sets: Sequence[tuple[float, ...] | None], ends: bool) -> Choice | None:
+        """Branch and bound on verified rig times only: in the order of the screen's
+        optimistic rig time, refine (more draws), then verify in full while the refined
+        optimistic rig time is below the best verified; stop at the first whose screened
+        optimistic rig time is not."""
+        best: tuple[float, int | None, tuple[float, ...] | None, int | None] | None = None
+        first = self.screened(sets, ends)
+        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][1])):
+            if best is not None and sc[0] >= best[0]:
+                break  # no cheaper candidate is left, even by the screen's luck
+            if self.refine > self.screen:
+                self.refined += 1
+                sc2 = self.scored(vs, mid, self.refine)
+                if sc2 is None or (best is not None and sc2[0] >= best[0]):
+                    continue
+                sc = sc2
+            found = self._verified(vs, mid, sc[2], best[0] if best is not None else math.inf)
+            if found is not False:  # None: repeats are not a knob, the set meets as it is
+                c = self.fc.seconds(self.trial(found, vs, mid))
+                if best is None or c < best[0]:
+                    best = (c, found, vs, mid)
+        return None if best is None else (best[1], best[2], best[3])
+
+    def _verified(self, vs: tuple[float, ...] | None, mid: int | None, need: int | None,
+                  bound: float) -> int | Literal[False] | None:
+        """The repeats that meet in full (`_verify`), False when none affordable does."""
+        g, fc = self.g, self.fc
+        found = _verify(
+            lambda r: fc.run(self.trial(r, vs, mid, seen=True), fc.draws),
+            lambda row: fc.meets(row, g),
+            lambda row: _ratio(fc.targets, row.forecast, g) if row.forecast is not None
+            else math.inf, need, self.reps,
+            lambda r: fc.seconds(self.trial(r, vs, mid)) < bound, lowest=(mid or 0) + 1)
+        return False if found is None else found[0]
 
 
 def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
@@ -175,72 +362,10 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     specs = design(plan)
     groups = _groups(specs, "per-level" in allowed)
     screen = max(draws // 10, 12)
-    counts = {"full": 0, "screen": 0}
-    loaded: dict[Variant, Plan | ProtocolError] = {}
+    fc = _Forecaster(plan, model, targets, rig, draws=draws, seed=seed, keep_fits=keep_fits)
+    base = fc.base
 
-    def load(v: Variant) -> Plan | ProtocolError:
-        """The variant validated once (its rig time and its design both come from it)."""
-        if v not in loaded:
-            try:
-                loaded[v] = load_variant(plan, v, rig)
-            except ProtocolError as exc:
-                loaded[v] = exc
-        return loaded[v]
-
-    def seconds(v: Variant) -> float:
-        p = load(v)
-        return math.inf if isinstance(p, ProtocolError) else p.estimated_s
-
-    def run(v: Variant, n: int) -> Row:
-        counts["full" if n >= draws else "screen"] += 1
-        p = load(v)
-        if isinstance(p, ProtocolError):
-            return Row("target", v.describe(), v, math.nan, None,
-                       p.problems[0] if p.problems else "invalid")
-        return Row("target", v.describe(), v, p.estimated_s,
-                   forecast(design(p), model, draws=n, seed=seed))
-
-    base = run(Variant(), draws)
-    assert base.forecast is not None
-    required = [q.key for q in base.forecast.quantities if q.fitted >= 0.95 * q.draws]
-
-    def shifted(fc: Forecast, se: float = 0.0, group: _Group | None = None) -> bool:
-        """Whether a targeted quantity's mean (of ``group``'s levels) moved from the
-        protocol's by more than its target error: another estimand (a curved regime read
-        as linear, say), not the same quantity with the same error. ``se``: standard
-        errors of the mean allowed on top (a screen's few draws)."""
-        for t in targets:
-            for q in fc.quantities:
-                b = base.forecast.get(q.key) if base.forecast else None
-                if not t.matches(q) or b is None or not math.isfinite(b.mean) or (
-                        group is not None and not _affects(q, group)):
-                    continue
-                allowed_shift = t.value * abs(b.mean) if t.relative else t.value
-                if se and q.fitted > 1 and math.isfinite(q.sd):
-                    allowed_shift += se * q.sd / math.sqrt(q.fitted)
-                if abs(q.mean - b.mean) > allowed_shift:
-                    return True
-        return False
-
-    def meets(row: Row, group: _Group | None = None) -> bool:
-        """Every target met (only those of ``group``'s levels, when given: the other
-        groups' fits read none of its points)."""
-        fc = row.forecast
-        if fc is None or shifted(fc, group=group):
-            return False
-        if group is None and not all(c.met for c in check(targets, fc)):
-            return False
-        for t in targets if group is not None else ():
-            qs = [q for q in fc.quantities if t.matches(q)]
-            if not qs or not all(q.fitted >= 0.95 * q.draws and t.error_of(q) <= t.value
-                                 for q in qs if group is None or _affects(q, group)):
-                return False
-        mine = [k for k in required if group is None or (
-            (b := base.forecast.get(k) if base.forecast else None) is not None
-            and _affects(b, group))]
-        return not keep_fits or all(
-            (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in mine)
-
+    # 1. reachable: every allowed knob at its largest
     reps = list(range(1, max_repeats + 1)) if "repeats" in allowed else []
     sets = {g: velocity_sets(g.grid) if "velocities" in allowed else [None] for g in groups}
     top_r = max(reps) if reps else None
@@ -249,21 +374,20 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
                                               for g in groups}
     ends = "ends" in allowed and "repeats" in allowed
     factors = [f for f in DISTANCES if "distance" in allowed or f == 1.0]
-    largest_v = _variant(choices, max(factors))
-    largest = run(largest_v, draws)
-    if largest.forecast is None or not meets(largest):
+    largest = fc.run(_variant(choices, max(factors)), draws)
+    if largest.forecast is None or not fc.meets(largest):
         checks = check(targets, largest.forecast) if largest.forecast else []
-        return Search(None, checks, largest, counts["full"], counts["screen"])
+        return Search(None, checks, largest, fc.counts["full"], fc.counts["screen"])
 
     # 2. distance: the shortest that costs at most DISTANCE_SLACK on any targeted error
     factor = 1.0
     if len(factors) > 1:
-        ref = run(Variant(), screen)
+        ref = fc.run(Variant(), screen)
         r0 = _ratio(targets, ref.forecast, None) if ref.forecast else math.inf
         for f in sorted(factors):
             if f >= 1.0:
                 break
-            row = run(Variant(distance_factor=f), screen)
+            row = fc.run(Variant(distance_factor=f), screen)
             if row.forecast is not None and \
                     _ratio(targets, row.forecast, None) <= DISTANCE_SLACK * r0:
                 factor = f
@@ -273,106 +397,24 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
     # 3. per group: screen every candidate, refine the promising, verify from the cheapest
     searched: set[tuple[str, ...]] = set()
     for g in groups:
-        r_ref = max(g.repeats, 2) if reps else None
-
-        def trial(r: int | None, vs: tuple[float, ...] | None, mid: int | None,
-                  g: _Group = g, others: dict[tuple[str, ...], Choice] = choices
-                  ) -> Variant:
-            return _variant({**others, g.levels: (r, vs, mid)}, factor)
-
-        # screened and verified with the groups not searched yet as written: their fits
-        # read none of this group's points (the targets of this group's levels are
-        # checked), and a smaller campaign is a faster draw; rig times are compared
-        # with them at their largest (the same for every candidate of this group)
         as_seen = {**choices, **{h.levels: (None, None, None) for h in groups
                                  if h.levels not in searched}}
-
-        def need(ratio: float, mid: int | None, r_ref: int | None = r_ref
-                 ) -> int | bool | None:
-            """The repeats a screened ratio asks for (None: repeats not allowed), or
-            False when out of reach (more than the most repeats, by the law's margin)."""
-            if r_ref is None:
-                return None if ratio <= 1.0 else False
-            if r_ref * ratio**2 > max_repeats * 1.25:
-                return False
-            return min(max((mid or 0) + 1, math.ceil(r_ref * ratio**2)), max_repeats)
-
-        def scored(vs: tuple[float, ...] | None, mid: int | None, n: int, g: _Group = g,
-                   r_ref: int | None = r_ref,
-                   as_seen: dict[tuple[str, ...], Choice] = as_seen
-                   ) -> tuple[float, float, int | None] | None:
-            """Screened with ``n`` draws: (rig time at the optimistic need, at the
-            estimate; the estimate's repeats), None when the set fails (not fitted,
-            another estimand, out of reach even optimistically)."""
-            row = run(trial(r_ref, vs, mid, others=as_seen), n)
-            fc = row.forecast
-            ratio = _ratio(targets, fc, g) if fc is not None else math.inf
-            if fc is None or not math.isfinite(ratio) or shifted(fc, se=3.0):
-                return None
-            noise = Z_SCREEN / math.sqrt(2 * (n - 1))
-            lo, mid_r = need(ratio / (1 + noise), mid), need(ratio, mid)
-            if lo is False:
-                return None
-            est = max_repeats if mid_r is False else mid_r
-            return (seconds(trial(lo, vs, mid)), seconds(trial(est, vs, mid)), est)
-
-        # the uniform sets first; the ends-weighted variants of those in reach only
-        # (weighting the ends does not make a curved regime linear)
-        first: dict[tuple[tuple[float, ...] | None, int | None],
-                    tuple[float, float, int | None]] = {
-            (vs, None): sc for vs in sets[g] if (sc := scored(vs, None, screen)) is not None}
-        cands = len(sets[g])
-        if ends and r_ref is not None:
-            for vs, _ in list(first):
-                if len(vs or g.grid) >= 3:
-                    for m in MID_REPEATS:
-                        if m < r_ref and (sc := scored(vs, m, screen)) is not None:
-                            first[(vs, m)] = sc
-                        cands += 1
-        # branch and bound on verified rig times only: in the order of the screen's
-        # optimistic rig time, refine (more draws), then verify in full while the
-        # refined optimistic rig time is below the best verified; stop at the first
-        # whose screened optimistic rig time is not
-        refine = max(draws // 4, screen)
-        refined = 0
-        best: tuple[float, int | None, tuple[float, ...] | None, int | None] | None = None
-        for (vs, mid), sc in sorted(first.items(), key=lambda kv: (kv[1][0], kv[1][1])):
-            if best is not None and sc[0] >= best[0]:
-                break  # no cheaper candidate is left, even by the screen's luck
-            if refine > screen:
-                refined += 1
-                sc2 = scored(vs, mid, refine)
-                if sc2 is None or (best is not None and sc2[0] >= best[0]):
-                    continue
-                sc = sc2
-            bnd = best[0] if best is not None else math.inf
-            found = _verify(
-                lambda r, vs=vs, mid=mid, seen=as_seen: run(trial(r, vs, mid, others=seen),
-                                                            draws),
-                lambda row, g=g: meets(row, g),
-                lambda row, g=g: _ratio(targets, row.forecast, g) if row.forecast
-                is not None else math.inf, sc[2], reps,
-                lambda r, vs=vs, mid=mid, bnd=bnd: seconds(trial(r, vs, mid)) < bnd,
-                lowest=(mid or 0) + 1)
-            if found is not None:
-                r, _row = found
-                c = seconds(trial(r, vs, mid))
-                if best is None or c < best[0]:
-                    best = (c, r, vs, mid)
+        gs = _GroupSearch(fc, g, choices, as_seen, factor, reps, max_repeats, screen)
+        best = gs.cheapest(sets[g], ends)
         if best is not None:
-            choices[g.levels] = (best[1], best[2], best[3])
+            choices[g.levels] = best
         searched.add(g.levels)
         r, vs, mid = choices[g.levels]
         say(f"{'/'.join(g.levels)}: "
             + (f"ends x{r}, interior x{mid}" if mid is not None else f"{r} repeats")
-            + f", {len(vs or g.grid)} velocities ({len(first)} of {cands} screened "
-            f"candidates in reach, {refined} refined with {refine} draws)")
+            + f", {len(vs or g.grid)} velocities ({gs.in_reach} of {gs.candidates} "
+            f"screened candidates in reach, {gs.refined} refined with {gs.refine} draws)")
 
     # 4. the combination, in full
     v = _variant(choices, factor)
-    row = run(v, draws)
+    row = fc.run(v, draws)
     for _ in range(len(groups) * 3):
-        if meets(row):
+        if fc.meets(row):
             break
         assert row.forecast is not None
         g = max(groups, key=lambda g: _ratio(targets, row.forecast, g)
@@ -382,18 +424,18 @@ def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
             break
         choices[g.levels] = (r + 1, vs, mid)
         v = _variant(choices, factor)
-        row = run(v, draws)
-    if not meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
-        row = base if meets(base) and base.rig_time_s <= largest.rig_time_s else largest
-    elif meets(base) and base.rig_time_s < row.rig_time_s:
+        row = fc.run(v, draws)
+    if not fc.meets(row):  # the Monte Carlo's scatter: the cheapest that met in full
+        row = base if fc.meets(base) and base.rig_time_s <= largest.rig_time_s else largest
+    elif fc.meets(base) and base.rig_time_s < row.rig_time_s:
         row = base  # nothing found beats the protocol as written: propose it unchanged
     row = replace(row, setting=row.variant.describe())
     assert row.forecast is not None
-    lost = tuple(k for k in required if (q := row.forecast.get(k)) is None
+    lost = tuple(k for k in fc.required if (q := row.forecast.get(k)) is None
                  or q.fitted < 0.95 * q.draws)
-    say(f"{counts['full']} forecasts in full, {counts['screen']} screens")
-    return Search(row, check(targets, row.forecast), largest, counts["full"],
-                  counts["screen"], lost)
+    say(f"{fc.counts['full']} forecasts in full, {fc.counts['screen']} screens")
+    return Search(row, check(targets, row.forecast), largest, fc.counts["full"],
+                  fc.counts["screen"], lost)
 
 
 def _verify(forecast_at: Callable[[int | None], Row], meets: Callable[[Row], bool],
