@@ -55,6 +55,9 @@ class Worker:
         self._thread: threading.Thread | None = None
         self._validator_lock = threading.Lock()
         self._queue_info: dict[str, Any] = {}
+        #: one refresh at a time: two submits' refreshes interleaved could leave the
+        #: older count last (50 queued shown for 51 in CI)
+        self._queue_info_lock = threading.Lock()
         self._refresh_queue_info()
 
     # ---- life ----------------------------------------------------------------------
@@ -202,9 +205,10 @@ class Worker:
     def _refresh_queue_info(self) -> None:
         # what status needs from the database, read when something changed rather than
         # at every status request (those must stay fast while the engine acquires)
-        job_id = self.current.job_id
-        self._queue_info = {
-            "job": self.db.job(job_id) if job_id is not None else None,
-            "queued": len(self.db.jobs(("queued",))),
-            "waiting": len(self.db.jobs(("waiting",))),
-        }
+        with self._queue_info_lock:
+            job_id = self.current.job_id
+            self._queue_info = {
+                "job": self.db.job(job_id) if job_id is not None else None,
+                "queued": len(self.db.jobs(("queued",))),
+                "waiting": len(self.db.jobs(("waiting",))),
+            }
