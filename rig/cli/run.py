@@ -261,9 +261,10 @@ def _refuse_simulated_rig_without_sim(plan: Any, rig_path: Path | None = None) -
     if rig is None:
         return
     rig = Path(rig).resolve()
-    if rig.parent != _sim_rig_path().resolve().parent or not rig.name.startswith("sim"):
+    sim_rig = _sim_rig_path()
+    if rig.parent != sim_rig.resolve().parent or not rig.name.startswith("sim"):
         return
-    endpoints = _sim_rig_path().parent / "sim-endpoints.json"
+    endpoints = sim_rig.parent / "sim-endpoints.json"
     if not endpoints.exists():
         raise ConfigError(f"{plan.path}: its rig config {rig_path or plan.rig_path} is a "
                           f"simulated rig's, and no simulated rig serves it "
@@ -326,14 +327,15 @@ def _recorded_sim_rig(started: dict[str, Any], notes: list[str]) -> Path:
     """The simulated rig config a run on the simulated rig started with (the journal's
     ``rig``), sim.yaml when it is gone (said in ``notes``)."""
     recorded = started.get("rig")
-    if not recorded or Path(str(recorded)).resolve() == _sim_rig_path().resolve():
-        return _sim_rig_path()
+    sim_rig = _sim_rig_path()
+    if not recorded or Path(str(recorded)).resolve() == sim_rig.resolve():
+        return sim_rig
     path = Path(str(recorded))
     if path.is_file():
         return path
     notes.append(f"the simulated rig's config {path} is gone: the run goes on with "
-                 f"{_sim_rig_path()}")
-    return _sim_rig_path()
+                 f"{sim_rig}")
+    return sim_rig
 
 
 def _sim_rig(path: Path | None = None) -> Any:
