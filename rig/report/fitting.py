@@ -29,7 +29,6 @@ from rig.analysis import (
 from rig.analysis.fits import PAPER_BETA_VELOCITIES_M_S
 from rig.report.tables import VELOCITY_RTOL, FitRow, Point, curves, finite_mean, mm_s
 from rig.report.weighting import (
-    Weights,
     error_scale,
     gls,
     goodness,
@@ -54,33 +53,48 @@ def linear_points(pts: Sequence[Point]) -> int:
     distribution and the quadratic term against Student's t with the pool's degrees of
     freedom. With one repeat per point there is no scatter to judge a chi^2 against:
     only the quadratic term is tested, its error from the residuals (t with k - 2)."""
+    return regime_points(pts, 1)
+
+
+def regime_points(pts: Sequence[Point], degree: int) -> int:
+    """How many of the lowest velocities a polynomial through the origin of ``degree``
+    (mu = a V + ... + c V^degree) fits: the test of `linear_points`, one order up for
+    ``degree`` 2 (the chi^2 against the pooled scatter, and the next power's term within 3
+    sigma from degree + 2 points on); 0 when not even the degree + 1 lowest fit."""
     v = np.array([p.velocity_m_s for p in pts])
     m = np.array([p.mu_eff for p in pts])
     w8 = run_scatter_weights(pts)
     e, pool = w8.e, w8.pool_dof
-    for k in range(len(pts), 1, -1):
+    for k in range(len(pts), degree, -1):
         try:
-            lf = fit_linear(v[:k], m[:k], e[:k])
-        except AnalysisError:
+            coef, cov, chi2 = wls(_powers(v[:k], degree), m[:k], e[:k])
+        except np.linalg.LinAlgError:
             continue
-        g = lf.goodness
+        if not (np.all(np.isfinite(coef)) and math.isfinite(chi2)):
+            continue
+        dof_fit = k - degree
         if pool > 0:
-            p_fit = (float(stats.f.sf(g.chi2 / g.dof, g.dof, pool)) if g.dof > 0
-                     else g.p_value)
+            p_fit = (float(stats.f.sf(chi2 / dof_fit, dof_fit, pool)) if dof_fit > 0
+                     else 1.0)
             if not p_fit >= LINEAR_P_MIN:
                 continue
-        if k == 2:
+        if k == degree + 1:
             return k
-        coef, cov, chi2 = wls(np.column_stack([v[:k], v[:k] ** 2]), m[:k], e[:k])
+        coef, cov, chi2 = wls(_powers(v[:k], degree + 1), m[:k], e[:k])
         if pool > 0:
-            se, dof = math.sqrt(cov[1, 1]), pool
-        else:  # the scale from the quadratic fit's own residuals
-            dof = k - 2
-            se = math.sqrt(cov[1, 1] * chi2 / dof)
+            se, dof = math.sqrt(cov[-1, -1]), pool
+        else:  # the scale from the higher fit's own residuals
+            dof = k - degree - 1
+            se = math.sqrt(cov[-1, -1] * chi2 / dof)
         three_sigma = float(stats.t.ppf(stats.norm.cdf(3.0), dof))
-        if abs(coef[1]) <= three_sigma * se:
+        if abs(coef[-1]) <= three_sigma * se:
             return k
     return 0
+
+
+def _powers(v: np.ndarray, degree: int) -> np.ndarray:
+    """The design V, V^2, .. V^degree of a polynomial through the origin."""
+    return np.column_stack([v**j for j in range(1, degree + 1)])
 
 
 #: What each reported quantity is, written next to it in fits.csv (and docs/report.md),
@@ -90,8 +104,10 @@ DEFINITIONS = {
           "the linear regime at the highest vibration (the paper's V*); a secant over the "
           "velocities fitted, so it includes the friction's own growth with V there (on "
           "the simulated rig 2-5 % below the V -> 0 slope for velocities up to 0.4 V*)",
-    "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the same points "
-                   "(unbiased by a mild curvature, at the price of a larger error)",
+    "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the lowest "
+                   "velocities at the highest vibration that this quadratic fits (its "
+                   "own range, not the linear regime's; unbiased by a mild curvature, "
+                   "at the price of a larger error)",
     "beta": "d mu_eff / d ln V of a weighted line mu_eff = mu_eff(V0) + beta ln(V / V0) "
             "over the velocities named (the paper's beta, there from two velocities)",
     "mu_eff(V0)": "the same log law's value at V0, the geometric mean of the velocities "
@@ -255,7 +271,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
-    rows.append(_limit_row(tp[:k], v, m, w8, top, rng))
+    rows.append(_limit_row(tp, top))
     return rows, float(v[-1])
 
 
@@ -286,17 +302,33 @@ def _fits(pts: Sequence[Point]) -> list[FitRow]:
     return rows
 
 
-def _limit_row(pts: Sequence[Point], v: np.ndarray, m: np.ndarray, w8: Weights, vib: str,
-               rng: str) -> FitRow:
+MIN_LIMIT_VELOCITIES = 3  # two points lie on a quadratic through 0: nothing tested
+
+
+def _limit_row(tp: Sequence[Point], vib: str) -> FitRow:
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
     (weighted least squares, `reweighted`; unbiased by a mild hardening, at the price of
-    a larger error; the error widened by `error_scale`)."""
-    coef, cov, chi2, w8 = reweighted(pts, np.column_stack([v, v**2]), m, w8)
+    a larger error; the error widened by `error_scale`), over the lowest velocities the
+    quadratic fits (`regime_points`), not the linear regime's: a range chosen by the
+    linear test moves with the noise of its last point, and the quadratic's slope with
+    the range (selected campaigns are biased, -0.4 sigma when the range is kept)."""
+    k = regime_points(tp, 2)
+    if k < MIN_LIMIT_VELOCITIES:
+        return _refused(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", "m/s",
+                        f"the quadratic's shape needs {MIN_LIMIT_VELOCITIES} or more "
+                        "velocities on it to be tested, and "
+                        + (f"only the {k} lowest are" if k else "not even the 3 lowest are"))
+    pts = tp[:k]
+    v = np.array([p.velocity_m_s for p in pts])
+    m = np.array([p.mu_eff for p in pts])
+    coef, cov, chi2, w8 = reweighted(pts, _powers(v, 2), m, run_scatter_weights(pts))
     a, sa = float(coef[0]), math.sqrt(float(cov[0, 0]))
     dof_fit = v.size - 2
     scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
     rchi2, p = goodness(chi2, dof_fit, w8.pool_dof)
     vstar = 1.0 / a if a > 0 else math.nan
+    rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
+           "at the highest vibration")
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
                 scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
                 f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
