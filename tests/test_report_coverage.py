@@ -209,6 +209,34 @@ def test_vstar_limit_error_is_honest_on_a_bending_curve(bend):
     assert_honest(cov, n)
 
 
+def test_vstar_limit_keeps_its_range_on_a_log_bending_curve():
+    """mu = V / V* (1 + 0.05 ln(1 + V / 30 um/s)), the simulator's kind of bend (not a
+    quadratic), over the coverage bench's wire design: the linear test keeps the top
+    velocity in about half the campaigns, and V* (V -> 0) over the linear regime's range
+    measured a 4- or a 5-point slope by the noise of that point (coverage of its
+    noise-free fit 58 %, mean z +0.40). Over the quadratic's own range it covers."""
+    vs = (1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)
+    curve = [(v, v / VSTAR * (1 + 0.05 * math.log1p(v / 3e-5))) for v in vs]
+    noise_free = Campaign(pulls=[pull(2 * i + j, v=v, value=m)
+                                 for i, (v, m) in enumerate(curve) for j in range(2)])
+    (target,) = [r for r in fitting.fits(tables.points(noise_free))
+                 if r.parameter == "V* (V -> 0)"]
+    rng = np.random.default_rng(21)
+    design = [({"v": v}, m, 3) for v, m in curve]
+    linear_ranges = set()
+    z, same_range = [], []
+    for _ in range(600):
+        rows = fitting.fits(tables.points(campaign(rng, design)))
+        linear_ranges |= {r.n for r in rows if r.parameter == "V*"}
+        for row in (r for r in rows if r.parameter == "V* (V -> 0)"):
+            z.append((row.value - target.value) / row.stderr)
+            same_range.append(row.n == target.n)
+    assert linear_ranges >= {4, 5}  # the case: the linear regime's range does move
+    assert len(z) > 0.98 * 600
+    assert np.mean(same_range) > 0.95
+    assert_honest(float(np.mean(np.abs(np.array(z)) < 1.0)), len(z))
+
+
 @pytest.mark.parametrize("repeats", [1, 3])
 def test_beta_est_is_refused_inside_the_linear_regime(repeats):
     rng = np.random.default_rng(1)

@@ -247,13 +247,14 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
                          f"{len(tp)} velocities at the highest vibration: a linear regime "
                          f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")], None
+    limit = _limit_row(tp, top)  # its own range: whether or not there is a linear regime
     k = linear_points(tp)
     if k < MIN_LINEAR_VELOCITIES:
         why = ("even the 2 lowest velocities are not on a line through the origin" if k == 0
                else f"only the {k} lowest velocities are on a line through the origin, "
                "and the linearity of 2 points cannot be tested")
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {why}")], None
+                         f"no linear regime: {why}"), limit], None
     v = np.array([p.velocity_m_s for p in tp[:k]])
     m = np.array([p.mu_eff for p in tp[:k]])
     w8 = run_scatter_weights(tp[:k])
@@ -263,7 +264,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
         lf = fit_linear(v, m, w8.e)
     except AnalysisError as exc:
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {exc}")], None
+                         f"no linear regime: {exc}"), limit], None
     scale, _, why = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
     rchi2, p = goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
     rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
@@ -271,7 +272,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
-    rows.append(_limit_row(tp, top))
+    rows.append(limit)
     return rows, float(v[-1])
 
 
@@ -309,9 +310,12 @@ def _limit_row(tp: Sequence[Point], vib: str) -> FitRow:
     """V* as the V -> 0 slope, with a quadratic term taking up the regime's curvature
     (weighted least squares, `reweighted`; unbiased by a mild hardening, at the price of
     a larger error; the error widened by `error_scale`), over the lowest velocities the
-    quadratic fits (`regime_points`), not the linear regime's: a range chosen by the
-    linear test moves with the noise of its last point, and the quadratic's slope with
-    the range (selected campaigns are biased, -0.4 sigma when the range is kept)."""
+    quadratic fits (`regime_points`), not the linear regime's. On a curve that is not
+    a quadratic the slope depends on the range; the linear test drops the top velocity
+    of a curving regime in some campaigns and not in others (on the noise of that
+    point), so over its range the fit measured another quantity from campaign to
+    campaign. The quadratic's own test keeps the range where the noise-free fit has it
+    (`tests/test_report_coverage.py::test_vstar_limit_keeps_its_range_on_a_log_bending_curve`)."""
     k = regime_points(tp, 2)
     if k < MIN_LIMIT_VELOCITIES:
         return _refused(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", "m/s",
