@@ -247,14 +247,13 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
                          f"{len(tp)} velocities at the highest vibration: a linear regime "
                          f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")], None
-    limit = _limit_row(tp, top)  # its own range: whether or not there is a linear regime
     k = linear_points(tp)
     if k < MIN_LINEAR_VELOCITIES:
         why = ("even the 2 lowest velocities are not on a line through the origin" if k == 0
                else f"only the {k} lowest velocities are on a line through the origin, "
                "and the linearity of 2 points cannot be tested")
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {why}"), limit], None
+                         f"no linear regime: {why}")], None
     v = np.array([p.velocity_m_s for p in tp[:k]])
     m = np.array([p.mu_eff for p in tp[:k]])
     w8 = run_scatter_weights(tp[:k])
@@ -264,7 +263,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
         lf = fit_linear(v, m, w8.e)
     except AnalysisError as exc:
         return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {exc}"), limit], None
+                         f"no linear regime: {exc}")], None
     scale, _, why = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
     rchi2, p = goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
     rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
@@ -272,7 +271,10 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
-    rows.append(limit)
+    # V* (V -> 0) over its own range, where the curve has a linear regime at all: with
+    # none, a quadratic over the 3 lowest velocities (1 residual dof) is no V -> 0 slope
+    # to trust (on the physics-b coverage campaigns such fits lay 3.5 sigma off)
+    rows.append(_limit_row(tp, top))
     return rows, float(v[-1])
 
 
