@@ -24,13 +24,19 @@ G = scipy_g  # standard gravity, m/s^2 (scipy.constants: the simulator's too)
 
 
 class CellLike(Protocol):
-    """Anything with the cell's attributes (a `Cell`, or a config object)."""
+    """Anything with the cell's attributes (a `Cell`, or a config object); read-only, so
+    that a frozen `Cell` is one."""
 
-    S_t: float
-    h: float
-    d: float
-    rho: float
-    phi: float
+    @property
+    def S_t(self) -> float: ...
+    @property
+    def h(self) -> float: ...
+    @property
+    def d(self) -> float: ...
+    @property
+    def rho(self) -> float: ...
+    @property
+    def phi(self) -> float: ...
 
 
 @dataclass(frozen=True)

@@ -129,7 +129,9 @@ def split_steps(steps: list[Any], choices: Sequence[LevelChoice],
         if not isinstance(sweep, dict):
             out.append(item)
             continue
-        over = sweep.get("over") if isinstance(sweep.get("over"), dict) else {}
+        over = sweep.get("over")
+        if not isinstance(over, dict):
+            over = {}
         levels = over.get("vibration")
         if not isinstance(levels, list):
             out += [{**item, "sweep": s} for s in _apply(

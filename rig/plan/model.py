@@ -244,7 +244,7 @@ def runs_model(paths: Sequence[str | Path]) -> MeasurementModel:
         if len(mem) < 2 or not p.force_n > 0:
             continue
         f = np.array([r.force_n for r in mem])
-        own = np.mean(np.square([r.force_stderr / r.force_n for r in mem]))
+        own = float(np.mean(np.square([r.force_stderr / r.force_n for r in mem])))
         num += (len(mem) - 1) * max(float(np.var(f, ddof=1)) / p.force_n**2 - own, 0.0)
         dof += len(mem) - 1
     if dof == 0:

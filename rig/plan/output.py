@@ -146,9 +146,9 @@ def write_figure(path: Path, rows: Sequence[Row]) -> Path:
         q0 = base.forecast.get(key) if base.forecast else None
         relative = q0 is not None and bool(q0.unit)
         for family in dict.fromkeys(r.family for r in rows[1:]):
-            pts = [(r.rig_time_s / 3600, _err(r.forecast, key), r.setting) for r in rows
-                   if r.family == family and r.forecast is not None]
-            pts = [(t, e[1] * 100 if relative else e[0], s) for t, e, s in pts
+            errs = [(r.rig_time_s / 3600, _err(r.forecast, key), r.setting) for r in rows
+                    if r.family == family and r.forecast is not None]
+            pts = [(t, e[1] * 100 if relative else e[0], s) for t, e, s in errs
                    if math.isfinite(e[0])]
             if not pts:
                 continue
