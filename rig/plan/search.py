@@ -58,7 +58,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Literal
+from typing import NamedTuple
 
 from rig.config import RigConfig
 from rig.plan.design import PullSpec, Variant, design, load_variant, log_velocities
@@ -246,6 +246,13 @@ class _Forecaster:
             (q := fc.get(k)) is not None and q.fitted >= 0.95 * q.draws for k in mine)
 
 
+class _Met(NamedTuple):
+    """A velocity set verified in full: the repeats it needs (None where repeats are not
+    a knob: the set meets as it is)."""
+
+    repeats: int | None
+
+
 class _GroupSearch:
     """Step 3 of the module doc for one group of levels: screen every candidate, refine
     the promising, verify from the cheapest (branch and bound on verified rig times).
@@ -333,16 +340,16 @@ class _GroupSearch:
                 if sc2 is None or (best is not None and sc2[0] >= best[0]):
                     continue
                 sc = sc2
-            found = self._verified(vs, mid, sc[2], best[0] if best is not None else math.inf)
-            if found is not False:  # None: repeats are not a knob, the set meets as it is
-                c = self.fc.seconds(self.trial(found, vs, mid))
+            met = self._verified(vs, mid, sc[2], best[0] if best is not None else math.inf)
+            if met is not None:
+                c = self.fc.seconds(self.trial(met.repeats, vs, mid))
                 if best is None or c < best[0]:
-                    best = (c, found, vs, mid)
+                    best = (c, met.repeats, vs, mid)
         return None if best is None else (best[1], best[2], best[3])
 
     def _verified(self, vs: tuple[float, ...] | None, mid: int | None, need: int | None,
-                  bound: float) -> int | Literal[False] | None:
-        """The repeats that meet in full (`_verify`), False when none affordable does."""
+                  bound: float) -> _Met | None:
+        """The repeats that meet in full (`_verify`), None when none affordable does."""
         g, fc = self.g, self.fc
         found = _verify(
             lambda r: fc.run(self.trial(r, vs, mid, seen=True), fc.draws),
@@ -350,7 +357,7 @@ class _GroupSearch:
             lambda row: _ratio(fc.targets, row.forecast, g) if row.forecast is not None
             else math.inf, need, self.reps,
             lambda r: fc.seconds(self.trial(r, vs, mid)) < bound, lowest=(mid or 0) + 1)
-        return False if found is None else found[0]
+        return None if found is None else _Met(found[0])
 
 
 def search(plan: Plan, model: MeasurementModel, targets: Sequence[Target],
