@@ -199,7 +199,7 @@ def test_relative_weights_on_the_fit_not_on_the_noisy_means(monkeypatch):
 def test_vstar_limit_error_is_honest_on_a_bending_curve(bend):
     """mu = V / V* + b V^2 over the coverage bench's wire design (10 um/s .. 1 mm/s, 3
     repeats): V* (V -> 0) covers the true V*, straight or bending (on the simulator's
-    curve, which is not a quadratic, it covers 54 to 72 %: README)."""
+    curve, which is not a quadratic, 59 to 74 %: README)."""
     rng = np.random.default_rng(21)
     design = [({"v": v}, v / VSTAR + bend * v * v, 3)
               for v in (1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)]
