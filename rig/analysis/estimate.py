@@ -20,7 +20,7 @@ Both are invariant to adding a constant and scale with the data.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import stats
@@ -203,6 +203,79 @@ def iact_stderr(x: np.ndarray, *, c: float = 6.0) -> tuple[float, float, float]:
     return float(np.sqrt(var * tau / y.size)), y.size / tau, tau
 
 
+#: A slip: a one-sample drop beyond this many robust sd of the sample-to-sample steps.
+SLIP_STEP_SIGMAS = 8.0
+#: Whole teeth needed to measure how much cutting one at random moves the mean.
+MIN_TEETH = 6
+
+
+def slips(x: np.ndarray) -> np.ndarray:
+    """Indices i where a stick-slip tooth ends (the force drops from sample i to i + 1 by
+    more than SLIP_STEP_SIGMAS robust sd, 1.4826 MAD, of all steps; a drop spread over
+    neighbouring steps is one slip, at its last step)."""
+    d = np.diff(np.asarray(x, dtype=float))
+    if d.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    sd = 1.4826 * float(np.median(np.abs(d - np.median(d))))
+    if not sd > 0:
+        return np.zeros(0, dtype=np.int64)
+    drops = np.flatnonzero(d < -SLIP_STEP_SIGMAS * sd)
+    return drops[np.append(np.diff(drops) > 1, True)] if drops.size else drops
+
+
+def stick_slip_estimate(x: np.ndarray) -> Estimate | None:
+    """The mean of a stick-slip record with its error, None when it shows fewer than
+    MIN_TEETH whole teeth (then `blocking_stderr` applies).
+
+    A stick-slip force loads along each tooth and drops at the slip. The mean of a window
+    is moved by the two teeth its ends cut, by an amount set by where they cut; blocking
+    takes every block's ends for such cuts and states 4 to 5 times the error of the
+    simulator's pulls without vibration. Here the error has two parts: the cuts, the
+    variance of a tooth's partial sum (over its first c samples, about the tooth's mean)
+    over where a cut falls, in which tooth (weighted by length: a cut falls in a long
+    tooth more often) and where in it, twice (two ends) over N^2, of the teeth's loading
+    ramps (lines of one slope, mean 0 in each tooth); and what is left once the ramps are
+    taken off
+    (each tooth's level, sensor noise, vibrated fluctuations), by `blocking_stderr`."""
+    y = np.asarray(x, dtype=float)
+    ends = slips(y)
+    if ends.size < MIN_TEETH + 1:
+        return None
+    teeth = [y[lo:hi] for lo, hi in zip(ends[:-1] + 1, ends[1:] + 1, strict=True)]
+    if min(t.size for t in teeth) < 3:
+        return None  # slips every other sample: not a sawtooth this can resolve
+    # one loading rate for every tooth (a line through each, mean 0, a common slope): a
+    # slope per tooth would also take up the fluctuations slower than a tooth
+    centred = [np.arange(t.size, dtype=float) - (t.size - 1) / 2.0 for t in teeth]
+    slope = (sum(float(np.dot(c, t)) for c, t in zip(centred, teeth, strict=True))
+             / sum(float(np.dot(c, c)) for c in centred))
+    cut_means, cut_squares, weights, residuals = [], [], [], []
+    for c, tooth in zip(centred, teeth, strict=True):
+        ramp = slope * c
+        partial = np.concatenate([[0.0], np.cumsum(ramp)])
+        cut_means.append(float(partial.mean()))
+        cut_squares.append(float(np.mean(partial**2)))
+        weights.append(float(tooth.size))
+        residuals.append(tooth - ramp)  # the tooth's level and fluctuations stay
+    n = float(y.size)
+    # over where a cut falls: which tooth (by length) and where in it
+    cut_var = (float(np.average(cut_squares, weights=weights))
+               - float(np.average(cut_means, weights=weights)) ** 2)
+    cut = 2.0 * cut_var / n**2
+    within = np.concatenate(residuals)
+    try:
+        noise = blocking_stderr(within)[0] ** 2 * within.size**2 / n**2
+    except AnalysisError:
+        noise = float(np.var(within, ddof=1)) / n
+    var = cut + noise
+    total = float(np.var(y, ddof=1))
+    n_eff = min(total / var, n) if var > 0 else n
+    return Estimate(value=float(y.mean()), stderr=float(np.sqrt(var)), n_eff=n_eff,
+                    method=f"stick-slip: {ends.size - 1} whole teeth, the error of the two "
+                    "cut at the ends and of what is left once their loading ramps are off",
+                    corr=n / n_eff)
+
+
 def mean_estimate(
     x: np.ndarray, *, method: str = "blocking", spacing: float | None = None
 ) -> Estimate:
@@ -216,6 +289,9 @@ def mean_estimate(
         raise AnalysisError("the samples hold NaN or infinity")
     scale = 1.0 if spacing is None else float(spacing)
     if method == "blocking":
+        teeth = stick_slip_estimate(y)
+        if teeth is not None:
+            return replace(teeth, corr=teeth.corr * scale)
         err, n_eff, lv = blocking_stderr(y)
         return Estimate(
             value=float(y.mean()),
