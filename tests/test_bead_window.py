@@ -29,7 +29,14 @@ on_fault: {{default: abort}}
 """
 
 
-@pytest.mark.parametrize("overshoot_relax", [None, 3e-3], ids=["default", "longer"])
+LONGER = pytest.param(3e-3, id="longer", marks=pytest.mark.xfail(strict=True, reason=(
+    "a known defect (issue 13): with the wire's overshoot relaxing over 3 mm instead of "
+    "the 1 mm the window assumes, a 12 mm bead pull keeps +0.7 to 1.0 % of it, 4-5 times "
+    "its error, and the drift test does not flag it. This passed while a stick-slip "
+    "pull's error was stated 4-5 times too large.")))
+
+
+@pytest.mark.parametrize("overshoot_relax", [None, LONGER])
 def test_a_bead_pull_s_window_leaves_the_wire_s_overshoot_out(tmp_path: Path,
                                                               overshoot_relax):
     params = "run_scatter: 0.0, force_noise: 1.0e-6"

@@ -273,7 +273,7 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
                  f"{rng}; {why}")]
     # V* (V -> 0) over its own range, where the curve has a linear regime at all: with
     # none, a quadratic over the 3 lowest velocities (1 residual dof) is no V -> 0 slope
-    # to trust (on the physics-b coverage campaigns such fits lay 3.5 sigma off)
+    # to trust (the one such fit of the 40 physics-b coverage campaigns lay 3.5 sigma off)
     rows.append(_limit_row(tp, top))
     return rows, float(v[-1])
 
@@ -321,9 +321,8 @@ def _limit_row(tp: Sequence[Point], vib: str) -> FitRow:
     k = regime_points(tp, 2)
     if k < MIN_LIMIT_VELOCITIES:
         return _refused(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", "m/s",
-                        f"the quadratic's shape needs {MIN_LIMIT_VELOCITIES} or more "
-                        "velocities on it to be tested, and "
-                        + (f"only the {k} lowest are" if k else "not even the 3 lowest are"))
+                        f"not even the {MIN_LIMIT_VELOCITIES} lowest velocities are on a "
+                        "quadratic through the origin")
     pts = tp[:k]
     v = np.array([p.velocity_m_s for p in pts])
     m = np.array([p.mu_eff for p in pts])
