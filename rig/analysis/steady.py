@@ -23,17 +23,22 @@ changes at the end of the record) are left out: the force relaxes there.
    block means' own scatter is the noise scale, so correlated noise and stick-slip teeth
    shorter than a block are accounted for. If the record is too short for the rule, the window
    is everything past ``min_skip`` L after the peak and ``steady`` is False.
+5. The overshoot's own relaxation length is fitted past the peak (`relaxation_length`);
+   where it is clearly longer than L (by 2 standard errors, more than 1.5 L), steps 1-4
+   run again at the fitted length, so the window waits for it, or the pull is too short.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+import math
+import warnings
+from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, stats
 
-from rig.analysis.estimate import AnalysisError, Estimate, apply_tare, mean_estimate
+from rig.analysis.estimate import AnalysisError, Estimate, apply_tare, mean_estimate, slips
 
 
 @dataclass(frozen=True)
@@ -109,6 +114,11 @@ def _mser(means: np.ndarray, first: int, last: int) -> tuple[int, np.ndarray]:
     return first + int(np.argmin(scores)), scores
 
 
+#: An overshoot that relaxes over more than this many times the scale given is waited
+#: for at its own length (`relaxation_length`).
+SLOWER_RELAXATION = 1.5
+
+
 def steady_window(
     x_m: np.ndarray,
     force_n: np.ndarray,
@@ -125,8 +135,95 @@ def steady_window(
 
     ``x_m``: stage positions (either direction of travel), ``force_n``: tared force,
     ``overshoot_scale_m``: relaxation length of the overshoot. See the module docstring
-    for the rule; the window always runs to the end of the record.
+    for the rule; the window always runs to the end of the record. Where the pull's own
+    overshoot relaxes clearly slower than ``overshoot_scale_m`` (`relaxation_length`,
+    more than SLOWER_RELAXATION times it), the rule is applied at the pull's own length,
+    and a record too short for that is not steady: at the scale given the window kept
+    +0.7 to 1.0 % of a 3 mm overshoot on a 12 mm pull, 4 to 5 times its error, and the
+    drift test, whose blocks carry stick-slip teeth, did not see it.
     """
+    options = dict(min_skip=min_skip, margin=margin, n_blocks=n_blocks, alpha=alpha,
+                   min_length_m=min_length_m, peak_search_m=peak_search_m)
+    window = _window_at_scale(x_m, force_n, overshoot_scale_m, **options)
+    fitted = relaxation_length(x_m, force_n, window, overshoot_scale_m)
+    # clearly slower: by 2 of its standard errors (the vibrated fluctuations alone fit
+    # 1.5 to 5 mm for a 1 mm relaxation in a fifth of full-drive pulls)
+    if fitted is None or not fitted[0] - 2.0 * fitted[1] > SLOWER_RELAXATION * overshoot_scale_m:
+        return window
+    own = fitted[0]
+    slower = _window_at_scale(x_m, force_n, own, **options)
+    numbers = {**slower.numbers, "relaxation_length_m": own,
+               "overshoot_scale_given_m": float(overshoot_scale_m)}
+    rule = (f"the overshoot relaxes over {own * 1e3:.2f} mm (fitted), not the "
+            f"{overshoot_scale_m * 1e3:.2f} mm given: the rule at that length; " + slower.rule)
+    return replace(slower, rule=rule, numbers=numbers)
+
+
+def relaxation_length(x_m: np.ndarray, force_n: np.ndarray, window: SteadyWindow,
+                      scale: float) -> tuple[float, float] | None:
+    """The relaxation length of the pull's overshoot and its standard error, fitted to
+    the force past the peak (F + A exp(-(s - s_peak) / L) on the means of whole
+    stick-slip teeth, else of bins of ``scale`` / 4; their scatter about the fit is the
+    error scale), None when the fit finds no
+    overshoot there (A within 3 of its standard errors of 0) or does not converge. For
+    a clearly slower relaxation only: L is bounded to 1/4 .. 20 ``scale``."""
+    s = np.maximum.accumulate(_travel(x_m))
+    f = np.asarray(force_n, dtype=float)
+    peak_s = float(window.numbers.get("peak_travel_m", math.nan))
+    if not math.isfinite(peak_s):
+        return None
+    moving = s < s[-1] - 1e-3 * scale  # the samples while the stage moved
+    after = moving & (s >= peak_s + scale)
+    if np.count_nonzero(after) < 16:
+        return None
+    su, fu = s[after] - (peak_s + scale), f[after]
+    ends = slips(fu)
+    if ends.size > 8:  # stick-slip: whole teeth average the sawtooth out, bins do not
+        c = np.concatenate([[0.0], np.cumsum(fu)])
+        cs = np.concatenate([[0.0], np.cumsum(su)])
+        lo, hi = ends[:-1] + 1, ends[1:] + 1
+        m, u = (c[hi] - c[lo]) / (hi - lo), (cs[hi] - cs[lo]) / (hi - lo)
+    else:
+        means, counts = _bin_means(su, fu, scale / 4.0)
+        ok = np.isfinite(means) & (counts > 0)
+        u, m = (np.flatnonzero(ok) + 0.5) * scale / 4.0, means[ok]
+    if m.size < 8:
+        return None
+    tail = float(np.median(m[len(m) // 2:]))
+
+    def law(u_: np.ndarray, level: float, amp: float, length: float) -> np.ndarray:
+        return level + amp * np.exp(-u_ / length)
+
+    try:
+        with np.errstate(over="ignore", invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", optimize.OptimizeWarning)
+            coef, cov = optimize.curve_fit(
+                law, u, m, p0=(tail, float(m[0]) - tail, scale),
+                bounds=([-np.inf, -np.inf, scale / 4.0], [np.inf, np.inf, 20.0 * scale]),
+                maxfev=2000)
+    except (RuntimeError, ValueError):
+        return None
+    if not np.all(np.isfinite(cov)):
+        return None
+    amp, amp_se = float(coef[1]), math.sqrt(max(float(cov[1, 1]), 0.0))
+    if not (amp > 0 and amp > 3.0 * amp_se):
+        return None
+    return float(coef[2]), math.sqrt(max(float(cov[2, 2]), 0.0))
+
+
+def _window_at_scale(
+    x_m: np.ndarray,
+    force_n: np.ndarray,
+    overshoot_scale_m: float,
+    *,
+    min_skip: float,
+    margin: float,
+    n_blocks: int,
+    alpha: float,
+    min_length_m: float | None,
+    peak_search_m: float | None,
+) -> SteadyWindow:
+    """The rule of the module docstring at one overshoot scale."""
     x = np.asarray(x_m, dtype=float)
     f = np.asarray(force_n, dtype=float)
     if x.shape != f.shape or x.ndim != 1:
