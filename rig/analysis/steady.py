@@ -162,11 +162,11 @@ def steady_window(
 def relaxation_length(x_m: np.ndarray, force_n: np.ndarray, window: SteadyWindow,
                       scale: float) -> tuple[float, float] | None:
     """The relaxation length of the pull's overshoot and its standard error, fitted to
-    the force past the peak (F + A exp(-(s - s_peak) / L) on the means of whole
-    stick-slip teeth, else of bins of ``scale`` / 4; their scatter about the fit is the
-    error scale), None when the fit finds no
-    overshoot there (A within 3 of its standard errors of 0) or does not converge. For
-    a clearly slower relaxation only: L is bounded to 1/4 .. 20 ``scale``."""
+    the force from one ``scale`` past the peak on (F + A exp(-(s - s_peak) / L) on the
+    means of whole stick-slip teeth, else of bins of ``scale`` / 4; their scatter about
+    the fit is the error scale); None when the fit finds no overshoot there (A within 3
+    of its standard errors of 0) or does not converge. L is bounded to 1/4 .. 20
+    ``scale``: it is asked only whether the relaxation is clearly slower."""
     s = np.maximum.accumulate(_travel(x_m))
     f = np.asarray(force_n, dtype=float)
     peak_s = float(window.numbers.get("peak_travel_m", math.nan))
