@@ -8,11 +8,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from rig.analysis.steady import steady_window
 from rig.cli import main
 from rig.protocol.rigload import SIM_RIG
 from rig.report.runs import Options, load_campaign
+from simulators.packing import PackingModel, Pull
 from simulators.packing.drag import DragModel
 
 PROTOCOL = """\
@@ -78,11 +81,6 @@ def test_the_default_overshoot_is_never_taken_for_a_slower_one(level_volts, velo
                                                                travel):
     """On the default simulated physics (the wire's overshoot relaxing over the 1 mm the
     window assumes) the relaxation fit moves no window: 20 pulls per case."""
-    import numpy as np
-
-    from rig.analysis.steady import steady_window
-    from simulators.packing import PackingModel, Pull
-
     signals = PackingModel(seed=7).signals
     rate = velocity / 1e-6
     n = int(travel / velocity * rate)

@@ -235,8 +235,8 @@ def stick_slip_estimate(x: np.ndarray) -> Estimate | None:
     over where a cut falls, in which tooth (weighted by length: a cut falls in a long
     tooth more often) and where in it, twice (two ends) over N^2, of the teeth's loading
     ramps (lines of one slope, mean 0 in each tooth); and what is left once the ramps are
-    taken off
-    (each tooth's level, sensor noise, vibrated fluctuations), by `blocking_stderr`."""
+    taken off (each tooth's level, sensor noise, vibrated fluctuations), by
+    `blocking_stderr`."""
     y = np.asarray(x, dtype=float)
     ends = slips(y)
     if ends.size < MIN_TEETH + 1:
