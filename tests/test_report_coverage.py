@@ -212,9 +212,10 @@ def test_vstar_limit_error_is_honest_on_a_bending_curve(bend):
 def test_vstar_limit_keeps_its_range_on_a_log_bending_curve():
     """mu = V / V* (1 + 0.05 ln(1 + V / 30 um/s)), the simulator's kind of bend (not a
     quadratic), over the coverage bench's wire design: the linear test keeps the top
-    velocity in about half the campaigns, and V* (V -> 0) over the linear regime's range
-    measured a 4- or a 5-point slope by the noise of that point (coverage of its
-    noise-free fit 58 %, mean z +0.40). Over the quadratic's own range it covers."""
+    velocity of its range in some campaigns and not in others, and V* (V -> 0) over the
+    linear regime's range measured a slope over one range or the other by the noise of
+    that point (coverage of its noise-free fit 58 %, mean z +0.40, before the linear
+    regime was bounded at mu_eff 1/2). Over the quadratic's own range it covers."""
     vs = (1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)
     curve = [(v, v / VSTAR * (1 + 0.05 * math.log1p(v / 3e-5))) for v in vs]
     noise_free = Campaign(pulls=[pull(2 * i + j, v=v, value=m)
@@ -228,10 +229,10 @@ def test_vstar_limit_keeps_its_range_on_a_log_bending_curve():
     for _ in range(600):
         rows = fitting.fits(tables.points(campaign(rng, design)))
         linear_ranges |= {r.n for r in rows if r.parameter == "V*"}
-        for row in (r for r in rows if r.parameter == "V* (V -> 0)"):
+        for row in (r for r in rows if r.parameter == "V* (V -> 0)" and r.value == r.value):
             z.append((row.value - target.value) / row.stderr)
             same_range.append(row.n == target.n)
-    assert linear_ranges >= {4, 5}  # the case: the linear regime's range does move
+    assert len(linear_ranges - {0}) >= 2  # the case: the linear regime's range moves
     assert len(z) > 0.98 * 600
     assert np.mean(same_range) > 0.95
     assert_honest(float(np.mean(np.abs(np.array(z)) < 1.0)), len(z))
@@ -272,3 +273,44 @@ def test_a_vanishing_level_the_design_cannot_give_is_named_or_refused():
     (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design(5e-6))))
               if r.fit.startswith("threshold vanishing")]
     assert math.isnan(row.value) and "16%" in row.note and "not fitted" in row.note
+
+
+def _simulator_bend(vs: tuple[float, ...]) -> list[float]:
+    """The simulated rig's own mu_eff(V) / (V / V*) at full drive (the spring-block curve,
+    `simulators.packing`), normalised to its lowest velocity: 1.00 at 1 um/s, 1.05 at
+    330 um/s, 1.09 at 1 mm/s."""
+    from simulators.packing import DragModel, PackingParams, accel_rms
+
+    params = PackingParams()
+    drag = DragModel(params)
+    rms = float(accel_rms(params, params.drive_frequency_ref, params.drive_voltage_max))
+    ratio = [drag.steady(v, rms).total / v for v in vs]
+    return [r / ratio[0] for r in ratio]
+
+
+def test_vstar_range_does_not_move_with_the_noise_of_a_point_near_vstar():
+    """paper-wire's design at full drive (7 velocities 1 um/s .. 1 mm/s, 5 repeats) on the
+    simulator's curve: 1 mm/s (mu_eff 1.3, 9 % above the V -> 0 slope) sat at the linear
+    test's edge, kept in 35 and cut in 24 of 60 simulated campaigns, and V* jumped 1.1 %
+    with it: its error covered the noise-free fit in 58 %. Here, without the bound: 40 %
+    of the campaigns on the noise-free fit's range, coverage 56.5 %. The linear regime is
+    now sought only where mu_eff <= 1/2 (`LINEAR_MU_MAX`): 92 % on that range (the test
+    still cuts 330 um/s, 5 % above the V -> 0 slope, in 8 %, and covers 37 % there),
+    coverage 65 %."""
+    vs = (1e-6, 3.3e-6, 1e-5, 3.3e-5, 1e-4, 3.3e-4, 1e-3)
+    curve = [(v, v / VSTAR * g) for v, g in zip(vs, _simulator_bend(vs), strict=True)]
+    noise_free = Campaign(pulls=[pull(2 * i + j, v=v, value=m)
+                                 for i, (v, m) in enumerate(curve) for j in range(2)])
+    (target,) = [r for r in fitting.fits(tables.points(noise_free)) if r.parameter == "V*"]
+    rng = np.random.default_rng(8)
+    design = [({"v": v}, m, 5) for v, m in curve]
+    z, same_range = [], []
+    for _ in range(600):
+        (row,) = [r for r in fitting.fits(tables.points(campaign(rng, design)))
+                  if r.parameter == "V*"]
+        if row.value == row.value:
+            z.append((row.value - target.value) / row.stderr)
+            same_range.append(row.n == target.n)
+    assert len(z) > 0.99 * 600
+    assert np.mean(same_range) > 0.85, np.mean(same_range)
+    assert_honest(float(np.mean(np.abs(np.array(z)) < 1.0)), len(z))

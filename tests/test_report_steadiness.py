@@ -19,7 +19,7 @@ from rig.report import figures, fitting, tables
 from rig.report.runs import Campaign, PullRecord
 
 VELOCITIES = (1e-4, 3.3e-4, 1e-3)
-VSTAR = 8.5e-4
+VSTAR = 2.5e-3  # mu_eff 0.04 .. 0.4: all three velocities in the linear regime (<= 1/2)
 
 
 def _pull(i: int, vib: str, v: float, mu: float, *, steady: bool = True) -> PullRecord:

@@ -101,7 +101,8 @@ def _powers(v: np.ndarray, degree: int) -> np.ndarray:
 #: with the paper's where they differ.
 DEFINITIONS = {
     "V*": "mu_eff = V / V*: the inverse slope of a weighted line through the origin over "
-          "the linear regime at the highest vibration (the paper's V*); a secant over the "
+          "the linear regime at the highest vibration (the paper's V*), sought among the "
+          "lowest velocities with mu_eff <= 1/2 (V up to about V* / 2); a secant over the "
           "velocities fitted, so it includes the friction's own growth with V there (on "
           "the simulated rig 2-5 % below the V -> 0 slope for velocities up to 0.4 V*)",
     "V* (V -> 0)": "V* as the V -> 0 slope of mu_eff = V / V* + b V^2 over the lowest "
@@ -235,25 +236,51 @@ LOG_DECADES = 2.0  # physics.md: the log law holds over about two decades of V
 
 
 MIN_LINEAR_VELOCITIES = 3  # two points lie on a line whatever the curve: nothing tested
+#: The linear regime mu_eff = V / V* is the V << V* limit: it is sought only among the
+#: lowest velocities whose mu_eff is at most this (V up to about V* / 2). Without a bound
+#: the test alone decided on the noise: paper-wire's 1 mm/s point (mu_eff 1.3, its
+#: curve 8 % above the V -> 0 slope) was kept in 35 of 60 simulated campaigns and cut in
+#: 24, and V* jumped 1.1 % with it, so its error covered 58 %, not 68 % (README
+#: "Coverage of the stated errors"). On the simulated rig the curve bends 5 % by 1/2.
+LINEAR_MU_MAX = 0.5
+
+
+def linear_candidates(tp: Sequence[Point]) -> list[Point]:
+    """The lowest velocities of ``tp`` (sorted by V) up to the first whose mu_eff exceeds
+    LINEAR_MU_MAX: where the linear regime and its V -> 0 limit are sought."""
+    out: list[Point] = []
+    for p in tp:
+        if not p.mu_eff <= LINEAR_MU_MAX:
+            break
+        out.append(p)
+    return out
 
 
 def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]:
-    """V* (and V* (V -> 0)) of the highest level's points ``tp``, and the highest velocity
-    of the linear regime (None when there is none)."""
+    """V* and V* (V -> 0) of the highest level's points ``tp``, and the highest velocity
+    of the linear regime (None when there is none: both refused, with the reason)."""
+
+    def refused(why: str) -> tuple[list[FitRow], None]:
+        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s", why),
+                _refused(LIMIT_FIT, "wire", top, math.nan, "V* (V -> 0)", "m/s", why)], None
+
     if not finite_mean(p.level for p in tp) > 0:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         "the highest level is no vibration: no linear regime")], None
+        return refused("the highest level is no vibration: no linear regime")
     if len(tp) < MIN_LINEAR_VELOCITIES:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"{len(tp)} velocities at the highest vibration: a linear regime "
-                         f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")], None
-    k = linear_points(tp)
+        return refused(f"{len(tp)} velocities at the highest vibration: a linear regime "
+                       f"needs {MIN_LINEAR_VELOCITIES} or more to be tested")
+    low = linear_candidates(tp)
+    if len(low) < MIN_LINEAR_VELOCITIES:
+        return refused(f"no linear regime: {len(low)} of the {len(tp)} velocities at the "
+                       f"highest vibration have mu_eff <= {LINEAR_MU_MAX:g} (the linear "
+                       f"law is the V << V* limit), and a line needs "
+                       f"{MIN_LINEAR_VELOCITIES} to be tested")
+    k = linear_points(low)
     if k < MIN_LINEAR_VELOCITIES:
         why = ("even the 2 lowest velocities are not on a line through the origin" if k == 0
                else f"only the {k} lowest velocities are on a line through the origin, "
                "and the linearity of 2 points cannot be tested")
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {why}")], None
+        return refused(f"no linear regime: {why}")
     v = np.array([p.velocity_m_s for p in tp[:k]])
     m = np.array([p.mu_eff for p in tp[:k]])
     w8 = run_scatter_weights(tp[:k])
@@ -262,20 +289,28 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
         w8 = run_scatter_weights(tp[:k], model=v / lf.v_star_m_s)  # see `reweighted`
         lf = fit_linear(v, m, w8.e)
     except AnalysisError as exc:
-        return [_refused(LINEAR_FIT, "wire", top, math.nan, "V*", "m/s",
-                         f"no linear regime: {exc}")], None
+        return refused(f"no linear regime: {exc}")
     scale, _, why = error_scale(lf.goodness.chi2, k - 1, w8.pool_dof)
     rchi2, p = goodness(lf.goodness.chi2, k - 1, w8.pool_dof)
-    rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
-           "at the highest vibration")
+    rng = _range_note(k, v, tp, low)
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
     # V* (V -> 0) over its own range, where the curve has a linear regime at all: with
     # none, a quadratic over the 3 lowest velocities (1 residual dof) is no V -> 0 slope
     # to trust (the one such fit of the 40 physics-b coverage campaigns lay 3.5 sigma off)
+    # over the whole level: the quadratic takes up the bend LINEAR_MU_MAX keeps out, and
+    # its own test held paper-wire's range at 7 velocities in all 61 campaigns
     rows.append(_limit_row(tp, top))
     return rows, float(v[-1])
+
+
+def _range_note(k: int, v: np.ndarray, tp: Sequence[Point], low: Sequence[Point]) -> str:
+    """Which velocities a fit of the highest level used, and why not more."""
+    cap = (f" (those above {mm_s(low[-1].velocity_m_s)} mm/s have mu_eff > "
+           f"{LINEAR_MU_MAX:g})" if len(low) < len(tp) else "")
+    return (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of "
+            f"{len(tp)} at the highest vibration{cap}")
 
 
 def _fits(pts: Sequence[Point]) -> list[FitRow]:
@@ -332,8 +367,7 @@ def _limit_row(tp: Sequence[Point], vib: str) -> FitRow:
     scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
     rchi2, p = goodness(chi2, dof_fit, w8.pool_dof)
     vstar = 1.0 / a if a > 0 else math.nan
-    rng = (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of {len(tp)} "
-           "at the highest vibration")
+    rng = _range_note(k, v, tp, tp)
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
                 scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
                 f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
