@@ -65,9 +65,11 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
     assert 8 < shaken[-1][1] / shaken[0][1] < 14
     # ... unvibrated: barely (the paper's weak logarithmic hardening, within the scatter)
     assert 0.85 < quiet[-1][1] / quiet[0][1] < 1.25
+    # the velocities straddle V*: only two have mu_eff <= 1/2, where the linear regime is
+    # sought, so no V* is fitted, and fits.csv says why (README, "The two commands")
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    assert vstar["vibration"] == "100 %" and vstar["unit"] == "mm/s"
-    assert 0.6 < float(vstar["value"]) < 1.1
+    assert vstar["vibration"] == "100 %" and vstar["value"] == ""
+    assert "2 of the 3 velocities" in vstar["note"] and "mu_eff <= 0.5" in vstar["note"]
 
 
 def test_the_demo_s_csv_files_speak_the_figures_units(demo: tuple[Path, Path]):
@@ -125,8 +127,7 @@ def test_the_readme_s_demo_figures_are_this_run_s(demo):
         shown = f"{mu['100 %', v]:.2f} against {mu['0 %', v]:.2f} at {name}"
         assert shown in readme, f"README: the demo now gives {shown}"
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    shown = f"V\\* = {float(vstar['value']):.3f} ± {float(vstar['stderr']):.3f} mm/s"
-    assert shown in readme, f"README: the demo now fits {shown}"
+    assert vstar["value"] == "" and "the report fits none from the demo" in readme
     units = [r for r in _rows(report / "units.csv") if r["intruder"] == "wire"]
     starts = [float(r["window_start_mm"]) for r in units]
     shown = f"the window starts {min(starts):.1f} to {max(starts):.1f} mm in"
