@@ -1,12 +1,12 @@
 # A short demonstration on the simulated rig: figure 3 of the paper in miniature.
 # A 2 min preparation at the maximal drive, a tare, then 12 pulls of 10 mm: 3 velocities
-# (100 um/s, 330 um/s, 1 mm/s) x 2 vibration levels (0 %, 100 %) x 2 repeats, in a
+# (33 um/s, 100 um/s, 330 um/s) x 2 vibration levels (0 %, 100 %) x 2 repeats, in a
 # shuffled order. Each pull is long enough for the report's steady-window rule (the
 # wire's overshoot relaxes over about 1 mm, the rule needs about 7 mm past it), and the
-# velocities straddle the vibrated packing's V* (about 0.85 mm/s): vibration lowers the
-# friction 3 to 25 times and makes it grow almost linearly with V, while without
-# vibration it barely changes. About 14 min of rig time; a few seconds on the simulated
-# rig.
+# velocities lie below half the vibrated packing's V* (about 0.85 mm/s), where the
+# report fits V*: vibration lowers the friction 7 to 80 times and makes it grow almost
+# linearly with V, while without vibration it barely changes. About half an hour of rig
+# time; a few seconds on the simulated rig.
 #   rig validate protocols/demo.yaml
 #   rig run protocols/demo.yaml --sim
 protocol: demo
@@ -20,7 +20,7 @@ steps:
   - tare: {duration: 1 s}
   # Every velocity at every vibration level, twice (the error bars: rms over repeats).
   - sweep:
-      over: {vibration: [0 %, 100 %], velocity: [100 um/s, 330 um/s, 1 mm/s]}
+      over: {vibration: [0 %, 100 %], velocity: [33 um/s, 100 um/s, 330 um/s]}
       repeats: 2
       order: shuffled
       each:

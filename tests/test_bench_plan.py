@@ -24,7 +24,7 @@ steps:
   - prepare: {{vibration: 100 %, duration: 20 s}}
   - tare: {{duration: 1 s}}
   - sweep:
-      over: {{vibration: [0 %, 100 %], velocity: [100 um/s, 330 um/s, 1 mm/s]}}
+      over: {{vibration: [0 %, 100 %], velocity: [33 um/s, 100 um/s, 330 um/s]}}
       repeats: 2
       order: shuffled
       each:

@@ -56,7 +56,7 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
         mu.setdefault(p["vibration"], {})[round(float(p["velocity_mm_s"]), 2)] = float(
             p["mu_eff"])
     assert sorted(mu) == ["0 %", "100 %"]
-    assert sorted(mu["0 %"]) == sorted(mu["100 %"]) == [0.1, 0.33, 1.0]  # mm/s
+    assert sorted(mu["0 %"]) == sorted(mu["100 %"]) == [0.03, 0.1, 0.33]  # mm/s
     for v in mu["0 %"]:
         assert mu["100 %"][v] < 0.5 * mu["0 %"][v], v  # vibration lowers the friction
     quiet, shaken = (sorted(mu[k].items()) for k in ("0 %", "100 %"))
@@ -65,11 +65,9 @@ def test_demo_figure3_shows_vibration_lowering_friction(demo: tuple[Path, Path])
     assert 8 < shaken[-1][1] / shaken[0][1] < 14
     # ... unvibrated: barely (the paper's weak logarithmic hardening, within the scatter)
     assert 0.85 < quiet[-1][1] / quiet[0][1] < 1.25
-    # the velocities straddle V*: only two have mu_eff <= 1/2, where the linear regime is
-    # sought, so no V* is fitted, and fits.csv says why (README, "The two commands")
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    assert vstar["vibration"] == "100 %" and vstar["value"] == ""
-    assert "2 of the 3 velocities" in vstar["note"] and "mu_eff <= 0.5" in vstar["note"]
+    assert vstar["vibration"] == "100 %" and vstar["unit"] == "mm/s"
+    assert 0.6 < float(vstar["value"]) < 1.1
 
 
 def test_the_demo_s_csv_files_speak_the_figures_units(demo: tuple[Path, Path]):
@@ -80,7 +78,7 @@ def test_the_demo_s_csv_files_speak_the_figures_units(demo: tuple[Path, Path]):
         header = (report / name).read_text().splitlines()[0].split(",")
         assert not [h for h in header if h.endswith(("_m", "_m_s", "_m_s2"))], (name, header)
     units = _rows(report / "units.csv")
-    assert {round(float(r["velocity_mm_s"]), 2) for r in units} == {0.1, 0.33, 1.0}
+    assert {round(float(r["velocity_mm_s"]), 2) for r in units} == {0.03, 0.1, 0.33}
     assert all(abs(float(r["travel_mm"]) - 10.0) < 0.1 for r in units)  # 10 mm pulls
     shaken = [r for r in units if r["vibration"] == "100 %"]
     assert all(0.2 < float(r["accel_rms_g"]) < 0.5 for r in shaken)  # 0.35 g at full drive
@@ -123,11 +121,12 @@ def test_the_readme_s_demo_figures_are_this_run_s(demo):
     readme = " ".join((root / "README.md").read_text(encoding="utf-8").split())
     mu = {(p["vibration"], round(float(p["velocity_mm_s"]), 2)): float(p["mu_eff"])
           for p in _rows(report / "points.csv")}
-    for v, name in ((0.1, "0.1 mm/s"), (1.0, "1 mm/s")):
+    for v, name in ((0.03, "0.033 mm/s"), (0.33, "0.33 mm/s")):
         shown = f"{mu['100 %', v]:.2f} against {mu['0 %', v]:.2f} at {name}"
         assert shown in readme, f"README: the demo now gives {shown}"
     (vstar,) = [r for r in _rows(report / "fits.csv") if r["parameter"] == "V*"]
-    assert vstar["value"] == "" and "the report fits none from the demo" in readme
+    shown = f"V\\* = {float(vstar['value']):.3f} ± {float(vstar['stderr']):.3f} mm/s"
+    assert shown in readme, f"README: the demo now fits {shown}"
     units = [r for r in _rows(report / "units.csv") if r["intruder"] == "wire"]
     starts = [float(r["window_start_mm"]) for r in units]
     shown = f"the window starts {min(starts):.1f} to {max(starts):.1f} mm in"

@@ -24,7 +24,7 @@ steps:
   - prepare: {vibration: 100 %, duration: 10 s, record: {lid: {stats: 1 s}}}
   - tare: {duration: 1 s}
   - sweep:
-      over: {vibration: [0 %, 100 %], velocity: [100 um/s, 330 um/s, 1 mm/s]}
+      over: {vibration: [0 %, 100 %], velocity: [33 um/s, 100 um/s, 330 um/s]}
       repeats: 2
       order: shuffled
       each:
@@ -241,15 +241,15 @@ def test_a_scheduler_given_by_address_and_a_varied_physics(tmp_path, capsys):
                       dashboard_address=None) as cluster:
         code = main(["sim", "ensemble", str(proto), "-n", "1", "--scheduler",
                      cluster.scheduler_address, "--vary",
-                     "packing.params.linear_velocity=6e-4", "--out", str(out)])
+                     "packing.params.linear_velocity=1e-3", "--out", str(out)])
     assert code == 0
-    name = "default_linear_velocity-0.0006"
+    name = "default_linear_velocity-0.001"
     r = json.loads((out / "results" / f"{name}-0.json").read_text())
-    assert r["status"] == "done" and r["physics"]["linear_velocity"] == 6e-4
+    assert r["status"] == "done" and r["physics"]["linear_velocity"] == 1e-3
     vstar = next(f for f in r["fits"] if f["parameter"] == "V*")
-    assert vstar["truth"] == pytest.approx(6e-4)
+    assert vstar["truth"] == pytest.approx(1e-3)
     variant = out / "variants" / f"{name}.yaml"
-    assert "linear_velocity: 0.0006" in variant.read_text()
+    assert "linear_velocity: 0.001" in variant.read_text()
     # the command written for it, by hand
     cmd = shlex.split(r["command"])
     assert cmd[:2] == ["rig", "run"] and "--sim-config" in cmd

@@ -73,7 +73,7 @@ def test_plan_on_the_demo_prints_the_model_the_forecast_and_writes_table_and_fig
     rows = list(csv.DictReader((tmp_path / "plan.csv").open()))
     assert {r["family"] for r in rows} >= {"protocol", "repeats", "distance", "velocities"}
     base = [r for r in rows if r["family"] == "protocol"]
-    assert abs(float(base[0]["rig_time_h"]) - 0.2125) < 0.01  # rig validate's 12.75 min
+    assert abs(float(base[0]["rig_time_h"]) - 0.545) < 0.01  # rig validate's 32.7 min
     assert (tmp_path / "plan.png").stat().st_size > 10_000
 
 
@@ -131,9 +131,9 @@ def test_target_writes_a_protocol_that_validates_and_meets_the_target(tmp_path, 
                                                                        model):
     out = tmp_path / "out"
     assert main(["plan", str(DEMO), "--sim", "--draws", "20", "--no-variations",
-                 "--target", "V*: 1.9 %", "--out", str(out)]) == 0
+                 "--target", "V*: 1.5 %", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "proposal:" in text and "'V*: 1.9 %'" in text and "met" in text
+    assert "proposal:" in text and "'V*: 1.5 %'" in text and "met" in text
     (proposed,) = out.glob("*-proposed.yaml")
     body = proposed.read_text()
     assert body.startswith("# Proposed by `rig plan")
@@ -142,10 +142,10 @@ def test_target_writes_a_protocol_that_validates_and_meets_the_target(tmp_path, 
     capsys.readouterr()
     plan = load_protocol(proposed, rig=sim_rig_config())
     fc = forecast(design(plan), model, draws=20, seed=0)
-    assert fc.get("V* [wire 100 %]").relative <= 0.019
+    assert fc.get("V* [wire 100 %]").relative <= 0.015
     # the original protocol did not meet it (else nothing was bought)
     base = forecast(design(load_protocol(DEMO, rig=sim_rig_config())), model, draws=20)
-    assert base.get("V* [wire 100 %]").relative > 0.019
+    assert base.get("V* [wire 100 %]").relative > 0.015
 
 
 def test_an_unreachable_target_says_the_best_reachable_error_and_exits_1(tmp_path, capsys):
