@@ -103,5 +103,5 @@ def test_demo_total_by_hand():
     plan = load_protocol(ROOT / "protocols" / "demo.yaml", rig=LAB)
     # prepare 120 s, tare 60 s settling + 1 s, 12 pulls of 10 mm (3 velocities x 2
     # levels x 2 repeats) with 2 s settle and the return at 5 mm/s
-    pulls = sum(2 + 10e-3 / v + 10e-3 / 5e-3 for v in (1e-4, 3.3e-4, 1e-3)) * 2 * 2
+    pulls = sum(2 + 10e-3 / v + 10e-3 / 5e-3 for v in (3.3e-5, 1e-4, 3.3e-4)) * 2 * 2
     assert plan.estimated_s == pytest.approx(181 + pulls)

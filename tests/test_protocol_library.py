@@ -53,11 +53,11 @@ def test_demo_is_short():
     pulls = [s for u in plan.units for s in u.steps if isinstance(s, Pull)]
     assert len(pulls) == 12  # 3 velocities x 2 vibration levels x 2 repeats
     got = sorted((round(p.velocity_m_s, 9), p.vibration.value) for p in pulls)
-    assert got == sorted((v, f) for v in (1e-4, 3.3e-4, 1e-3) for f in (0.0, 1.0)
+    assert got == sorted((v, f) for v in (3.3e-5, 1e-4, 3.3e-4) for f in (0.0, 1.0)
                          for _ in range(2))
     # long enough for the report's steady-window rule: about 7 mm past the peak
     assert all(p.distance_m >= 10e-3 and p.return_to_start for p in pulls)
-    assert plan.estimated_s < 15 * 60  # minutes of virtual time
+    assert plan.estimated_s < 35 * 60  # half an hour of virtual time
 
 
 def test_paper_wire_is_figure_3():
