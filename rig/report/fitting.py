@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import replace
+from itertools import takewhile
 
 import numpy as np
 from scipy import stats
@@ -239,21 +240,16 @@ MIN_LINEAR_VELOCITIES = 3  # two points lie on a line whatever the curve: nothin
 #: The linear regime mu_eff = V / V* is the V << V* limit: it is sought only among the
 #: lowest velocities whose mu_eff is at most this (V up to about V* / 2). Without a bound
 #: the test alone decided on the noise: paper-wire's 1 mm/s point (mu_eff 1.3, its
-#: curve 8 % above the V -> 0 slope) was kept in 35 of 60 simulated campaigns and cut in
-#: 24, and V* jumped 1.1 % with it, so its error covered 58 %, not 68 % (README
-#: "Coverage of the stated errors"). On the simulated rig the curve bends 5 % by 1/2.
+#: curve 9 % above the V -> 0 slope) was kept in 43 of 80 simulated campaigns and cut in
+#: 35, and V* jumped 1.1 % with it, so its error covered 59 %, not 68 % (docs/report.md,
+#: "V*"). On the simulated rig the curve bends 5 % by 1/2.
 LINEAR_MU_MAX = 0.5
 
 
 def linear_candidates(tp: Sequence[Point]) -> list[Point]:
     """The lowest velocities of ``tp`` (sorted by V) up to the first whose mu_eff exceeds
     LINEAR_MU_MAX: where the linear regime and its V -> 0 limit are sought."""
-    out: list[Point] = []
-    for p in tp:
-        if not p.mu_eff <= LINEAR_MU_MAX:
-            break
-        out.append(p)
-    return out
+    return list(takewhile(lambda p: p.mu_eff <= LINEAR_MU_MAX, tp))
 
 
 def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]:
@@ -296,19 +292,21 @@ def _linear_rows(top: str, tp: list[Point]) -> tuple[list[FitRow], float | None]
     rows = [_row(LINEAR_FIT, "wire", top, math.nan, "V*", lf.v_star_m_s,
                  lf.v_star_stderr * scale, "m/s", lf.n, rchi2, p,
                  f"{rng}; {why}")]
-    # V* (V -> 0) over its own range, where the curve has a linear regime at all: with
-    # none, a quadratic over the 3 lowest velocities (1 residual dof) is no V -> 0 slope
-    # to trust (the one such fit of the 40 physics-b coverage campaigns lay 3.5 sigma off)
-    # over the whole level: the quadratic takes up the bend LINEAR_MU_MAX keeps out, and
-    # its own test held paper-wire's range at 7 velocities in all 61 campaigns
+    # V* (V -> 0) only where the curve has a linear regime at all (with none, a quadratic
+    # over the 3 lowest velocities, 1 residual dof, is no V -> 0 slope to trust: the one
+    # such fit of the 40 physics-b coverage campaigns lay 3.5 sigma off), but over its own
+    # range of the whole level: the quadratic takes up the bend LINEAR_MU_MAX keeps out,
+    # and its own test held paper-wire at 7 velocities in all 80 campaigns
     rows.append(_limit_row(tp, top))
     return rows, float(v[-1])
 
 
-def _range_note(k: int, v: np.ndarray, tp: Sequence[Point], low: Sequence[Point]) -> str:
-    """Which velocities a fit of the highest level used, and why not more."""
+def _range_note(k: int, v: np.ndarray, tp: Sequence[Point],
+                low: Sequence[Point] | None = None) -> str:
+    """Which velocities a fit of the highest level used, and why not more (``low``: the
+    `linear_candidates` the fit was bounded to, if it was)."""
     cap = (f" (those above {mm_s(low[-1].velocity_m_s)} mm/s have mu_eff > "
-           f"{LINEAR_MU_MAX:g})" if len(low) < len(tp) else "")
+           f"{LINEAR_MU_MAX:g})" if low is not None and len(low) < len(tp) else "")
     return (f"the {k} lowest velocities, {mm_s(v[0])} .. {mm_s(v[-1])} mm/s, of "
             f"{len(tp)} at the highest vibration{cap}")
 
@@ -367,7 +365,7 @@ def _limit_row(tp: Sequence[Point], vib: str) -> FitRow:
     scale, _, why = error_scale(chi2, dof_fit, w8.pool_dof)
     rchi2, p = goodness(chi2, dof_fit, w8.pool_dof)
     vstar = 1.0 / a if a > 0 else math.nan
-    rng = _range_note(k, v, tp, tp)
+    rng = _range_note(k, v, tp)
     return _row(LIMIT_FIT, "wire", vib, math.nan, "V* (V -> 0)", vstar,
                 scale * sa / a**2 if a > 0 else math.nan, "m/s", v.size, rchi2, p,
                 f"{rng}; b = {float(coef[1]):.3g} ± {scale * math.sqrt(float(cov[1, 1])):.2g} "
