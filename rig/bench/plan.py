@@ -75,6 +75,7 @@ def forecast_errors(fc: Any, top: str) -> dict[str, dict[str, float]]:
                        "sd": f.sd if f else math.nan,
                        "relative": f.relative if f else math.nan,
                        "stated": f.stated if f else math.nan,
+                       "sd_rel_se": f.sd_rel_se if f else math.nan,
                        "fitted": f.fitted if f else 0, "draws": fc.draws}
     return out
 

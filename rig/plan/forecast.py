@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy import stats
 
 from rig.analysis import Estimate
 from rig.analysis.derived import wire_mu
@@ -43,6 +44,9 @@ class Quantity:
     draws: int
     note: str  # the report's note (range, method), or why it is not fitted
     vibration: str = ""  # the level its fit reads ("" for a fit across levels)
+    #: the relative standard error of ``sd`` from the draws alone (`sd_relative_se`): a
+    #: forecast error is a Monte Carlo estimate, 5 % uncertain at 200 draws
+    sd_rel_se: float = math.nan
 
     @property
     def relative(self) -> float:
@@ -57,6 +61,20 @@ class Forecast:
 
     def get(self, key: str) -> Quantity | None:
         return next((q for q in self.quantities if q.key == key), None)
+
+
+def sd_relative_se(values: np.ndarray) -> float:
+    """The relative standard error of the sample sd of ``values``: sqrt(Var(s^2)) / (2 s^2)
+    with Var(s^2) from the sample's fourth moment, (m4 - s^4 (n - 3) / (n - 1)) / n. For
+    normal draws that is 1 / sqrt(2 (n - 1)); a fit whose value jumps between two ranges
+    (heavy tails) has more."""
+    n = values.size
+    if n < 4:
+        return math.nan
+    kurt = float(stats.kurtosis(values, fisher=False, bias=True))  # m4 / m2^2
+    if not math.isfinite(kurt):
+        return math.nan
+    return 0.5 * math.sqrt(max(kurt - (n - 3) / (n - 1), 0.0) / n)
 
 
 def quantity_key(row: FitRow) -> str:
@@ -163,5 +181,6 @@ def forecast(protocol: Sequence[PullSpec] | Plan | str | Path, model: Measuremen
             mean=float(v.mean()) if v.size else math.nan,
             sd=float(v.std(ddof=1)) if v.size > 1 else math.nan,
             stated=float(np.nanmean(s)) if s.size and np.any(np.isfinite(s)) else math.nan,
-            fitted=int(v.size), draws=draws, note=note, vibration=row.vibration))
+            fitted=int(v.size), draws=draws, note=note, vibration=row.vibration,
+            sd_rel_se=sd_relative_se(v)))
     return Forecast(tuple(out), draws, seed)

@@ -53,13 +53,15 @@ def pull_lines(specs: Sequence[PullSpec], model: MeasurementModel) -> list[str]:
 
 def forecast_lines(fc: Forecast) -> list[str]:
     lines = [f"forecast ({fc.draws} synthetic campaigns, seed {fc.seed}, through "
-             "rig.report.fitting.fits)",
+             "rig.report.fitting.fits; MC: the 1-sigma error's own uncertainty from the "
+             "draws)",
              f"  {'quantity':<44} {'mean':>14} {'1-sigma error':>14} {'rel.':>7} "
-             f"{'stated':>14}  fitted"]
+             f"{'MC':>6} {'stated':>14}  fitted"]
     for q in fc.quantities:
         rel = f"{q.relative * 100:.2f}%" if math.isfinite(q.relative) else "-"
+        mc = f"±{q.sd_rel_se * 100:.2g}%" if math.isfinite(q.sd_rel_se) else "-"
         lines.append(f"  {q.key:<44} {value_text(q, q.mean):>14} {value_text(q, q.sd):>14} "
-                     f"{rel:>7} {value_text(q, q.stated):>14}  {q.fitted}/{q.draws}")
+                     f"{rel:>7} {mc:>6} {value_text(q, q.stated):>14}  {q.fitted}/{q.draws}")
         if q.fitted < q.draws:
             lines.append(f"      {q.note}")
     return lines
@@ -193,7 +195,7 @@ def target_lines(s: Search) -> list[str]:
                      f"forecast); the best reachable, {s.largest.variant.describe()} "
                      f"({s.largest.rig_time_s / 3600:.1f} h):")
     for c in s.checks:
-        lines.append(f"  {c.target.text!r}: {c.target.shown(c.error)} "
+        lines.append(f"  {c.target.text!r}: {c.shown()} "
                      f"({'met' if c.met else 'NOT met'}{'; ' + c.key if c.key else ''})")
     if s.best is not None and s.given_up:
         lines.append("  fits of the protocol as written that the proposal no longer makes "
@@ -208,7 +210,7 @@ def proposal_text(plan: Plan, s: Search, checks: Sequence[Check], model: Measure
     assert s.best is not None
     v = s.best.variant
     data = relocated(variant_data(plan.text, str(plan.path), v), plan.path, out)
-    buys = "; ".join(f"{c.target.text} -> {c.target.shown(c.error)}" for c in checks)
+    buys = "; ".join(f"{c.target.text} -> {c.shown()}" for c in checks)
     steps = variant_data(plan.text, str(plan.path), Variant()).get("steps")
     apart = v.per_level is not None and isinstance(steps, list) and splits(steps,
                                                                            v.per_level)
@@ -235,7 +237,8 @@ def proposal_text(plan: Plan, s: Search, checks: Sequence[Check], model: Measure
         f"  {v.describe()}: {s.best.rig_time_s / 3600:.1f} h of rig time "
         f"(the protocol as written: {base_hours:.1f} h).",
         f"  Forecast errors (1 sigma, {s.best.forecast.draws if s.best.forecast else 0} "
-        f"synthetic campaigns): {buys}.",
+        f"synthetic campaigns; in brackets each error's own uncertainty from the draws): "
+        f"{buys}.",
         f"  Measurement model: {model.origin}.",
         f"  Changed only what the operator allowed: {', '.join(allowed)}.",
         "  Held fixed: the preparation and the tare of every unit, the vibration levels,",

@@ -126,6 +126,14 @@ class Check:
     error: float  # the worst error among the quantities the target names
     key: str
     met: bool
+    #: the relative uncertainty of ``error`` from the Monte Carlo's draws alone: a target
+    #: met by less than this is met by the draws' luck as much as by the design
+    rel_se: float = math.nan
+
+    def shown(self) -> str:
+        """The error with its Monte Carlo uncertainty ("0.957 % (± 5 %)")."""
+        mc = f" (± {self.rel_se * 100:.2g} %)" if math.isfinite(self.rel_se) else ""
+        return self.target.shown(self.error) + mc
 
 
 def check(targets: Sequence[Target], fc: Forecast, *, min_fitted: float = 0.95
@@ -144,5 +152,5 @@ def check(targets: Sequence[Target], fc: Forecast, *, min_fitted: float = 0.95
         err = t.error_of(worst)
         ok = all(q.fitted >= min_fitted * q.draws and t.error_of(q) <= t.value for q in qs)
         out.append(Check(t, err if worst.fitted >= min_fitted * worst.draws else math.nan,
-                         worst.key, ok))
+                         worst.key, ok, worst.sd_rel_se))
     return out
